@@ -1,0 +1,597 @@
+"""The frame codec shared by the TCU and the plant, built on cantools.
+
+The encoder is the decoder's mirror (as opendbc's packer is its parser's): it fills
+the E2E alive counter and CRC itself, the caller passes only the payload signals.
+The decoder checks, in this order, identifier, length, CRC, counter continuity and
+signal ranges; a frame that fails a check never updates a value, and the failure is
+counted per message and per reason. Staleness is judged against a timeout of
+``timeout_cycles`` cycle times (``GenMsgCycleTime`` from the DBC).
+
+Time is never read from a clock here: every ``now`` is seconds supplied by the caller
+(simulated time in lockstep, a monotonic clock in real time).
+
+Speed: cantools does the bit packing with its compiled codecs (``scaling=False``,
+``strict=False``: the range check and the scaling are done here, on raw integers, so
+they are exact), the CRC is a table lookup verified against cantools'
+``compute_profile2_crc`` (see :mod:`dbc.e2e`). About 5 us per frame each way on the
+development machine (``python -m tools.busload --bench``... see docs/can.md).
+"""
+from __future__ import annotations
+
+import enum
+import math
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Mapping, NamedTuple
+
+import can
+import cantools
+
+from . import DBC_PATH
+from . import e2e
+
+# -- calibration of the checks (opendbc's MessageState uses the same two numbers) ----
+MAX_BAD_COUNTER = 5
+"""E2E failures (CRC or counter) in the leaky bucket at which a message is INVALID."""
+TIMEOUT_CYCLES = 5
+"""A message is STALE when no valid frame came for this many cycle times."""
+
+CRC_SIGNAL = "CRC"
+COUNTER_SIGNAL = "Counter"
+DATA_ID_ATTRIBUTE = "E2EDataID"
+UNKNOWN_MESSAGE = "UNKNOWN"
+"""Key in :attr:`Codec.failures` under which frames of unknown identifier count."""
+
+_TIME_EPS = 1e-9
+
+
+class Reason(str, enum.Enum):
+    """Why a frame was rejected (or, for STALE, why a message is not usable)."""
+    LENGTH = "LENGTH"
+    CRC = "CRC"
+    COUNTER = "COUNTER"
+    RANGE = "RANGE"
+    UNKNOWN_ID = "UNKNOWN_ID"
+    STALE = "STALE"
+
+    def __str__(self) -> str:
+        return self.value
+
+
+class MessageStatus(str, enum.Enum):
+    """What the receiver may do with a message's latest values."""
+    OK = "OK"
+    NEVER_RECEIVED = "NEVER_RECEIVED"
+    STALE = "STALE"
+    INVALID = "INVALID"
+    """E2E failures reached MAX_BAD_COUNTER (leaky bucket: -1 per good frame)."""
+
+    def __str__(self) -> str:
+        return self.value
+
+
+# -- value tables of aclamt.dbc as Python enums (tests/can check they match the DBC) --
+
+class RunMode(enum.IntEnum):
+    LOCKSTEP = 0
+    REALTIME = 1
+
+
+class RunState(enum.IntEnum):
+    INIT = 0
+    RUN = 1
+    STOP = 2
+
+
+class TqReqType(enum.IntEnum):
+    """Engine torque request type (TqReqType) and the ECU's TqIntervState."""
+    NONE = 0
+    LIMIT_DOWN = 1
+    RAISE = 2
+    EXACT = 3
+
+
+class TqReqPath(enum.IntEnum):
+    SLOW = 0
+    FAST = 1
+
+
+class SleeveTarget12(enum.IntEnum):
+    NEUTRAL = 0
+    GEAR_1 = 1
+    GEAR_2 = 2
+
+
+class SleeveTarget34(enum.IntEnum):
+    NEUTRAL = 0
+    GEAR_3 = 1
+    GEAR_4 = 2
+
+
+class EngineState(enum.IntEnum):
+    OFF = 0
+    RUNNING = 1
+    IDLE_CONTROL = 2
+    REV_LIMIT = 3
+    STALLED = 4
+
+
+class ClutchState(enum.IntEnum):
+    """ACL_State and CL_State."""
+    OPEN = 0
+    SLIPPING = 1
+    LOCKED = 2
+
+
+class BrakeSwitch(enum.IntEnum):
+    RELEASED = 0
+    PRESSED = 1
+
+
+class Strategy(enum.IntEnum):
+    ACL_AMT = 0
+    AMT = 1
+    MT = 2
+
+
+class LimpMode(enum.IntEnum):
+    NORMAL = 0
+    LIMP = 1
+
+
+class Gear(enum.IntEnum):
+    """CurrentGear and TargetGear."""
+    N = 0
+    G1 = 1
+    G2 = 2
+    G3 = 3
+    G4 = 4
+    G5 = 5
+    UNDEFINED = 15
+
+
+class ShiftPhase(enum.IntEnum):
+    DRIVE = 0
+    HANDOVER = 1
+    DISENGAGE = 2
+    SYNC = 3
+    ENGAGE = 4
+    RELEASE = 5
+    TORQUE_CUT = 6
+    CLUTCH_OPEN = 7
+    SYNCHRONISER = 8
+    CLUTCH_CLOSE = 9
+    TORQUE_RESUME = 10
+    NEUTRAL = 11
+    LAUNCH = 12
+    CREEP = 13
+    MOTORING_ASSIST = 14
+    ABORT = 15
+    LIMP = 16
+
+
+class FaultCode(enum.IntEnum):
+    NONE = 0
+    TIMEOUT_ECU_ENGINE1 = 1
+    TIMEOUT_ECU_ENGINE2 = 2
+    TIMEOUT_GBX_SPEEDS = 3
+    TIMEOUT_GBX_ACTUATORS = 4
+    TIMEOUT_VEH_DYNAMICS = 5
+    E2E_ECU_ENGINE1 = 11
+    E2E_ECU_ENGINE2 = 12
+    E2E_GBX_SPEEDS = 13
+    E2E_GBX_ACTUATORS = 14
+    E2E_VEH_DYNAMICS = 15
+    SLEEVE_NOT_MOVING = 20
+    SLEEVE_NOT_NEUTRAL = 21
+    SLEEVE_NOT_ENGAGED = 22
+    SYNC_TIMEOUT = 23
+    HANDOVER_TIMEOUT = 24
+    RELEASE_TIMEOUT = 25
+    SPEED_IMPLAUSIBLE = 30
+    TORQUE_INTERVENTION_IGNORED = 31
+    ACL_NOT_FOLLOWING = 32
+    CLUTCH_NOT_FOLLOWING = 33
+    ENGINE_STALLED = 34
+
+
+SIGNAL_ENUMS: dict[tuple[str, str], type[enum.IntEnum]] = {
+    ("HIL_Sync", "RunMode"): RunMode,
+    ("HIL_Sync", "RunState"): RunState,
+    ("TCU_EngineTorqueReq", "TqReqType"): TqReqType,
+    ("TCU_EngineTorqueReq", "TqReqPath"): TqReqPath,
+    ("TCU_ActuatorReq", "SleeveTarget12"): SleeveTarget12,
+    ("TCU_ActuatorReq", "SleeveTarget34"): SleeveTarget34,
+    ("ECU_Engine1", "TqIntervState"): TqReqType,
+    ("ECU_Engine2", "EngineState"): EngineState,
+    ("GBX_Actuators", "ACL_State"): ClutchState,
+    ("GBX_Actuators", "CL_State"): ClutchState,
+    ("VEH_Dynamics", "BrakeSwitch"): BrakeSwitch,
+    ("TCU_Status", "Strategy"): Strategy,
+    ("TCU_Status", "LimpMode"): LimpMode,
+    ("TCU_Status", "CurrentGear"): Gear,
+    ("TCU_Status", "TargetGear"): Gear,
+    ("TCU_Status", "ShiftPhase"): ShiftPhase,
+    ("TCU_Status", "FaultCode"): FaultCode,
+}
+"""Which enum decodes which (message, signal); each mirrors the DBC's VAL_ table."""
+
+
+class CodecError(ValueError):
+    """The DBC does not fit the codec's assumptions (raised by Codec())."""
+
+
+class EncodeError(ValueError):
+    """A value cannot be encoded: unknown message or signal, missing or out of range."""
+
+
+class DecodeResult(NamedTuple):
+    """Outcome of :meth:`Codec.decode` for one frame."""
+    name: str | None
+    """Message name, None for an unknown identifier."""
+    ok: bool
+    reason: Reason | None
+    """None when ok."""
+    values: dict[str, float | int] | None
+    """Physical values (CRC and Counter left out) when ok, else None."""
+    detail: str = ""
+    """One line for humans when not ok (what exactly was wrong)."""
+
+
+@dataclass(frozen=True, slots=True)
+class SignalSpec:
+    """One payload signal, precompiled: physical = raw * scale + offset."""
+    name: str
+    scale: float
+    offset: float
+    raw_min: int
+    raw_max: int
+    minimum: float
+    maximum: float
+    unit: str
+    inverse: int | None
+    """1/scale when it is a whole number (0.1 -> 10): raw / inverse is exact-er."""
+    integer: bool
+    """scale and offset are integers: physical values are ints."""
+    choices: Mapping[str, int]
+    """Value table label -> raw value (empty if none)."""
+
+    def to_raw(self, value: Any, where: str = "") -> int:
+        """Raw integer of physical ``value`` (or of a value-table label)."""
+        if isinstance(value, str):
+            try:
+                return self.choices[value]
+            except KeyError:
+                raise EncodeError(
+                    f"{where}{self.name}: {value!r} is not in its value table "
+                    f"({', '.join(self.choices) or 'none'})") from None
+        try:
+            if self.inverse is not None:
+                return int(round((value - self.offset) * self.inverse))
+            return int(round((value - self.offset) / self.scale))
+        except (TypeError, ValueError, OverflowError):
+            raise EncodeError(
+                f"{where}{self.name}: {value!r} is not a finite number") from None
+
+    def to_physical(self, raw: int) -> float | int:
+        if self.integer:
+            return int(raw * self.scale + self.offset)
+        if self.inverse is not None:
+            return raw / self.inverse + self.offset
+        return raw * self.scale + self.offset
+
+
+@dataclass(slots=True)
+class _RxState:
+    """Receiver state of one message (opendbc's MessageState)."""
+    counter: int | None = None
+    """Counter of the last frame that passed the CRC check."""
+    last_seen: float = -math.inf
+    """`now` of the last frame that passed the CRC check."""
+    last_ok: float = -math.inf
+    """`now` of the last valid frame."""
+    e2e_fail: int = 0
+    """Leaky bucket of CRC/counter failures, 0..MAX_BAD_COUNTER."""
+    stale_reported: bool = False
+    latest: dict[str, float | int] | None = None
+
+
+@dataclass(slots=True)
+class MessageSpec:
+    """One DBC message as the codec uses it."""
+    name: str
+    frame_id: int
+    length: int
+    data_id: int
+    cycle_time: float
+    """Seconds (GenMsgCycleTime / 1000)."""
+    timeout: float
+    """Seconds: timeout_cycles * cycle_time."""
+    senders: tuple[str, ...]
+    signals: tuple[SignalSpec, ...]
+    db_message: Any = field(repr=False)
+    signal_names: frozenset[str] = frozenset()
+    tx_counter: int = 0
+    rx: _RxState = field(default_factory=_RxState)
+
+    def signal(self, name: str) -> SignalSpec:
+        for sig in self.signals:
+            if sig.name == name:
+                return sig
+        raise KeyError(f"{self.name} has no signal {name!r}")
+
+
+def _raw_bounds(sig: Any) -> tuple[int, int]:
+    """Raw interval [lo, hi] of a DBC signal: its min/max, clipped to its bit width."""
+    bits = sig.length
+    if sig.is_signed:
+        lo_bits, hi_bits = -(1 << (bits - 1)), (1 << (bits - 1)) - 1
+    else:
+        lo_bits, hi_bits = 0, (1 << bits) - 1
+    scale, offset = sig.scale, sig.offset
+    lo = lo_bits if sig.minimum is None else math.ceil((sig.minimum - offset) / scale - 1e-6)
+    hi = hi_bits if sig.maximum is None else math.floor((sig.maximum - offset) / scale + 1e-6)
+    if scale < 0:
+        lo, hi = hi, lo
+    if lo < lo_bits or hi > hi_bits or lo > hi:
+        raise CodecError(
+            f"{sig.name}: range [{sig.minimum}, {sig.maximum}] does not fit {bits} "
+            f"{'signed' if sig.is_signed else 'unsigned'} bits at scale {scale}")
+    return lo, hi
+
+
+def _signal_spec(sig: Any) -> SignalSpec:
+    lo, hi = _raw_bounds(sig)
+    scale, offset = sig.scale, sig.offset
+    inv = 1.0 / scale
+    inverse = round(inv) if abs(inv - round(inv)) < 1e-9 and round(inv) > 1 else None
+    integer = float(scale).is_integer() and float(offset).is_integer()
+    if integer:
+        scale, offset = int(scale), int(offset)
+    choices = {str(label): int(raw) for raw, label in (sig.choices or {}).items()}
+    return SignalSpec(
+        name=sig.name, scale=scale, offset=offset, raw_min=lo, raw_max=hi,
+        minimum=lo * sig.scale + sig.offset, maximum=hi * sig.scale + sig.offset,
+        unit=sig.unit or "", inverse=inverse, integer=integer, choices=choices)
+
+
+def load_database(dbc_path: str | Path | None = None) -> cantools.database.can.Database:
+    """The DBC loaded by cantools in strict mode (None = dbc/aclamt.dbc)."""
+    return cantools.database.load_file(str(dbc_path or DBC_PATH), strict=True)
+
+
+class Codec:
+    """Encoder and checking decoder for every message of the DBC.
+
+    One instance holds the transmit counters of what its process sends and the
+    receiver state (latest values, counters, failures) of what it receives. Not
+    thread-safe: use it from the thread that runs the control cycle.
+    """
+
+    def __init__(self, dbc_path: str | Path | None = None, *,
+                 timeout_cycles: float = TIMEOUT_CYCLES,
+                 max_bad_counter: int = MAX_BAD_COUNTER) -> None:
+        self.db = load_database(dbc_path)
+        self.timeout_cycles = timeout_cycles
+        self.max_bad_counter = max_bad_counter
+        self.messages: dict[str, MessageSpec] = {}
+        self._by_id: dict[int, MessageSpec] = {}
+        for m in self.db.messages:
+            spec = self._compile(m)
+            self.messages[spec.name] = spec
+            self._by_id[spec.frame_id] = spec
+        self.failures: dict[str, dict[Reason, int]] = {}
+        """{message name: {Reason: count}}; only reasons that happened appear."""
+        self.last_unknown_id: int | None = None
+
+    def _compile(self, m: Any) -> MessageSpec:
+        where = f"{m.name} ({m.frame_id:#x})"
+        if m.is_extended_frame or m.is_fd or m.length > 8:
+            raise CodecError(f"{where}: only classic CAN, 11-bit IDs, <= 8 bytes")
+        names = {s.name for s in m.signals}
+        if CRC_SIGNAL not in names or COUNTER_SIGNAL not in names:
+            raise CodecError(f"{where}: needs signals {CRC_SIGNAL} and {COUNTER_SIGNAL}")
+        crc, cnt = m.get_signal_by_name(CRC_SIGNAL), m.get_signal_by_name(COUNTER_SIGNAL)
+        if (crc.start, crc.length, crc.byte_order) != (0, 8, "little_endian") or \
+           (cnt.start, cnt.length, cnt.byte_order) != (8, 4, "little_endian"):
+            raise CodecError(f"{where}: CRC must be byte 0 and Counter the low nibble "
+                             "of byte 1 (E2E profile 2)")
+        attrs = m.dbc.attributes if m.dbc else {}
+        if DATA_ID_ATTRIBUTE not in attrs:
+            raise CodecError(f"{where}: no {DATA_ID_ATTRIBUTE} attribute")
+        if not m.cycle_time:
+            raise CodecError(f"{where}: no GenMsgCycleTime")
+        cycle = m.cycle_time / 1000.0
+        signals = tuple(_signal_spec(s) for s in m.signals
+                        if s.name not in (CRC_SIGNAL, COUNTER_SIGNAL))
+        return MessageSpec(
+            name=m.name, frame_id=m.frame_id, length=m.length,
+            data_id=int(attrs[DATA_ID_ATTRIBUTE].value), cycle_time=cycle,
+            timeout=self.timeout_cycles * cycle, senders=tuple(m.senders),
+            signals=signals, db_message=m,
+            signal_names=frozenset(s.name for s in signals))
+
+    # -- encoding --------------------------------------------------------------------
+
+    def encode(self, name: str, values: Mapping[str, Any], *,
+               counter: int | None = None, timestamp: float = 0.0) -> can.Message:
+        """Frame of message ``name`` with ``values`` (physical units, or value-table
+        labels); every payload signal must be given. The alive counter (this codec's,
+        +1 per call, unless ``counter`` forces one) and the CRC are filled in.
+        Raises EncodeError for an unknown message or signal, a missing signal, or a
+        value outside the DBC range."""
+        spec = self.messages.get(name)
+        if spec is None:
+            raise EncodeError(f"unknown message {name!r}")
+        raw: dict[str, int] = {}
+        where = name + "."
+        for sig in spec.signals:
+            try:
+                value = values[sig.name]
+            except KeyError:
+                missing = sorted(spec.signal_names - set(values))
+                raise EncodeError(f"{name}: missing signal(s) {', '.join(missing)}") from None
+            r = sig.to_raw(value, where)
+            if r < sig.raw_min or r > sig.raw_max:
+                raise EncodeError(
+                    f"{name}.{sig.name} = {value!r} {sig.unit} is out of range "
+                    f"[{sig.minimum:.10g}, {sig.maximum:.10g}]")
+            raw[sig.name] = r
+        if len(values) != len(spec.signals):
+            extra = sorted(set(values) - spec.signal_names)
+            if extra:
+                hint = (" (the codec fills CRC and Counter itself)"
+                        if {CRC_SIGNAL, COUNTER_SIGNAL} & set(extra) else "")
+                raise EncodeError(f"{name}: unknown signal(s) {', '.join(extra)}{hint}")
+        if counter is None:
+            counter = spec.tx_counter
+            spec.tx_counter = (counter + 1) % e2e.COUNTER_MODULO
+        raw[CRC_SIGNAL] = 0
+        raw[COUNTER_SIGNAL] = counter & e2e.COUNTER_MASK
+        data = bytearray(spec.db_message.encode(raw, scaling=False, padding=False,
+                                                strict=False))
+        data[0] = e2e.crc_profile2(data, spec.data_id)
+        return can.Message(timestamp=timestamp, arbitration_id=spec.frame_id,
+                           is_extended_id=False, is_rx=False, dlc=spec.length, data=data,
+                           check=False)
+
+    # -- decoding --------------------------------------------------------------------
+
+    def _fail(self, spec: MessageSpec | None, key: str, reason: Reason,
+              detail: str) -> DecodeResult:
+        per_msg = self.failures.get(key)
+        if per_msg is None:
+            per_msg = self.failures[key] = {}
+        per_msg[reason] = per_msg.get(reason, 0) + 1
+        return DecodeResult(spec.name if spec else None, False, reason, None, detail)
+
+    def _e2e_fail(self, spec: MessageSpec) -> None:
+        rx = spec.rx
+        if rx.e2e_fail < self.max_bad_counter:
+            rx.e2e_fail += 1
+
+    def decode(self, msg: can.Message, now: float) -> DecodeResult:
+        """Check and decode one received frame at time ``now`` [s].
+
+        Only a frame that passes every check updates :meth:`latest`."""
+        spec = self._by_id.get(msg.arbitration_id)
+        if spec is None or msg.is_extended_id or msg.is_remote_frame \
+                or msg.is_error_frame or msg.is_fd:
+            self.last_unknown_id = msg.arbitration_id
+            kind = ("error frame" if msg.is_error_frame else
+                    "remote frame" if msg.is_remote_frame else
+                    "extended ID" if msg.is_extended_id else
+                    "CAN FD frame" if msg.is_fd else "not in the DBC")
+            return self._fail(None, UNKNOWN_MESSAGE, Reason.UNKNOWN_ID,
+                              f"identifier {msg.arbitration_id:#x}: {kind}")
+        name = spec.name
+        data = msg.data
+        if len(data) != spec.length or msg.dlc != spec.length:
+            return self._fail(spec, name, Reason.LENGTH,
+                              f"{name}: {len(data)} bytes (dlc {msg.dlc}), "
+                              f"expected {spec.length}")
+        crc = e2e.crc_profile2(data, spec.data_id)
+        if crc != data[0]:
+            self._e2e_fail(spec)
+            return self._fail(spec, name, Reason.CRC,
+                              f"{name}: CRC {data[0]:#04x}, computed {crc:#04x}")
+        rx = spec.rx
+        counter = data[1] & e2e.COUNTER_MASK
+        previous = rx.counter
+        resync = previous is None or now - rx.last_seen > spec.timeout + _TIME_EPS
+        rx.counter = counter
+        rx.last_seen = now
+        if not resync:
+            delta = (counter - previous) % e2e.COUNTER_MODULO
+            if delta != 1:
+                self._e2e_fail(spec)
+                what = "repeated" if delta == 0 else f"jumped by {delta}"
+                return self._fail(spec, name, Reason.COUNTER,
+                                  f"{name}: counter {previous} -> {counter} ({what})")
+        raw = spec.db_message.decode(data, decode_choices=False, scaling=False)
+        values: dict[str, float | int] = {}
+        for sig in spec.signals:
+            r = raw[sig.name]
+            if r < sig.raw_min or r > sig.raw_max:
+                return self._fail(spec, name, Reason.RANGE,
+                                  f"{name}.{sig.name} = {sig.to_physical(r):.10g} {sig.unit} "
+                                  f"out of [{sig.minimum:.10g}, {sig.maximum:.10g}]")
+            values[sig.name] = sig.to_physical(r)
+        if rx.e2e_fail > 0:
+            rx.e2e_fail -= 1
+        rx.last_ok = now
+        rx.stale_reported = False
+        rx.latest = values
+        return DecodeResult(name, True, None, dict(values))
+
+    # -- receiver state --------------------------------------------------------------
+
+    def latest(self, name: str) -> dict[str, float | int] | None:
+        """A copy of the last valid values of message ``name`` (None if none yet).
+        Check :meth:`status` before acting on them."""
+        latest = self._spec(name).rx.latest
+        return None if latest is None else dict(latest)
+
+    def status(self, name: str, now: float) -> MessageStatus:
+        """INVALID (E2E failures over the limit), NEVER_RECEIVED, STALE or OK.
+
+        The first time a message is found STALE after a valid frame, a STALE failure
+        is counted for it."""
+        spec = self._spec(name)
+        rx = spec.rx
+        if rx.e2e_fail >= self.max_bad_counter:
+            return MessageStatus.INVALID
+        if rx.latest is None:
+            return MessageStatus.NEVER_RECEIVED
+        if now - rx.last_ok > spec.timeout + _TIME_EPS:
+            if not rx.stale_reported:
+                rx.stale_reported = True
+                per_msg = self.failures.setdefault(name, {})
+                per_msg[Reason.STALE] = per_msg.get(Reason.STALE, 0) + 1
+            return MessageStatus.STALE
+        return MessageStatus.OK
+
+    def statuses(self, now: float, names: Any = None) -> dict[str, MessageStatus]:
+        """:meth:`status` of every message (or of ``names``) at ``now``."""
+        return {n: self.status(n, now) for n in (names or self.messages)}
+
+    def failure_count(self, name: str, reason: Reason | None = None) -> int:
+        """Failures of message ``name`` for ``reason`` (all reasons if None)."""
+        per_msg = self.failures.get(name, {})
+        return sum(per_msg.values()) if reason is None else per_msg.get(reason, 0)
+
+    def reset_rx(self, name: str | None = None) -> None:
+        """Forget the receiver state (latest values, counters) of one or all messages;
+        failure counts are kept."""
+        for spec in ([self._spec(name)] if name else self.messages.values()):
+            spec.rx = _RxState()
+
+    # -- DBC look-ups ----------------------------------------------------------------
+
+    def _spec(self, name: str) -> MessageSpec:
+        try:
+            return self.messages[name]
+        except KeyError:
+            raise KeyError(f"unknown message {name!r}") from None
+
+    def spec(self, name: str) -> MessageSpec:
+        """Precompiled description of message ``name`` (IDs, cycle, signals, ranges)."""
+        return self._spec(name)
+
+    def name_of(self, frame_id: int) -> str | None:
+        spec = self._by_id.get(frame_id)
+        return spec.name if spec else None
+
+    def frame_id(self, name: str) -> int:
+        return self._spec(name).frame_id
+
+    def cycle_time(self, name: str) -> float:
+        """GenMsgCycleTime of message ``name`` in seconds."""
+        return self._spec(name).cycle_time
+
+    def label(self, name: str, signal: str, value: int) -> str | None:
+        """Value-table label of ``value`` of ``name.signal`` (None if not in it)."""
+        for label, raw in self._spec(name).signal(signal).choices.items():
+            if raw == value:
+                return label
+        return None
