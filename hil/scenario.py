@@ -1,0 +1,321 @@
+"""Scenarios as TOML files: the driver's pedal, brake and the road grade against time,
+the initial state, the TCU strategy and optional injected faults.
+
+A scenario is data; this module only loads, validates and interpolates it. It knows
+nothing of buses or processes. A bad file is refused with ``ScenarioError``, whose
+message names the file, the key and the reason.
+
+File format (all keys but ``name`` and ``duration_s`` optional)::
+
+    name = "full_acceleration"
+    description = "Fig. 8: full throttle from standstill, upshifts 1 to 4 at 3500 rpm"
+    duration_s = 22.0
+    strategy = "acl"              # TCU strategy override: acl | amt | mt
+    [initial]
+    speed_kph = 0.0
+    gear = 1                      # 0 neutral, 1..5
+    [driver]                      # breakpoints [t_s, value], linear in between,
+    pedal_pct = [[0.0, 0.0], [0.3, 100.0]]   # held before the first and after the last;
+    brake_bar = [[0.0, 0.0]]                 # two points at the same time make a step
+    grade_pct = [[0.0, 0.0]]                 # road grade, percent (10 = 10 % climb)
+    [[faults]]
+    kind = "drop"                 # bus faults: drop | crc | freeze_counter
+    message = "GBX_Speeds"        # a message the plant sends
+    t_start_s = 5.0
+    duration_s = 0.2
+    [[faults]]
+    kind = "plant"                # plant-model fault through the model's hook
+    name = "acl_pressure_loss"    # passed to the plant model as it is
+    t_start_s = 8.0
+    duration_s = 1.0              # omit for "until the end"
+    params = { factor = 0.5 }
+"""
+from __future__ import annotations
+
+import bisect
+import math
+import tomllib
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any
+
+SCENARIO_DIR = Path(__file__).with_name("scenarios")
+DEFAULT_SCENARIO = "full_acceleration"
+
+STRATEGIES = ("acl", "amt", "mt")
+BUS_FAULT_KINDS = ("drop", "crc", "freeze_counter")
+FAULT_KINDS = BUS_FAULT_KINDS + ("plant",)
+# messages the plant sends: the only ones a plant-side bus fault can touch
+PLANT_MESSAGES = ("ECU_Engine1", "ECU_Engine2", "GBX_Speeds", "GBX_Actuators",
+                  "VEH_Dynamics", "HIL_Sync")
+
+MAX_DURATION_S = 3600.0
+PEDAL_RANGE = (0.0, 100.0)
+BRAKE_RANGE_BAR = (0.0, 200.0)
+GRADE_RANGE_PCT = (-40.0, 40.0)
+SPEED_RANGE_KPH = (0.0, 250.0)
+GEAR_RANGE = (0, 5)
+
+_TOP_KEYS = {"name", "description", "duration_s", "strategy", "initial", "driver", "faults"}
+_INITIAL_KEYS = {"speed_kph", "gear"}
+_DRIVER_KEYS = {"pedal_pct", "brake_bar", "grade_pct"}
+_FAULT_KEYS = {"kind", "message", "name", "t_start_s", "duration_s", "params"}
+
+
+class ScenarioError(ValueError):
+    """A scenario file that cannot be used: names the file, the key and the reason."""
+
+    def __init__(self, source: str, key: str, reason: str):
+        self.source, self.key, self.reason = source, key, reason
+        super().__init__(f"scenario {source}: key '{key}': {reason}")
+
+
+@dataclass(frozen=True)
+class Profile:
+    """Piecewise-linear signal of time from breakpoints; held outside them."""
+
+    times: tuple[float, ...]
+    values: tuple[float, ...]
+
+    def __call__(self, t: float) -> float:
+        ts = self.times
+        if t <= ts[0]:
+            return self.values[0]
+        if t >= ts[-1]:
+            return self.values[-1]
+        # rightmost breakpoint <= t: at a step (two equal times) the later value wins
+        i = bisect.bisect_right(ts, t) - 1
+        t0, t1 = ts[i], ts[i + 1]
+        v0, v1 = self.values[i], self.values[i + 1]
+        if t1 <= t0:
+            return v1
+        return v0 + (v1 - v0) * (t - t0) / (t1 - t0)
+
+    def to_list(self) -> list[list[float]]:
+        return [[t, v] for t, v in zip(self.times, self.values)]
+
+
+@dataclass(frozen=True)
+class Fault:
+    kind: str                     # drop | crc | freeze_counter | plant
+    t_start_s: float
+    duration_s: float | None      # None: until the end of the run
+    message: str | None = None    # bus faults
+    name: str | None = None       # plant faults
+    params: dict = field(default_factory=dict)
+
+    def active(self, t: float) -> bool:
+        if t < self.t_start_s:
+            return False
+        return self.duration_s is None or t < self.t_start_s + self.duration_s
+
+    def to_dict(self) -> dict[str, Any]:
+        d: dict[str, Any] = {"kind": self.kind, "t_start_s": self.t_start_s,
+                             "duration_s": self.duration_s}
+        if self.message is not None:
+            d["message"] = self.message
+        if self.name is not None:
+            d["name"] = self.name
+        if self.params:
+            d["params"] = dict(self.params)
+        return d
+
+
+@dataclass(frozen=True)
+class Scenario:
+    name: str
+    description: str
+    duration_s: float
+    strategy: str | None
+    speed0_kph: float
+    gear0: int
+    pedal_pct: Profile
+    brake_bar: Profile
+    grade_pct: Profile
+    faults: tuple[Fault, ...]
+    source: str = "<memory>"
+
+    # -- driver inputs in the plant model's units ---------------------------------
+    def pedal(self, t: float) -> float:
+        """Accelerator pedal 0..1."""
+        return self.pedal_pct(t) / 100.0
+
+    def brake_pressure_bar(self, t: float) -> float:
+        return self.brake_bar(t)
+
+    def grade_rad(self, t: float) -> float:
+        return math.atan(self.grade_pct(t) / 100.0)
+
+    @property
+    def v0_mps(self) -> float:
+        return self.speed0_kph / 3.6
+
+    @property
+    def n_cycles(self) -> int:
+        """Number of 10 ms cycles after cycle 0."""
+        return int(round(self.duration_s / 0.01))
+
+    def to_dict(self) -> dict[str, Any]:
+        return {
+            "name": self.name, "description": self.description,
+            "duration_s": self.duration_s, "strategy": self.strategy,
+            "initial": {"speed_kph": self.speed0_kph, "gear": self.gear0},
+            "driver": {"pedal_pct": self.pedal_pct.to_list(),
+                       "brake_bar": self.brake_bar.to_list(),
+                       "grade_pct": self.grade_pct.to_list()},
+            "faults": [f.to_dict() for f in self.faults],
+            "source": self.source,
+        }
+
+
+# --------------------------------------------------------------------------- loading
+def list_scenarios() -> list[str]:
+    return sorted(p.stem for p in SCENARIO_DIR.glob("*.toml"))
+
+
+def resolve(name_or_path: str | Path | None) -> Path:
+    """A shipped scenario by name (``full_acceleration``) or a user's file by path."""
+    if name_or_path is None:
+        name_or_path = DEFAULT_SCENARIO
+    s = str(name_or_path)
+    p = Path(s)
+    if p.suffix == ".toml" or "/" in s or p.exists():
+        if not p.is_file():
+            raise ScenarioError(s, "path", "no such file")
+        return p
+    shipped = SCENARIO_DIR / f"{s}.toml"
+    if not shipped.is_file():
+        raise ScenarioError(s, "name", "no shipped scenario of that name (have: "
+                            + ", ".join(list_scenarios()) + ")")
+    return shipped
+
+
+def load(name_or_path: str | Path | None = None) -> Scenario:
+    path = resolve(name_or_path)
+    source = str(path) if path.parent != SCENARIO_DIR else path.stem
+    try:
+        with open(path, "rb") as f:
+            data = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise ScenarioError(source, "<file>", f"not valid TOML: {e}") from None
+    except OSError as e:
+        raise ScenarioError(source, "<file>", f"cannot read: {e.strerror}") from None
+    return from_dict(data, source=source)
+
+
+def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
+    def err(key: str, reason: str) -> ScenarioError:
+        return ScenarioError(source, key, reason)
+
+    def unknown(keys, allowed, prefix=""):
+        for k in keys:
+            if k not in allowed:
+                raise err(prefix + k, "unknown key (allowed: " + ", ".join(sorted(allowed)) + ")")
+
+    def number(value, key, lo=None, hi=None) -> float:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise err(key, f"must be a number, got {type(value).__name__} {value!r}")
+        v = float(value)
+        if not math.isfinite(v):
+            raise err(key, "must be finite")
+        if lo is not None and v < lo:
+            raise err(key, f"{v:g} is below the minimum {lo:g}")
+        if hi is not None and v > hi:
+            raise err(key, f"{v:g} is above the maximum {hi:g}")
+        return v
+
+    def profile(value, key, rng) -> Profile:
+        if isinstance(value, (int, float)) and not isinstance(value, bool):
+            v = number(value, key, *rng)
+            return Profile((0.0,), (v,))
+        if not isinstance(value, list) or not value:
+            raise err(key, "must be a number or a non-empty list of [t_s, value] pairs")
+        ts: list[float] = []
+        vs: list[float] = []
+        for i, pt in enumerate(value):
+            k = f"{key}[{i}]"
+            if not isinstance(pt, list) or len(pt) != 2:
+                raise err(k, f"must be a pair [t_s, value], got {pt!r}")
+            t = number(pt[0], k + " time", 0.0, MAX_DURATION_S)
+            if ts and t < ts[-1]:
+                raise err(k, f"time {t:g} s goes back (previous {ts[-1]:g} s): times must not decrease")
+            ts.append(t)
+            vs.append(number(pt[1], k + " value", *rng))
+        return Profile(tuple(ts), tuple(vs))
+
+    if not isinstance(data, dict):
+        raise err("<file>", "must be a TOML table")
+    unknown(data, _TOP_KEYS)
+    name = data.get("name")
+    if not isinstance(name, str) or not name.strip():
+        raise err("name", "required, a non-empty string")
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise err("description", "must be a string")
+    if "duration_s" not in data:
+        raise err("duration_s", "required")
+    duration = number(data["duration_s"], "duration_s", 0.01, MAX_DURATION_S)
+    strategy = data.get("strategy")
+    if strategy is not None and strategy not in STRATEGIES:
+        raise err("strategy", f"{strategy!r} is not one of {', '.join(STRATEGIES)}")
+
+    initial = data.get("initial", {})
+    if not isinstance(initial, dict):
+        raise err("initial", "must be a table")
+    unknown(initial, _INITIAL_KEYS, "initial.")
+    speed0 = number(initial.get("speed_kph", 0.0), "initial.speed_kph", *SPEED_RANGE_KPH)
+    gear0v = initial.get("gear", 1)
+    if isinstance(gear0v, bool) or not isinstance(gear0v, int):
+        raise err("initial.gear", f"must be an integer 0..5, got {gear0v!r}")
+    if not GEAR_RANGE[0] <= gear0v <= GEAR_RANGE[1]:
+        raise err("initial.gear", f"{gear0v} is not a gear (0 neutral, 1..5)")
+
+    driver = data.get("driver", {})
+    if not isinstance(driver, dict):
+        raise err("driver", "must be a table")
+    unknown(driver, _DRIVER_KEYS, "driver.")
+    pedal = profile(driver.get("pedal_pct", 0.0), "driver.pedal_pct", PEDAL_RANGE)
+    brake = profile(driver.get("brake_bar", 0.0), "driver.brake_bar", BRAKE_RANGE_BAR)
+    grade = profile(driver.get("grade_pct", 0.0), "driver.grade_pct", GRADE_RANGE_PCT)
+
+    faults_raw = data.get("faults", [])
+    if not isinstance(faults_raw, list):
+        raise err("faults", "must be an array of tables ([[faults]])")
+    faults = []
+    for i, fr in enumerate(faults_raw):
+        p = f"faults[{i}]."
+        if not isinstance(fr, dict):
+            raise err(f"faults[{i}]", "must be a table")
+        unknown(fr, _FAULT_KEYS, p)
+        kind = fr.get("kind")
+        if kind not in FAULT_KINDS:
+            raise err(p + "kind", f"{kind!r} is not one of {', '.join(FAULT_KINDS)}")
+        if "t_start_s" not in fr:
+            raise err(p + "t_start_s", "required")
+        t0 = number(fr["t_start_s"], p + "t_start_s", 0.0, MAX_DURATION_S)
+        dur = fr.get("duration_s")
+        if dur is not None:
+            dur = number(dur, p + "duration_s", 0.0, MAX_DURATION_S)
+        params = fr.get("params", {})
+        if not isinstance(params, dict):
+            raise err(p + "params", "must be a table")
+        message = fr.get("message")
+        fname = fr.get("name")
+        if kind in BUS_FAULT_KINDS:
+            if message not in PLANT_MESSAGES:
+                raise err(p + "message", f"{message!r} is not a message the plant sends "
+                          f"({', '.join(PLANT_MESSAGES)})")
+            if fname is not None:
+                raise err(p + "name", "only for kind = \"plant\"")
+        else:
+            if not isinstance(fname, str) or not fname:
+                raise err(p + "name", "required for kind = \"plant\": the model's fault name")
+            if message is not None:
+                raise err(p + "message", "only for bus faults (drop, crc, freeze_counter)")
+        faults.append(Fault(kind=kind, t_start_s=t0, duration_s=dur, message=message,
+                            name=fname, params=dict(params)))
+
+    return Scenario(name=name.strip(), description=description, duration_s=duration,
+                    strategy=strategy, speed0_kph=speed0, gear0=gear0v,
+                    pedal_pct=pedal, brake_bar=brake, grade_pct=grade,
+                    faults=tuple(faults), source=source)

@@ -1,0 +1,147 @@
+"""``python -m plant``: the driveline plant as a restbus process on a CAN bus.
+
+    python -m plant --scenario full_acceleration --interface socketcan --channel vcan0
+    CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ python -m plant
+
+Exit codes: 0 done, 1 bad scenario / vehicle / arguments, 2 the TCU did not answer
+(lockstep), 3 the bus could not be opened or failed, 130 interrupted (Ctrl-C), 143
+terminated. The truth files in --out are written in every case.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+from pathlib import Path
+
+EXIT_OK, EXIT_CONFIG, EXIT_PEER, EXIT_BUS, EXIT_INT, EXIT_TERM = 0, 1, 2, 3, 130, 143
+
+
+def _say(text: str) -> None:
+    print(f"plant: {text}", flush=True)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="plant", description="ACL-AMT driveline plant (restbus) on CAN")
+    p.add_argument("--scenario", default=None, help="shipped scenario name or a TOML path "
+                   "(default full_acceleration)")
+    p.add_argument("--vehicle", default=None, help="vehicle TOML (default the reference sedan)")
+    p.add_argument("--interface", default=None, help="python-can interface (else $CAN_INTERFACE)")
+    p.add_argument("--channel", default=None, help="python-can channel (else $CAN_CHANNEL)")
+    p.add_argument("--realtime", action="store_true", help="pace on the wall clock instead of lockstep")
+    p.add_argument("--out", default=None, help="directory for plant.csv and events.json")
+    p.add_argument("--echo-timeout", type=float, default=None,
+                   help="lockstep: seconds to wait for the TCU's answer to a cycle (default 5)")
+    p.add_argument("--startup-timeout", type=float, default=None,
+                   help="lockstep: seconds to wait for the TCU at the start (default 60)")
+    p.add_argument("--quiet", action="store_true", help="no progress lines")
+    return p
+
+
+def _on_term(signum, frame):
+    raise SystemExit(EXIT_TERM)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _on_term)
+    from hil import scenario as scn
+    from hil.transport import TransportError, open_bus
+    try:
+        sc = scn.load(args.scenario)
+    except scn.ScenarioError as e:
+        _say(f"refused: {e}")
+        return EXIT_CONFIG
+    try:
+        from plant import params
+        vehicle = params.load_vehicle(args.vehicle)
+    except ImportError as e:
+        _say(f"the plant model is not available ({e})")
+        return EXIT_CONFIG
+    except Exception as e:
+        _say(f"refused vehicle file {args.vehicle}: {e}")
+        return EXIT_CONFIG
+    from plant import restbus
+    try:
+        node = restbus.PlantNode(sc, vehicle=vehicle,
+                                 runmode=restbus.RUNMODE_REALTIME if args.realtime else restbus.RUNMODE_LOCKSTEP)
+    except Exception as e:
+        _say(f"cannot build the plant: {type(e).__name__}: {e}")
+        return EXIT_CONFIG
+    try:
+        bus = open_bus(args.interface, args.channel)
+    except TransportError as e:
+        _say(str(e))
+        return EXIT_BUS
+
+    mode = "real time" if args.realtime else "lockstep"
+    _say(f"scenario {sc.name} ({sc.duration_s:g} s), {mode}, on {getattr(bus, 'channel_info', bus)}")
+    last = [time.monotonic()]
+
+    def progress(k, nd):
+        if args.quiet:
+            return
+        now = time.monotonic()
+        if now - last[0] >= 2.0:
+            last[0] = now
+            m = nd.model
+            _say(f"t={nd.t:6.2f} s  v={m.v_veh * 3.6:6.1f} km/h  n_e={m.omega_e * restbus.RPM_PER_RAD_S:5.0f} rpm")
+
+    code = EXIT_OK
+    t0 = time.monotonic()
+    loop = None
+    try:
+        if args.realtime:
+            loop = restbus.RealtimePlant(node, bus, progress=progress)
+        else:
+            kw = {}
+            if args.echo_timeout is not None:
+                kw["echo_timeout_s"] = args.echo_timeout
+            if args.startup_timeout is not None:
+                kw["startup_timeout_s"] = args.startup_timeout
+            loop = restbus.LockstepMaster(node, bus, progress=progress, **kw)
+        loop.run()
+        wall = time.monotonic() - t0
+        extra = f", {loop.overruns} overruns, max late {loop.max_late_s * 1e3:.1f} ms" \
+            if args.realtime else ""
+        _say(f"done: {node.t:.2f} s simulated in {wall:.2f} s wall{extra}")
+    except restbus.LockstepTimeout as e:
+        _say(f"stopped at t={node.t:.2f} s: {e}")
+        code = EXIT_PEER
+    except KeyboardInterrupt:
+        _say(f"interrupted at t={node.t:.2f} s")
+        code = EXIT_INT
+    except SystemExit as e:
+        _say(f"terminated at t={node.t:.2f} s")
+        code = e.code if isinstance(e.code, int) else EXIT_TERM
+    except (OSError, can_error()) as e:
+        _say(f"bus failed at t={node.t:.2f} s: {e}")
+        code = EXIT_BUS
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        if args.out:
+            try:
+                node.write_truth(Path(args.out))
+            except Exception as e:
+                _say(f"cannot write the truth files to {args.out}: {e}")
+                code = code or EXIT_CONFIG
+        try:
+            if code in (EXIT_INT, EXIT_TERM):
+                bus.send(node.stop_frame())   # a TCU started by hand ends cleanly too
+        except Exception:
+            pass
+        try:
+            bus.shutdown()
+        except Exception:
+            pass
+    return code
+
+
+def can_error():
+    import can
+    return can.CanError
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,528 @@
+"""The plant process: the driveline model as a restbus on CAN.
+
+It plays every node but the TCU (engine ECU, gearbox sensors and actuators, brake and
+vehicle node, the driver) and, in lockstep, the HIL time master (docs/INTERFACES.md):
+
+    cycle k:  integrate 10 x 1 ms with the latest TCU commands (k > 0)
+              send ECU_Engine1, ECU_Engine2 (even k), GBX_Speeds, GBX_Actuators,
+              VEH_Dynamics, then HIL_Sync(StepCounter=k, RunMode, RunState)
+              wait for TCU_EngineTorqueReq, TCU_ActuatorReq, TCU_Status echoing k
+    end:      HIL_Sync(RunState=STOP)
+
+Cycle 0 carries RunState=INIT and is re-sent, byte for byte, until the TCU answers it:
+that is the start handshake (the TCU may connect after the plant). Every later cycle
+has RunState=RUN.
+
+Layers, from the inside out:
+  ``PlantNode``      the model + codec + scenario driver + faults + truth recording;
+                     no bus: frames in, frames out (the in-process loop uses it too)
+  ``LockstepMaster`` / ``RealtimePlant``  the two loops over a python-can bus
+"""
+from __future__ import annotations
+
+import csv
+import dataclasses
+import enum
+import json
+import math
+import time
+from pathlib import Path
+from typing import Any, Callable, Iterable
+
+import can
+
+from hil.scenario import Scenario
+
+CYCLE_S = 0.010                 # TCU cycle and lockstep step
+PLANT_DT_S = 0.001              # model step
+STEPS_PER_CYCLE = 10
+ENGINE2_EVERY = 2               # ECU_Engine2 every 2nd cycle (20 ms)
+TCU_FRAMES = ("TCU_EngineTorqueReq", "TCU_ActuatorReq", "TCU_Status")
+SENSOR_FRAMES = ("ECU_Engine1", "ECU_Engine2", "GBX_Speeds", "GBX_Actuators", "VEH_Dynamics")
+RUNMODE_LOCKSTEP, RUNMODE_REALTIME = 0, 1
+RUNSTATE_INIT, RUNSTATE_RUN, RUNSTATE_STOP = 0, 1, 2
+BRAKE_SWITCH_ON_BAR = 0.5       # brake light switch threshold
+ECHO_TIMEOUT_S = 5.0            # lockstep: wall time the plant waits for the TCU's echoes
+ECHO_RESEND_S = 0.5             # lockstep: re-send the same cycle's frames after this
+STARTUP_TIMEOUT_S = 60.0        # lockstep: wall time for the TCU to answer cycle 0
+RPM_PER_RAD_S = 30.0 / math.pi
+
+# plant.csv: true signals at 10 ms, for the report and the plot (SI but speeds in rpm)
+TRUTH_COLUMNS = (
+    "t_s", "n_e_rpm", "n_p_rpm", "n_s_rpm", "T_e_Nm", "T_e_driver_Nm", "T_ACL_Nm",
+    "T_ACL_cap_Nm", "T_CL_Nm", "T_CL_cap_Nm", "x_12_mm", "x_34_mm", "gear_engaged",
+    "v_kph", "a_mps2", "pedal", "brake_bar", "grade_rad", "acl_state", "cl_state",
+    "E_ACL_J", "E_CL_J",
+)
+
+
+class LockstepTimeout(RuntimeError):
+    """The TCU did not answer a HIL_Sync in time."""
+
+
+# --------------------------------------------------------------------------- helpers
+def _num(v: Any) -> float:
+    """A decoded signal value as a number: cantools NamedSignalValue, enums, bools."""
+    if isinstance(v, (int, float)):
+        return v
+    val = getattr(v, "value", None)
+    if isinstance(val, (int, float)):
+        return val
+    try:
+        return float(v)
+    except (TypeError, ValueError):
+        return 0.0
+
+
+def _state_code(v: Any, names: dict[str, int] | None = None) -> int:
+    """A model state (int, IntEnum, Enum with a DBC name, or a name) as its DBC code."""
+    if isinstance(v, bool):
+        return int(v)
+    if isinstance(v, int):
+        return v
+    if isinstance(v, enum.Enum):
+        if isinstance(v.value, int):
+            return v.value
+        v = v.name
+    if isinstance(v, str) and names:
+        return names.get(v.upper(), 0)
+    try:
+        return int(v)
+    except (TypeError, ValueError):
+        return 0
+
+
+def _jsonable(x: Any) -> Any:
+    if dataclasses.is_dataclass(x) and not isinstance(x, type):
+        return {k: _jsonable(v) for k, v in dataclasses.asdict(x).items()}
+    if isinstance(x, enum.Enum):
+        return x.name
+    if isinstance(x, dict):
+        return {str(k): _jsonable(v) for k, v in x.items()}
+    if isinstance(x, (list, tuple, set)):
+        return [_jsonable(v) for v in x]
+    if isinstance(x, float):
+        return x if math.isfinite(x) else None
+    if isinstance(x, (int, str, bool)) or x is None:
+        return x
+    if hasattr(x, "__dict__"):
+        return {k: _jsonable(v) for k, v in vars(x).items() if not k.startswith("_")}
+    try:
+        return float(x)
+    except (TypeError, ValueError):
+        return str(x)
+
+
+class _Ranges:
+    """Physical ranges of the DBC signals: values are clamped to them before encoding,
+    so that a model excursion (a shaft turning backwards on a grade) never makes the
+    encoder raise."""
+
+    def __init__(self):
+        import cantools
+        from dbc import DBC_PATH
+        db = cantools.database.load_file(str(DBC_PATH))
+        self.rng: dict[tuple[str, str], tuple[float, float]] = {}
+        self.choices: dict[tuple[str, str], dict[str, int]] = {}
+        for m in db.messages:
+            for s in m.signals:
+                if s.minimum is not None and s.maximum is not None:
+                    self.rng[(m.name, s.name)] = (float(s.minimum), float(s.maximum))
+                if s.choices:
+                    self.choices[(m.name, s.name)] = {str(n).upper(): int(c) for c, n in s.choices.items()}
+
+    def clamp(self, msg: str, values: dict[str, float]) -> dict[str, float]:
+        out = {}
+        for k, v in values.items():
+            r = self.rng.get((msg, k))
+            if isinstance(v, float) and not math.isfinite(v):
+                v = 0.0
+            if r is not None:
+                v = min(max(v, r[0]), r[1])
+            out[k] = v
+        return out
+
+
+def _tau5(vehicle: Any) -> float:
+    """5th-gear ratio tau_V from the vehicle parameters (eq. 3)."""
+    v = getattr(vehicle, "tau_V", None)
+    if isinstance(v, (int, float)):
+        return float(v)
+    for name in ("gear_ratios", "ratios", "tau", "tau_gears"):
+        r = getattr(vehicle, name, None)
+        if r is None and isinstance(vehicle, dict):
+            r = vehicle.get(name)
+        if r is not None:
+            try:
+                if isinstance(r, dict):
+                    return float(r.get(5, r.get("5", r.get("V"))))
+                return float(list(r)[4])
+            except (TypeError, ValueError, IndexError):
+                pass
+    for name in ("tau_5", "tau_V", "ratio_5"):
+        v = getattr(vehicle, name, None)
+        if v is not None:
+            return float(v)
+    return 0.79  # reference vehicle (DESIGN.md)
+
+
+# ------------------------------------------------------------------------ the node
+class PlantNode:
+    """Model + codec + driver profile + faults + truth. No bus, no clock.
+
+    ``frames(k)`` integrates cycle k and returns the frames to send (HIL_Sync last);
+    ``receive(msg, now)`` applies a TCU frame to the model's commands and returns
+    (name, SyncEcho) for a valid TCU frame, else None.
+    """
+
+    def __init__(self, scenario: Scenario, vehicle: Any = None, codec: Any = None,
+                 runmode: int = RUNMODE_LOCKSTEP, model_factory: Callable | None = None):
+        from plant import model as plant_model, params as plant_params
+        if codec is None:
+            from dbc.codec import Codec
+            codec = Codec()
+        self.codec = codec
+        self.scenario = scenario
+        self.vehicle = vehicle if vehicle is not None else plant_params.load_vehicle(None)
+        factory = model_factory or plant_model.Plant
+        self.model = factory(self.vehicle, dt=PLANT_DT_S, gear=scenario.gear0, v0=scenario.v0_mps)
+        self.runmode = runmode
+        self.ranges = _Ranges()
+        self.tau5 = _tau5(self.vehicle)
+        self.k = -1
+        self.truth: list[tuple] = []
+        self.fault_log: list[dict] = []           # faults as they start and end
+        self._bus_fault_state: dict[int, dict] = {}
+        self._plant_faults_on: set[int] = set()
+        self._frozen: dict[str, int] = {}
+        self.E_ACL = 0.0
+        self.E_CL = 0.0
+        self.rx_failures: dict[str, dict[str, int]] = {}
+        self._apply_driver(0.0)
+
+    # -- time
+    @property
+    def t(self) -> float:
+        return max(self.k, 0) * CYCLE_S
+
+    @property
+    def n_cycles(self) -> int:
+        return self.scenario.n_cycles
+
+    # -- driver and faults
+    def _apply_driver(self, t: float) -> None:
+        d = self.model.driver
+        d.pedal = self.scenario.pedal(t)
+        d.brake_pressure = self.scenario.brake_pressure_bar(t)
+        d.grade = self.scenario.grade_rad(t)
+
+    def _update_plant_faults(self, t: float) -> None:
+        for i, f in enumerate(self.scenario.faults):
+            if f.kind != "plant":
+                continue
+            on = f.active(t)
+            if on and i not in self._plant_faults_on:
+                self._plant_fault_hook(f.name, True, f.params)
+                self._plant_faults_on.add(i)
+                self.fault_log.append({"t_s": round(t, 3), "event": "start", **f.to_dict()})
+            elif not on and i in self._plant_faults_on:
+                self._plant_fault_hook(f.name, False, f.params)
+                self._plant_faults_on.discard(i)
+                self.fault_log.append({"t_s": round(t, 3), "event": "end", **f.to_dict()})
+
+    def _plant_fault_hook(self, name: str, on: bool, params: dict) -> None:
+        """The model's fault hook (plant engineer's API): inject_fault / clear_fault,
+        or a ``faults`` mapping."""
+        m = self.model
+        if on and hasattr(m, "inject_fault"):
+            m.inject_fault(name, **params)
+        elif not on and hasattr(m, "clear_fault"):
+            m.clear_fault(name)
+        elif hasattr(m, "faults") and isinstance(m.faults, dict):
+            if on:
+                m.faults[name] = dict(params) if params else True
+            else:
+                m.faults.pop(name, None)
+        else:
+            raise RuntimeError(f"the plant model has no fault hook for {name!r}")
+
+    def _bus_fault(self, name: str, t: float):
+        for i, f in enumerate(self.scenario.faults):
+            if f.kind == "plant" or f.message != name:
+                continue
+            st = self._bus_fault_state.setdefault(i, {"on": False})
+            on = f.active(t)
+            if on != st["on"]:
+                st["on"] = on
+                self.fault_log.append({"t_s": round(t, 3), "event": "start" if on else "end",
+                                       **f.to_dict()})
+            if on:
+                return f.kind
+        return None
+
+    # -- frames
+    def _sensor_values(self) -> dict[str, dict[str, float]]:
+        m = self.model
+        ch = self.ranges.choices
+        d = self.model.driver
+        vals = {
+            "ECU_Engine1": {
+                "TqIntervState": _state_code(m.interv_state, ch.get(("ECU_Engine1", "TqIntervState"))),
+                "EngineSpeed": m.omega_e * RPM_PER_RAD_S,
+                "EngineTqActual": float(m.T_e),
+                "DriverDemandTq": float(m.T_e_driver),
+            },
+            "ECU_Engine2": {
+                "EngineState": _state_code(m.engine_state, ch.get(("ECU_Engine2", "EngineState"))),
+                "PedalPosition": 100.0 * float(d.pedal),
+                "EngineTqMax": float(m.T_e_max),
+                "EngineTqMin": float(m.T_e_min),
+                "IdleSpeedTarget": float(m.n_idle_target),
+            },
+            "GBX_Speeds": {
+                "PrimaryShaftSpeed": m.omega_p * RPM_PER_RAD_S,
+                "SecondaryShaftSpeed": m.omega_s * RPM_PER_RAD_S,
+                "GbxOilTemp": float(m.T_oil),
+            },
+            "GBX_Actuators": {
+                "ACL_State": _state_code(m.acl_state, ch.get(("GBX_Actuators", "ACL_State"))),
+                "CL_State": _state_code(m.cl_state, ch.get(("GBX_Actuators", "CL_State"))),
+                "SleevePos12": 1000.0 * m.x_12,
+                "SleevePos34": 1000.0 * m.x_34,
+                "ACL_TqActual": float(m.T_ACL_cap),
+                "ACL_Pressure": float(m.p_ACL) / 1e5,
+                "CL_TqCapacity": float(m.T_CL_cap),
+            },
+            "VEH_Dynamics": {
+                "BrakeSwitch": 1 if d.brake_pressure > BRAKE_SWITCH_ON_BAR else 0,
+                "VehicleSpeed": m.v_veh * 3.6,
+                "LongAccel": float(m.a_veh),
+                "BrakePressure": float(d.brake_pressure),
+            },
+        }
+        return {n: self.ranges.clamp(n, v) for n, v in vals.items()}
+
+    def _encode(self, name: str, values: dict, t: float) -> can.Message | None:
+        fault = self._bus_fault(name, t)
+        if fault == "drop":
+            return None
+        if fault == "freeze_counter":
+            # the alive counter stuck at the last value sent, CRC valid, data fresh
+            frozen = self._frozen.get(name)
+            if frozen is None:
+                frozen = self._frozen[name] = (self.codec.spec(name).tx_counter - 1) % 16
+            return self.codec.encode(name, values, counter=frozen)
+        self._frozen.pop(name, None)
+        msg = self.codec.encode(name, values)
+        if fault == "crc":
+            data = bytearray(msg.data)
+            data[0] ^= 0xFF
+            msg.data = data
+        return msg
+
+    def sync_frame(self, k: int, runstate: int) -> can.Message:
+        return self.codec.encode("HIL_Sync", {"RunMode": self.runmode, "RunState": runstate,
+                                              "StepCounter": k & 0xFFFFFFFF})
+
+    def frames(self, k: int) -> list[can.Message]:
+        """Integrate cycle k (k > 0) and return its frames, HIL_Sync last."""
+        if k > 0:
+            self._integrate()
+        self.k = k
+        t = self.t
+        self._record(t)
+        vals = self._sensor_values()
+        out = []
+        for name in SENSOR_FRAMES:
+            if name == "ECU_Engine2" and k % ENGINE2_EVERY:
+                continue
+            msg = self._encode(name, vals[name], t)
+            if msg is not None:
+                out.append(msg)
+        runstate = RUNSTATE_INIT if k == 0 else RUNSTATE_RUN
+        sync = self.sync_frame(k, runstate)
+        if self._bus_fault("HIL_Sync", t) != "drop":
+            out.append(sync)
+        return out
+
+    def stop_frame(self) -> can.Message:
+        return self.sync_frame(max(self.k, 0) + 1, RUNSTATE_STOP)
+
+    def _integrate(self) -> None:
+        m = self.model
+        t_start = self.t
+        for i in range(STEPS_PER_CYCLE):
+            t = t_start + i * PLANT_DT_S
+            self._apply_driver(t)
+            self._update_plant_faults(t)
+            m.advance(1)
+            # eq. 8 / 12: power dissipated in the ACL and in the main clutch
+            dw_acl = m.omega_p - m.omega_s * self.tau5
+            dw_cl = m.omega_e - m.omega_p
+            self.E_ACL += abs(float(m.T_ACL) * dw_acl) * PLANT_DT_S
+            self.E_CL += abs(float(m.T_CL) * dw_cl) * PLANT_DT_S
+
+    def _record(self, t: float) -> None:
+        m = self.model
+        d = m.driver
+        self.truth.append((
+            round(t, 3), m.omega_e * RPM_PER_RAD_S, m.omega_p * RPM_PER_RAD_S,
+            m.omega_s * RPM_PER_RAD_S, float(m.T_e), float(m.T_e_driver), float(m.T_ACL),
+            float(m.T_ACL_cap), float(m.T_CL), float(m.T_CL_cap), 1000.0 * m.x_12,
+            1000.0 * m.x_34, int(_state_code(m.gear_engaged)), m.v_veh * 3.6, float(m.a_veh),
+            float(d.pedal), float(d.brake_pressure), float(d.grade),
+            _state_code(m.acl_state, self.ranges.choices.get(("GBX_Actuators", "ACL_State"))),
+            _state_code(m.cl_state, self.ranges.choices.get(("GBX_Actuators", "CL_State"))),
+            self.E_ACL, self.E_CL,
+        ))
+
+    # -- commands from the TCU
+    def receive(self, msg: can.Message, now: float) -> tuple[str, int] | None:
+        res = self.codec.decode(msg, now)
+        if res is None or res.name not in TCU_FRAMES:
+            return None
+        if not res.ok:
+            r = self.rx_failures.setdefault(res.name, {})
+            r[str(res.reason)] = r.get(str(res.reason), 0) + 1
+            return None
+        v = res.values
+        c = self.model.cmd
+        if res.name == "TCU_EngineTorqueReq":
+            c.tq_req_type = int(_num(v["TqReqType"]))
+            c.tq_req_path = int(_num(v["TqReqPath"]))
+            c.tq_req_value = float(_num(v["TqReqValue"]))
+        elif res.name == "TCU_ActuatorReq":
+            c.sleeve_target_12 = int(_num(v["SleeveTarget12"]))
+            c.sleeve_target_34 = int(_num(v["SleeveTarget34"]))
+            c.T_ACL_req = float(_num(v["ACL_TqReq"]))
+            c.T_CL_req = float(_num(v["CL_TqReq"]))
+            c.F_shift = float(_num(v["ShiftForceReq"]))
+        return res.name, int(_num(v.get("SyncEcho", -1)))
+
+    def command_watchdog(self, now: float) -> None:
+        """Real time: an engine ECU drops a stale torque intervention (back to the
+        driver's demand); the actuators hold their last request."""
+        st = self.codec.status("TCU_EngineTorqueReq", now)
+        if getattr(st, "name", str(st)) != "OK":
+            self.model.cmd.tq_req_type = 0
+
+    # -- truth files
+    def write_truth(self, out_dir: Path) -> None:
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        with open(out_dir / "plant.csv", "w", newline="") as f:
+            w = csv.writer(f)
+            w.writerow(TRUTH_COLUMNS)
+            for row in self.truth:
+                w.writerow([f"{x:.6g}" if isinstance(x, float) else x for x in row])
+        m = self.model
+        events = {
+            "scenario": self.scenario.name,
+            "t_end_s": self.t,
+            "cycles": self.k + 1,
+            "events": _jsonable(getattr(m, "events", [])),
+            "energy": _jsonable(getattr(m, "energy", {})),
+            "energy_restbus_J": {"ACL": self.E_ACL, "CL": self.E_CL},
+            "faults": self.fault_log,
+            "rx_failures": self.rx_failures,
+            "tau_V": self.tau5,
+        }
+        with open(out_dir / "events.json", "w") as f:
+            json.dump(events, f, indent=1)
+
+
+# ------------------------------------------------------------------------ the loops
+class LockstepMaster:
+    """The plant as time master over a bus. ``run()`` returns when the scenario ends."""
+
+    def __init__(self, node: PlantNode, bus: can.BusABC, echo_timeout_s: float = ECHO_TIMEOUT_S,
+                 startup_timeout_s: float = STARTUP_TIMEOUT_S,
+                 progress: Callable[[int, PlantNode], None] | None = None):
+        self.node, self.bus = node, bus
+        self.echo_timeout_s = echo_timeout_s
+        self.startup_timeout_s = startup_timeout_s
+        self.progress = progress
+        self.resends = 0
+
+    def send_all(self, frames: Iterable[can.Message]) -> None:
+        for f in frames:
+            self.bus.send(f)
+
+    def poll(self, k: int, pending: set[str], timeout: float) -> None:
+        """Receive for at most ``timeout`` s, removing echoed TCU frames from pending."""
+        msg = self.bus.recv(timeout)
+        while msg is not None:
+            got = self.node.receive(msg, self.node.t)
+            if got is not None and got[1] == (k & 0xFFFF):
+                pending.discard(got[0])
+            if not pending:
+                return
+            msg = self.bus.recv(0)
+
+    def cycle(self, k: int) -> None:
+        frames = self.node.frames(k)
+        self.send_all(frames)
+        pending = set(TCU_FRAMES)
+        limit = self.startup_timeout_s if k == 0 else self.echo_timeout_s
+        start = last = time.monotonic()
+        while pending:
+            now = time.monotonic()
+            if now - start > limit:
+                what = "answer to the start handshake (HIL_Sync INIT)" if k == 0 else \
+                    f"echo of HIL_Sync StepCounter={k}"
+                raise LockstepTimeout(f"TCU did not send its {what} within {limit:.1f} s "
+                                      f"(missing: {', '.join(sorted(pending))})")
+            if now - last > ECHO_RESEND_S:
+                self.send_all(frames)     # same bytes: a lost frame costs a retry, nothing else
+                self.resends += 1
+                last = now
+            self.poll(k, pending, min(0.05, ECHO_RESEND_S))
+
+    def run(self) -> None:
+        n = self.node.n_cycles
+        for k in range(n + 1):
+            self.cycle(k)
+            if self.progress is not None:
+                self.progress(k, self.node)
+        self.bus.send(self.node.stop_frame())
+
+
+class RealtimePlant:
+    """The plant paced on absolute wall-clock deadlines (time.monotonic, no drift)."""
+
+    def __init__(self, node: PlantNode, bus: can.BusABC,
+                 progress: Callable[[int, PlantNode], None] | None = None,
+                 clock: Callable[[], float] = time.monotonic):
+        self.node, self.bus = node, bus
+        self.progress = progress
+        self.clock = clock
+        self.overruns = 0
+        self.max_late_s = 0.0
+
+    def run(self) -> None:
+        n = self.node.n_cycles
+        t0 = self.clock()
+        for k in range(n + 1):
+            deadline = t0 + k * CYCLE_S
+            while True:
+                now = self.clock()
+                if now >= deadline:
+                    break
+                msg = self.bus.recv(deadline - now)
+                if msg is not None:
+                    self.node.receive(msg, self.clock())
+            late = self.clock() - deadline
+            if late > CYCLE_S:
+                self.overruns += 1
+            self.max_late_s = max(self.max_late_s, late)
+            self.node.command_watchdog(self.clock())
+            for f in self.node.frames(k):
+                self.bus.send(f)
+            # drain what arrived while integrating
+            msg = self.bus.recv(0)
+            while msg is not None:
+                self.node.receive(msg, self.clock())
+                msg = self.bus.recv(0)
+            if self.progress is not None:
+                self.progress(k, self.node)
+        self.bus.send(self.node.stop_frame())

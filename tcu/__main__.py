@@ -1,0 +1,116 @@
+"""``python -m tcu``: the transmission control unit as a process on a CAN bus.
+
+    python -m tcu --interface socketcan --channel vcan0
+    CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ python -m tcu --strategy amt
+
+It follows the plant's HIL_Sync (lockstep, default) or runs its own 10 ms clock
+(--realtime), and ends when the plant sends HIL_Sync RunState=STOP.
+
+Exit codes: 0 the plant ended the run, 1 bad calibration / arguments, 2 the plant went
+silent, 3 the bus could not be opened or failed, 130 interrupted (Ctrl-C), 143 terminated.
+"""
+from __future__ import annotations
+
+import argparse
+import signal
+import sys
+import time
+
+EXIT_OK, EXIT_CONFIG, EXIT_PEER, EXIT_BUS, EXIT_INT, EXIT_TERM = 0, 1, 2, 3, 130, 143
+READY_LINE = "tcu: ready"
+
+
+def _say(text: str) -> None:
+    print(f"tcu: {text}", flush=True)
+
+
+def build_parser() -> argparse.ArgumentParser:
+    p = argparse.ArgumentParser(prog="tcu", description="ACL-AMT transmission control unit on CAN")
+    p.add_argument("--calibration", default=None, help="calibration TOML (default tcu/data/calibration.toml)")
+    p.add_argument("--strategy", choices=("acl", "amt", "mt"), default=None,
+                   help="override the calibration's shift strategy")
+    p.add_argument("--interface", default=None, help="python-can interface (else $CAN_INTERFACE)")
+    p.add_argument("--channel", default=None, help="python-can channel (else $CAN_CHANNEL)")
+    p.add_argument("--realtime", action="store_true", help="own 10 ms wall-clock cycle instead of lockstep")
+    p.add_argument("--peer-timeout", type=float, default=None,
+                   help="seconds without the plant before giving up (default 10)")
+    p.add_argument("--first-timeout", type=float, default=None,
+                   help="seconds to wait for the plant at the start (default 120)")
+    return p
+
+
+def _on_term(signum, frame):
+    raise SystemExit(EXIT_TERM)
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    signal.signal(signal.SIGTERM, _on_term)
+    from hil.transport import TransportError, open_bus
+    try:
+        from tcu import calibration as tcal
+        cal = tcal.load_calibration(args.calibration)
+    except ImportError as e:
+        _say(f"the controller is not available ({e})")
+        return EXIT_CONFIG
+    except Exception as e:
+        _say(f"refused calibration file {args.calibration}: {e}")
+        return EXIT_CONFIG
+    from tcu import node as tnode
+    try:
+        node = tnode.TcuNode(cal, strategy=args.strategy)
+    except Exception as e:
+        _say(f"cannot build the TCU: {type(e).__name__}: {e}")
+        return EXIT_CONFIG
+    try:
+        bus = open_bus(args.interface, args.channel)
+    except TransportError as e:
+        _say(str(e))
+        return EXIT_BUS
+    kw = {}
+    if args.peer_timeout is not None:
+        kw["peer_timeout_s"] = args.peer_timeout
+    if args.first_timeout is not None:
+        kw["first_timeout_s"] = args.first_timeout
+    loop = tnode.RealtimeTcu(node, bus, **kw) if args.realtime else tnode.LockstepFollower(node, bus, **kw)
+    mode = "real time" if args.realtime else "lockstep"
+    print(f"{READY_LINE} ({mode}, strategy {args.strategy or 'from calibration'}) on "
+          f"{getattr(bus, 'channel_info', bus)}", flush=True)
+    code = EXIT_OK
+    t0 = time.monotonic()
+    try:
+        loop.run()
+        _say(f"plant sent STOP: {node.steps} steps in {time.monotonic() - t0:.2f} s wall")
+    except tnode.PeerLost as e:
+        _say(f"stopped: {e}")
+        code = EXIT_PEER
+    except KeyboardInterrupt:
+        _say(f"interrupted after {node.steps} steps")
+        code = EXIT_INT
+    except SystemExit as e:
+        _say(f"terminated after {node.steps} steps")
+        code = e.code if isinstance(e.code, int) else EXIT_TERM
+    except OSError as e:
+        _say(f"bus failed: {e}")
+        code = EXIT_BUS
+    except Exception as e:
+        import can
+        if isinstance(e, can.CanError):
+            _say(f"bus failed: {e}")
+            code = EXIT_BUS
+        else:
+            raise
+    finally:
+        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        fails = {n: {str(r): c for r, c in d.items()} for n, d in node.codec.failures.items()}
+        if fails:
+            _say(f"frames refused: {fails}")
+        try:
+            bus.shutdown()
+        except Exception:
+            pass
+    return code
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -1,0 +1,255 @@
+"""The TCU process around the pure controller ``tcu.core.step``.
+
+    frames in -> codec.decode (E2E, ranges, staleness) -> tcu.adapter -> TcuInputs
+    tcu.core.step(inputs, state, cal) -> TcuOutputs, state
+    TcuOutputs -> tcu.adapter -> signal dicts (+ SyncEcho) -> codec.encode -> frames out
+
+Layers:
+  ``TcuNode``           codec + adapter + core; no bus, no clock
+  ``LockstepFollower``  steps once per new HIL_Sync StepCounter (docs/INTERFACES.md)
+  ``RealtimeTcu``       steps on absolute 10 ms wall-clock deadlines
+
+Nothing here raises on a bad frame or a dead peer: a bad frame is counted by the codec
+and ignored, a silent plant ends the loop with ``PeerLost`` (exit code 2 in
+``tcu.__main__``).
+"""
+from __future__ import annotations
+
+import time
+from typing import Any, Callable
+
+import can
+
+CYCLE_S = 0.010
+TX_FRAMES = ("TCU_EngineTorqueReq", "TCU_ActuatorReq", "TCU_Status")
+RUNSTATE_INIT, RUNSTATE_RUN, RUNSTATE_STOP = 0, 1, 2
+PEER_TIMEOUT_S = 10.0          # wall time without a HIL_Sync (lockstep) or any plant frame (real time)
+FIRST_FRAME_TIMEOUT_S = 120.0  # wall time to wait for the plant at the start
+STRATEGY_NAMES = {"acl": 0, "amt": 1, "mt": 2}
+
+
+class PeerLost(RuntimeError):
+    """The plant went silent."""
+
+
+def _num(v: Any) -> float:
+    if isinstance(v, (int, float)):
+        return v
+    val = getattr(v, "value", None)
+    return val if isinstance(val, (int, float)) else 0
+
+
+class TcuNode:
+    """Codec + adapter + controller. ``receive(msg, now)`` decodes one frame;
+    ``step(now, sync_echo)`` runs one 10 ms cycle and returns the three frames."""
+
+    def __init__(self, calibration: Any = None, strategy: str | None = None, codec: Any = None):
+        from tcu import adapter, calibration as tcal, core
+        if codec is None:
+            from dbc.codec import Codec
+            codec = Codec()
+        self.codec = codec
+        self.core = core
+        self.adapter = adapter
+        cal = calibration if calibration is not None else tcal.load_calibration(None)
+        if strategy is not None:
+            cal = _with_strategy(cal, strategy, tcal)
+        self.cal = cal
+        self.state = core.initial_state(cal)
+        self.outputs = None
+        self.steps = 0
+
+    def reset(self) -> None:
+        self.state = self.core.initial_state(self.cal)
+        self.codec.reset_rx()
+        self.steps = 0
+
+    def receive(self, msg: can.Message, now: float):
+        return self.codec.decode(msg, now)
+
+    def step(self, now: float, sync_echo: int) -> list[can.Message]:
+        inputs = _inputs(self.adapter, self.codec, now)
+        outputs, self.state = self.core.step(inputs, self.state, self.cal)
+        self.outputs = outputs
+        self.steps += 1
+        frames = []
+        for name, values in _signals(self.adapter, outputs).items():
+            if name not in TX_FRAMES:
+                continue
+            values = dict(values)
+            values["SyncEcho"] = sync_echo & 0xFFFF
+            frames.append(self.codec.encode(name, values))
+        return frames
+
+
+# -- seams to tcu.adapter (the TCU engineer's thin mapping) ------------------------
+def _inputs(adapter, codec, now):
+    for fn in ("inputs_from_codec", "make_inputs", "to_inputs", "inputs"):
+        f = getattr(adapter, fn, None)
+        if callable(f):
+            return f(codec, now)
+    raise RuntimeError("tcu.adapter has no inputs_from_codec(codec, now)")
+
+
+def _signals(adapter, outputs) -> dict[str, dict]:
+    for fn in ("outputs_to_signals", "frames_from_outputs", "to_signals", "signals"):
+        f = getattr(adapter, fn, None)
+        if callable(f):
+            return f(outputs)
+    raise RuntimeError("tcu.adapter has no outputs_to_signals(outputs)")
+
+
+def _with_strategy(cal, strategy: str, tcal):
+    strategy = strategy.lower()
+    if strategy not in STRATEGY_NAMES:
+        raise ValueError(f"strategy {strategy!r} is not one of acl, amt, mt")
+    f = getattr(tcal, "with_strategy", None)
+    if callable(f):
+        return f(cal, strategy)
+    import dataclasses
+    if dataclasses.is_dataclass(cal) and any(fl.name == "strategy" for fl in dataclasses.fields(cal)):
+        cur = getattr(cal, "strategy")
+        val = STRATEGY_NAMES[strategy] if isinstance(cur, int) else strategy
+        return dataclasses.replace(cal, strategy=val)
+    raise RuntimeError("the calibration has no strategy to override")
+
+
+# ------------------------------------------------------------------------ the loops
+class LockstepFollower:
+    """Steps once per new HIL_Sync StepCounter; a repeated HIL_Sync (the plant's retry)
+    gets the same frames again, byte for byte; HIL_Sync RunState=STOP ends the run."""
+
+    def __init__(self, node: TcuNode, bus: can.BusABC, peer_timeout_s: float = PEER_TIMEOUT_S,
+                 first_timeout_s: float = FIRST_FRAME_TIMEOUT_S):
+        self.node, self.bus = node, bus
+        self.peer_timeout_s = peer_timeout_s
+        self.first_timeout_s = first_timeout_s
+        self.buffer: list[can.Message] = []
+        self.last_k: int | None = None
+        self.last_frames: list[can.Message] = []
+        self.last_sync_data: bytes | None = None
+        self.stopped = False
+        self.sync_id = node.codec.frame_id("HIL_Sync")
+
+    def handle(self, msg: can.Message) -> bool:
+        """Process one received frame; True when it made the TCU send."""
+        if msg.arbitration_id != self.sync_id or msg.is_extended_id:
+            self.buffer.append(msg)
+            return False
+        if self.last_sync_data is not None and bytes(msg.data) == self.last_sync_data:
+            self.buffer.clear()      # the plant's retry, byte for byte: answer it again
+            for f in self.last_frames:
+                self.bus.send(f)
+            return True
+        k_guess = self.last_k + 1 if self.last_k is not None else 0
+        res = self.node.receive(msg, k_guess * CYCLE_S)
+        if not res.ok:
+            return False
+        k = int(_num(res.values["StepCounter"]))
+        state = int(_num(res.values["RunState"]))
+        if state == RUNSTATE_STOP:
+            self.stopped = True
+            return False
+        if k == self.last_k:
+            return False             # same cycle, other bytes: not ours to answer twice
+        if state == RUNSTATE_INIT and self.last_k is not None:
+            self.node.reset()        # a new run of the plant against this TCU
+        now = k * CYCLE_S
+        for m in self.buffer:
+            self.node.receive(m, now)
+        self.buffer.clear()
+        frames = self.node.step(now, k)
+        for f in frames:
+            self.bus.send(f)
+        self.last_k, self.last_frames = k, frames
+        self.last_sync_data = bytes(msg.data)
+        return True
+
+    def pump(self, timeout: float) -> bool:
+        """Receive and process for at most ``timeout`` s; True if any frame came."""
+        msg = self.bus.recv(timeout)
+        got = False
+        while msg is not None:
+            got = True
+            self.handle(msg)
+            if self.stopped:
+                return True
+            msg = self.bus.recv(0)
+        return got
+
+    def run(self, clock: Callable[[], float] = time.monotonic) -> None:
+        last_sync = clock()
+        started = False
+        while not self.stopped:
+            k_before = self.last_k
+            self.pump(0.1)
+            now = clock()
+            if self.last_k != k_before or self.stopped:
+                last_sync, started = now, True
+                continue
+            limit = self.peer_timeout_s if started else self.first_timeout_s
+            if now - last_sync > limit:
+                where = f"after StepCounter={self.last_k}" if started else "since the start"
+                raise PeerLost(f"no HIL_Sync from the plant for {limit:.1f} s ({where})")
+
+
+class RealtimeTcu:
+    """10 ms cycle on absolute wall-clock deadlines; decodes each frame as it comes
+    (codec time = monotonic clock), steps on the latest valid values and the codec's
+    staleness. Starts its clock on the plant's first frame; ends on HIL_Sync STOP."""
+
+    def __init__(self, node: TcuNode, bus: can.BusABC, peer_timeout_s: float = PEER_TIMEOUT_S,
+                 first_timeout_s: float = FIRST_FRAME_TIMEOUT_S,
+                 clock: Callable[[], float] = time.monotonic):
+        self.node, self.bus = node, bus
+        self.peer_timeout_s = peer_timeout_s
+        self.first_timeout_s = first_timeout_s
+        self.clock = clock
+        self.sync_id = node.codec.frame_id("HIL_Sync")
+        self.last_k = 0
+        self.last_rx = None
+        self.stopped = False
+        self.overruns = 0
+        self.max_late_s = 0.0
+
+    def _handle(self, msg: can.Message) -> None:
+        now = self.clock()
+        res = self.node.receive(msg, now)
+        if res.ok:
+            self.last_rx = now
+            if res.name == "HIL_Sync":
+                self.last_k = int(_num(res.values["StepCounter"]))
+                if int(_num(res.values["RunState"])) == RUNSTATE_STOP:
+                    self.stopped = True
+
+    def run(self) -> None:
+        start = self.clock()
+        while self.last_rx is None:          # wait for the plant
+            msg = self.bus.recv(0.1)
+            if msg is not None:
+                self._handle(msg)
+            elif self.clock() - start > self.first_timeout_s:
+                raise PeerLost(f"no frame from the plant for {self.first_timeout_s:.1f} s since the start")
+        t0 = self.clock()
+        i = 0
+        while not self.stopped:
+            deadline = t0 + i * CYCLE_S
+            while True:
+                now = self.clock()
+                if now >= deadline or self.stopped:
+                    break
+                msg = self.bus.recv(deadline - now)
+                if msg is not None:
+                    self._handle(msg)
+            if self.stopped:
+                break
+            now = self.clock()
+            late = now - deadline
+            self.max_late_s = max(self.max_late_s, late)
+            if late > CYCLE_S:
+                self.overruns += 1
+            for f in self.node.step(now, self.last_k):
+                self.bus.send(f)
+            if now - self.last_rx > self.peer_timeout_s:
+                raise PeerLost(f"no valid frame from the plant for {self.peer_timeout_s:.1f} s")
+            i += 1
