@@ -423,12 +423,21 @@ def prepare_kernel(modules: Sequence[str] = DEFAULT_MODULES, cache: Path | None 
         ready = kdir / "ready"
         if ready.exists():
             info = json.loads(ready.read_text())
-            if info.get("targets") == want:
-                return kdir, info["release"], info["order"]
+            try:
+                order = module_load_order(_modules_dep(kdir), want)
+            except (VmError, OSError):
+                order = None
+            if order is not None and all((kdir / "modules" / rel).exists() for rel in order):
+                return kdir, info["release"], order
+            # keep what was cached and add what is asked for now
+            want = list(dict.fromkeys(list(info.get("targets", [])) + want))
         log(f"[vm] fetching {pkg} into {cache} (first use) ...")
         tmp = Path(tempfile.mkdtemp(prefix="fetch-", dir=cache))
         try:
-            _run(["apt-get", "download", "-q", pkg], f"apt-get download {pkg}", cwd=tmp)
+            try:
+                _run(["apt-get", "download", "-q", pkg], f"apt-get download {pkg}", cwd=tmp)
+            except VmError as e:
+                raise VmError(f"{e} (stale apt lists? run: apt-get update)") from None
             debs = sorted(tmp.glob("*.deb"))
             if not debs:
                 raise VmError(f"apt-get download {pkg} produced no .deb")
@@ -468,7 +477,7 @@ def prepare_kernel(modules: Sequence[str] = DEFAULT_MODULES, cache: Path | None 
             shutil.rmtree(tmp, ignore_errors=True)
         info = json.loads((kdir / "ready").read_text())
         log(f"[vm] kernel {info['release']} ready ({len(order)} modules)")
-        return kdir, info["release"], info["order"]
+        return kdir, info["release"], module_load_order(_modules_dep(kdir), list(modules))
 
 
 def build_initramfs(kdir: Path, order: Sequence[str], cache: Path | None = None) -> Path:
@@ -519,9 +528,6 @@ def build_initramfs(kdir: Path, order: Sequence[str], cache: Path | None = None)
             tmp_out.rename(target)
         finally:
             shutil.rmtree(stage, ignore_errors=True)
-        for old in kdir.glob("initramfs-*.cpio"):
-            if old != target:
-                old.unlink(missing_ok=True)
         return target
 
 
@@ -763,6 +769,81 @@ def read_candump_log(path: str | Path) -> list[tuple[float, str, int, bytes]]:
         frames.append((float(m.group(1)), m.group(2), int(m.group(3), 16),
                        bytes.fromhex(m.group(4))))
     return frames
+
+
+def e2e_data_id(message) -> int | None:
+    """The E2EDataID attribute of a cantools DBC message (None when it has none)."""
+    attrs = getattr(getattr(message, "dbc", None), "attributes", None) or {}
+    attr = attrs.get("E2EDataID")
+    return None if attr is None else int(attr.value)
+
+
+def check_bus_log(frames: Sequence[tuple[float, str, int, bytes]], db=None,
+                  max_errors: int = 20) -> list[str]:
+    """Checks on frames read back from the bus (e.g. ``read_candump_log``) against the DBC.
+
+    Every frame must be a DBC message of the right length that decodes; byte 0 must
+    be its AUTOSAR E2E profile 2 CRC (data ID from E2EDataID) and the alive counter
+    (low nibble of byte 1) must go up by one, modulo 16, per message.  Returns the
+    problems found (empty: all good), at most ``max_errors`` of them plus a count.
+    """
+    import cantools
+    from cantools.autosar.end_to_end import compute_profile2_crc
+
+    if db is None:
+        db = cantools.database.load_file(str(REPO_ROOT / "dbc" / "aclamt.dbc"))
+    errors: list[str] = []
+    n_err = 0
+    last_counter: dict[int, int] = {}
+
+    def err(msg: str) -> None:
+        nonlocal n_err
+        n_err += 1
+        if len(errors) < max_errors:
+            errors.append(msg)
+
+    for i, (_ts, _ch, can_id, data) in enumerate(frames):
+        try:
+            msg = db.get_message_by_frame_id(can_id)
+        except KeyError:
+            err(f"frame {i}: id 0x{can_id:X} is not in the DBC")
+            continue
+        if len(data) != msg.length:
+            err(f"frame {i}: {msg.name} has {len(data)} bytes, DBC says {msg.length}")
+            continue
+        try:
+            msg.decode(data, decode_choices=False)
+        except Exception as e:  # noqa: BLE001 - any decode failure is a finding
+            err(f"frame {i}: {msg.name} does not decode: {e}")
+            continue
+        did = e2e_data_id(msg)
+        if did is not None:
+            crc = compute_profile2_crc(bytes(data), did)
+            if crc != data[0]:
+                err(f"frame {i}: {msg.name} CRC 0x{data[0]:02X}, expected 0x{crc:02X}")
+            counter = data[1] & 0x0F
+            prev = last_counter.get(can_id)
+            if prev is not None and counter != (prev + 1) % 16:
+                err(f"frame {i}: {msg.name} counter {counter} after {prev}")
+            last_counter[can_id] = counter
+    if n_err > len(errors):
+        errors.append(f"... {n_err - len(errors)} more")
+    return errors
+
+
+def compare_frames(got: Sequence[tuple], want: Sequence[tuple], max_errors: int = 10) -> list[str]:
+    """Compare two frame sequences by (arbitration_id, data), in order; timestamps ignored."""
+    errors = []
+    a = [(f[2], bytes(f[3])) for f in got]
+    b = [(f[2], bytes(f[3])) for f in want]
+    if len(a) != len(b):
+        errors.append(f"{len(a)} frames on the bus, {len(b)} in the trace")
+    for i, (x, y) in enumerate(zip(a, b)):
+        if x != y:
+            errors.append(f"frame {i}: bus 0x{x[0]:X}#{x[1].hex()} != trace 0x{y[0]:X}#{y[1].hex()}")
+            if len(errors) >= max_errors:
+                break
+    return errors
 
 
 # --------------------------------------------------------------------------- CLI
