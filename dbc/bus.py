@@ -1,0 +1,249 @@
+"""Bus selection: one function that opens a python-can bus from configuration.
+
+The configuration is python-can's own (:func:`can.util.load_config`): explicit
+arguments first, then ``can.rc``, then the environment (``CAN_INTERFACE``,
+``CAN_CHANNEL``, ``CAN_BITRATE``, ``CAN_CONFIG``), then ``~/.canrc`` / ``can.ini``,
+whose section ``[NAME]`` a process selects with ``context="NAME"`` (python-can's
+``config_context``). Three interfaces are supported on this bench:
+
+=========== ========================== =============================================
+interface   channel                    what it is
+=========== ========================== =============================================
+socketcan   ``vcan0``                  Linux SocketCAN (a kernel with vcan)
+remote      ``ws://127.0.0.1:PORT/``   the python-can-remote loopback hub (dbc.hub)
+virtual     any name                   python-can's in-process bus (one process)
+=========== ========================== =============================================
+
+Anything that goes wrong while opening raises :class:`BusOpenError` whose message is
+one line saying what to do. A bus on the hub is a :class:`HubBus`: it reports a dead
+hub as :class:`BusDeadError` (a ``can.CanOperationError``) on send and receive,
+instead of python-can-remote's silent first send and raw socket tracebacks, and its
+``send_periodic`` runs client-side (the hub's own is broken in 0.3).
+"""
+from __future__ import annotations
+
+import errno
+import ipaddress
+import select
+import socket
+import time
+from typing import Any
+from urllib.parse import urlparse
+
+import can
+
+SUPPORTED_INTERFACES = ("socketcan", "remote", "virtual")
+DEFAULT_BITRATE = 500_000
+VCAN_SETUP = ("sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && "
+              "sudo ip link set up vcan0")
+HUB_HINT = ("start one with `python -m dbc.hub --port PORT` (or `python -m can_remote "
+            "-i virtual -c 0 -H 127.0.0.1 -p PORT`)")
+SHUTDOWN_TIMEOUT_S = 2.0
+
+
+class BusOpenError(RuntimeError):
+    """A bus could not be opened; ``str()`` is one line that says what to do."""
+
+
+class BusDeadError(can.CanOperationError):
+    """The peer that carries the bus (the hub) is gone."""
+
+
+def _is_loopback(host: str | None) -> bool:
+    if not host:
+        return False
+    if host == "localhost":
+        return True
+    try:
+        return ipaddress.ip_address(host).is_loopback
+    except ValueError:
+        return False
+
+
+def resolve_config(interface: str | None = None, channel: Any = None,
+                   bitrate: int | None = None, context: str | None = None,
+                   **kw: Any) -> dict[str, Any]:
+    """The bus configuration python-can would use, explicit arguments first.
+
+    Raises BusOpenError for no or an unsupported interface."""
+    given: dict[str, Any] = dict(kw)
+    if interface is not None:
+        given["interface"] = interface
+    if channel is not None:
+        given["channel"] = channel
+    if bitrate is not None:
+        given["bitrate"] = bitrate
+    try:
+        cfg = dict(can.util.load_config(config=given, context=context))
+    except (can.CanInterfaceNotImplementedError, NotImplementedError, ValueError) as exc:
+        name = given.get("interface")
+        if name is None:
+            raise BusOpenError(
+                "no CAN interface configured: set CAN_INTERFACE to one of "
+                f"{', '.join(SUPPORTED_INTERFACES)} (and CAN_CHANNEL), put them in "
+                "~/.canrc, or pass --interface/--channel") from None
+        raise BusOpenError(f"unknown CAN interface {name!r}: use one of "
+                           f"{', '.join(SUPPORTED_INTERFACES)} ({exc})") from None
+    name = cfg.get("interface")
+    if name not in SUPPORTED_INTERFACES:
+        why = " (it sends beyond loopback)" if name == "udp_multicast" else ""
+        raise BusOpenError(
+            f"CAN interface {name!r} is not supported on this bench{why}: use one of "
+            f"{', '.join(SUPPORTED_INTERFACES)}")
+    return cfg
+
+
+def open_bus(interface: str | None = None, channel: Any = None,
+             bitrate: int | None = None, *, context: str | None = None,
+             allow_non_loopback: bool = False, **kw: Any) -> can.BusABC:
+    """Open the bus the arguments or python-can's configuration name.
+
+    ``context`` selects a ``~/.canrc`` section per process (python-can's
+    ``config_context``); other keyword arguments go to the interface (e.g.
+    ``receive_own_messages``, ``can_filters``). A hub channel must be a loopback
+    address unless ``allow_non_loopback``. Raises BusOpenError (one line)."""
+    cfg = resolve_config(interface, channel, bitrate, context, **kw)
+    name = cfg.pop("interface")
+    chan = cfg.pop("channel", None)
+    if name == "socketcan":
+        return _open_socketcan(chan, cfg)
+    if name == "remote":
+        return _open_hub(chan, cfg, allow_non_loopback)
+    return can.Bus(interface="virtual", channel=chan if chan is not None else "aclamt",
+                   ignore_config=True, **cfg)
+
+
+def _open_socketcan(chan: Any, cfg: dict[str, Any]) -> can.BusABC:
+    chan = chan or "vcan0"
+    cfg.pop("bitrate", None)      # vcan has no bit rate; a real can0 is set with `ip link`
+    if not hasattr(socket, "AF_CAN"):
+        raise BusOpenError(f"socketcan {chan}: this Python has no AF_CAN; use "
+                           "CAN_INTERFACE=remote with the hub, or virtual")
+    try:
+        return can.Bus(interface="socketcan", channel=chan, ignore_config=True, **cfg)
+    except (OSError, can.CanError) as exc:
+        code = getattr(exc, "errno", None) or getattr(exc.__cause__, "errno", None) \
+            or getattr(exc.__context__, "errno", None)
+        text = str(exc)
+        if code == errno.EAFNOSUPPORT or "Address family not supported" in text:
+            raise BusOpenError(
+                f"socketcan {chan}: this kernel has no SocketCAN; use the hub "
+                "(CAN_INTERFACE=remote, CAN_CHANNEL=ws://127.0.0.1:PORT/, "
+                "`python -m dbc.hub`) or CAN_INTERFACE=virtual") from None
+        if code == errno.ENODEV or "No such device" in text:
+            raise BusOpenError(f"socketcan: no interface {chan}; create it with "
+                               f"`{VCAN_SETUP.replace('vcan0', str(chan))}`") from None
+        if code == errno.ENETDOWN or "Network is down" in text:
+            raise BusOpenError(f"socketcan: {chan} is down; `sudo ip link set up "
+                               f"{chan}`") from None
+        raise BusOpenError(f"socketcan {chan}: {exc}") from None
+
+
+def _open_hub(chan: Any, cfg: dict[str, Any], allow_non_loopback: bool) -> can.BusABC:
+    if not chan:
+        raise BusOpenError("interface 'remote' needs a channel: CAN_CHANNEL="
+                           "ws://127.0.0.1:PORT/ (the hub's address)")
+    url = str(chan) if "://" in str(chan) else "ws://" + str(chan)
+    parsed = urlparse(url)
+    if not allow_non_loopback and not _is_loopback(parsed.hostname):
+        raise BusOpenError(f"hub address {url} is not loopback: this bench only talks "
+                           "to ws://127.0.0.1:PORT/")
+    if HubBus is None:
+        raise BusOpenError("interface 'remote' needs python-can-remote: "
+                           "`pip install python-can-remote`")
+    cfg.setdefault("bitrate", DEFAULT_BITRATE)
+    try:
+        return HubBus(url, **cfg)
+    except ConnectionRefusedError:
+        raise BusOpenError(f"no hub at {url} (connection refused): {HUB_HINT}") from None
+    except (AssertionError, ValueError) as exc:
+        raise BusOpenError(f"{url} did not answer as a python-can-remote hub "
+                           f"({exc or 'bad websocket handshake'}); is the port "
+                           "another server's?") from None
+    except (OSError, can.CanError, Exception) as exc:   # noqa: BLE001 - one line
+        raise BusOpenError(f"hub at {url}: {type(exc).__name__}: {exc}; "
+                           f"{HUB_HINT}") from None
+
+
+try:
+    from can_remote.client import RemoteBus as _RemoteBus
+    from can_remote.websocket import WebsocketClosed as _WebsocketClosed
+except ImportError:                                    # pragma: no cover
+    _RemoteBus = None
+
+
+if _RemoteBus is not None:
+    class HubBus(_RemoteBus):
+        """python-can-remote's RemoteBus with a dead hub reported, not hidden.
+
+        ``send`` first checks (without blocking or consuming data) whether the hub
+        closed the connection, so even the first frame after the hub died raises
+        :class:`BusDeadError`; ``recv`` raises it too. ``send_periodic`` is python-can's
+        thread-based task over :meth:`send` (the hub's own is broken in 0.3)."""
+
+        def __init__(self, channel: str, **config: Any) -> None:
+            self._dead: str | None = None
+            super().__init__(channel, **config)
+
+        def _died(self, why: str) -> BusDeadError:
+            self._dead = why
+            return BusDeadError(f"the hub at {self.channel} is gone ({why}): the hub "
+                                "process ended; restart the run")
+
+        def hub_alive(self) -> bool:
+            """False once the hub closed the connection (non-destructive check)."""
+            if self._dead is not None:
+                return False
+            try:
+                readable, _, _ = select.select([self.socket], [], [], 0)
+                if readable and self.socket.recv(1, socket.MSG_PEEK) == b"":
+                    self._dead = "connection closed by the hub"
+            except (OSError, ValueError) as exc:
+                self._dead = getattr(exc, "strerror", None) or str(exc)
+            return self._dead is None
+
+        def send(self, msg: can.Message, timeout: float | None = None) -> None:
+            if not self.hub_alive():
+                raise self._died(self._dead or "closed")
+            try:
+                super().send(msg, timeout)
+            except (OSError, _WebsocketClosed) as exc:
+                raise self._died(str(exc)) from None
+
+        def recv(self, timeout: float | None = None) -> can.Message | None:
+            if self._dead is not None:
+                raise self._died(self._dead)
+            try:
+                return super().recv(timeout)
+            except _WebsocketClosed as exc:
+                raise self._died(f"connection closed by the hub, code {exc.code}") from None
+            except (OSError, ValueError) as exc:
+                raise self._died(str(exc)) from None
+
+        def _send_periodic_internal(self, msgs, period, duration=None, autostart=True,
+                                    modifier_callback=None):
+            return can.BusABC._send_periodic_internal(
+                self, msgs, period, duration, autostart, modifier_callback)
+
+        def shutdown(self) -> None:
+            if self._is_shutdown:
+                return
+            deadline = time.monotonic() + SHUTDOWN_TIMEOUT_S
+            try:
+                self.remote_protocol.close()
+                while time.monotonic() < deadline:   # until the hub's close frame
+                    self.remote_protocol.recv(0.1)
+            except Exception:                            # noqa: BLE001 - closing anyway
+                pass
+            try:
+                self.socket.close()
+            except OSError:
+                pass
+            can.BusABC.shutdown(self)
+else:                                                  # pragma: no cover
+    HubBus = None
+
+
+def describe(bus: can.BusABC) -> str:
+    """One line naming the bus, for logs and reports."""
+    return f"{type(bus).__name__}: {bus.channel_info}"

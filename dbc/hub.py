@@ -1,0 +1,258 @@
+"""The loopback hub: a python-can-remote server holding a python-can ``virtual`` bus.
+
+For machines whose kernel has no SocketCAN. Every process connects to it with
+interface ``remote`` and channel ``ws://127.0.0.1:PORT/`` (python-can-remote registers
+the ``remote`` interface through its ``can.interface`` entry point). The hub always
+binds 127.0.0.1.
+
+    with Hub() as hub:                       # free port, started, waited for
+        env = hub.env()                      # CAN_INTERFACE / CAN_CHANNEL for children
+        bus = dbc.bus.open_bus(**hub.config)
+
+``python -m dbc.hub [--port N]`` runs one in the foreground and prints the settings.
+``python -m dbc.hub --bench`` measures the round trip through a fresh hub.
+"""
+from __future__ import annotations
+
+import argparse
+import os
+import socket
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+from typing import Any
+
+HOST = "127.0.0.1"
+START_TIMEOUT_S = 15.0
+STOP_TIMEOUT_S = 5.0
+POLL_S = 0.02
+START_ATTEMPTS = 3
+"""A free port can be taken by someone else before the hub binds it: retry."""
+
+
+class HubError(RuntimeError):
+    """The hub could not be started; ``str()`` is one line."""
+
+
+def free_port(host: str = HOST) -> int:
+    """A TCP port that is free on ``host`` now."""
+    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
+        s.bind((host, 0))
+        return s.getsockname()[1]
+
+
+def hub_command(port: int, host: str = HOST, python: str | None = None) -> list[str]:
+    return [python or sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "0",
+            "-H", host, "-p", str(port)]
+
+
+def accepts(port: int, host: str = HOST, timeout: float = 0.2) -> bool:
+    """True if something accepts TCP connections on host:port."""
+    try:
+        with socket.create_connection((host, port), timeout=timeout):
+            return True
+    except OSError:
+        return False
+
+
+class Hub:
+    """A hub subprocess on a loopback port; a context manager.
+
+    ``port=None`` picks a free port. :meth:`start` returns once the hub accepts
+    connections (or raises HubError with the tail of its log)."""
+
+    def __init__(self, port: int | None = None, host: str = HOST, *,
+                 start_timeout: float = START_TIMEOUT_S, python: str | None = None,
+                 log_path: str | Path | None = None) -> None:
+        if host not in ("127.0.0.1", "localhost", "::1"):
+            raise HubError(f"the hub binds loopback only, not {host!r}")
+        self.host = host
+        self.port = port
+        self.start_timeout = start_timeout
+        self.python = python
+        self.log_path = Path(log_path) if log_path else None
+        self.process: subprocess.Popen | None = None
+        self._log_file: Any = None
+
+    # -- settings for clients ----------------------------------------------------------
+    @property
+    def url(self) -> str:
+        if self.port is None:
+            raise HubError("the hub has no port yet: start() it first")
+        return f"ws://{self.host}:{self.port}/"
+
+    @property
+    def config(self) -> dict[str, str]:
+        """Keyword arguments for dbc.bus.open_bus / can.Bus."""
+        return {"interface": "remote", "channel": self.url}
+
+    def env(self, context: str | None = None) -> dict[str, str]:
+        """python-can environment variables pointing a child process at the hub
+        (``CAN_INTERFACE_<context>`` ... with a context)."""
+        suffix = f"_{context}" if context else ""
+        return {f"CAN_INTERFACE{suffix}": "remote", f"CAN_CHANNEL{suffix}": self.url}
+
+    # -- life cycle --------------------------------------------------------------------
+    def alive(self) -> bool:
+        return self.process is not None and self.process.poll() is None
+
+    def start(self) -> "Hub":
+        if self.alive():
+            return self
+        fixed = self.port is not None
+        last = ""
+        for _ in range(1 if fixed else START_ATTEMPTS):
+            port = self.port if fixed else free_port(self.host)
+            if fixed and accepts(port, self.host):
+                raise HubError(f"port {port} on {self.host} is already in use: pick "
+                               "another or let the hub choose (port=None)")
+            last = self._start_on(port)
+            if not last:
+                return self
+        raise HubError(last)
+
+    def _start_on(self, port: int) -> str:
+        """Start on ``port``; '' when it accepts, else why not (one line)."""
+        self.port = port
+        if self.log_path:
+            self._log_file = open(self.log_path, "w+b")
+        else:
+            self._log_file = tempfile.TemporaryFile()
+        self.process = subprocess.Popen(
+            hub_command(port, self.host, self.python), stdin=subprocess.DEVNULL,
+            stdout=self._log_file, stderr=subprocess.STDOUT, close_fds=True,
+            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        deadline = time.monotonic() + self.start_timeout
+        while time.monotonic() < deadline:
+            if self.process.poll() is not None:
+                why = (f"the hub exited with code {self.process.returncode}: "
+                       f"{self._log_tail()}")
+                self._close_log()
+                self.process = None
+                return why
+            if accepts(port, self.host):
+                return ""
+            time.sleep(POLL_S)
+        self.stop()
+        return (f"the hub did not accept connections on {self.host}:{port} within "
+                f"{self.start_timeout:g} s")
+
+    def _log_tail(self) -> str:
+        if self._log_file is None:
+            return ""
+        try:
+            self._log_file.flush()
+            self._log_file.seek(0)
+            lines = self._log_file.read().decode(errors="replace").strip().splitlines()
+        except (OSError, ValueError):
+            return ""
+        return lines[-1].strip() if lines else "(no output)"
+
+    def log_text(self) -> str:
+        """Everything the hub printed so far."""
+        if self._log_file is None:
+            return ""
+        self._log_file.flush()
+        pos = self._log_file.tell()
+        self._log_file.seek(0)
+        text = self._log_file.read().decode(errors="replace")
+        self._log_file.seek(pos)
+        return text
+
+    def _close_log(self) -> None:
+        if self._log_file is not None:
+            try:
+                self._log_file.close()
+            except OSError:
+                pass
+            self._log_file = None
+
+    def stop(self, timeout: float = STOP_TIMEOUT_S) -> int | None:
+        """Terminate the hub (kill it if it does not go); its exit code."""
+        proc, self.process = self.process, None
+        code = None
+        if proc is not None:
+            if proc.poll() is None:
+                proc.terminate()
+                try:
+                    proc.wait(timeout)
+                except subprocess.TimeoutExpired:
+                    proc.kill()
+                    proc.wait(timeout)
+            code = proc.returncode
+        self._close_log()
+        return code
+
+    def __enter__(self) -> "Hub":
+        return self.start()
+
+    def __exit__(self, *exc: object) -> None:
+        self.stop()
+
+    def __repr__(self) -> str:
+        state = "running" if self.alive() else "stopped"
+        return f"Hub({self.host}:{self.port}, {state})"
+
+
+def start_hub(port: int | None = None, **kw: Any) -> Hub:
+    """A started :class:`Hub` (call ``.stop()``, or use ``with Hub() as hub``)."""
+    return Hub(port, **kw).start()
+
+
+def round_trip(hub: Hub, n: int = 500) -> dict[str, float]:
+    """Send/receive round trips through ``hub`` between two clients [ms]."""
+    import can
+
+    from .bus import open_bus
+    a, b = open_bus(**hub.config), open_bus(**hub.config)
+    try:
+        msg = can.Message(arbitration_id=0x10, data=bytes(8), is_extended_id=False)
+        times = []
+        for _ in range(n):
+            t0 = time.perf_counter()
+            a.send(msg)
+            if b.recv(1.0) is None:
+                raise HubError("a frame sent through the hub did not arrive in 1 s")
+            times.append((time.perf_counter() - t0) * 1e3)
+    finally:
+        a.shutdown()
+        b.shutdown()
+    times.sort()
+    return {"n": n, "median_ms": times[n // 2], "p99_ms": times[int(n * 0.99) - 1],
+            "max_ms": times[-1]}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m dbc.hub",
+                                     description="Run the loopback CAN hub.")
+    parser.add_argument("--port", type=int, default=None, help="default: a free port")
+    parser.add_argument("--bench", action="store_true",
+                        help="measure the round trip through a fresh hub and exit")
+    args = parser.parse_args(argv)
+    try:
+        hub = start_hub(args.port)
+    except HubError as exc:
+        print(f"hub: {exc}", file=sys.stderr)
+        return 1
+    try:
+        if args.bench:
+            r = round_trip(hub)
+            print(f"hub round trip over {r['n']} frames: median {r['median_ms']:.3f} ms, "
+                  f"p99 {r['p99_ms']:.3f} ms, max {r['max_ms']:.3f} ms")
+            return 0
+        print(f"CAN_INTERFACE=remote CAN_CHANNEL={hub.url}  (Ctrl-C stops the hub)",
+              flush=True)
+        while hub.alive():
+            time.sleep(0.5)
+        print(f"hub: exited: {hub._log_tail()}", file=sys.stderr)
+        return 1
+    except KeyboardInterrupt:
+        return 0
+    finally:
+        hub.stop()
+
+
+if __name__ == "__main__":
+    sys.exit(main())
