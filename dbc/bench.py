@@ -1,0 +1,85 @@
+"""Codec cost per frame: ``python -m dbc.bench [--frames N] [--hub]``.
+
+Encodes and decodes the frames of one lockstep cycle (every message of the DBC with
+typical values, ECU_Engine2 included) over and over, and reports microseconds per
+frame for each direction (best of ``--repeat`` runs: the floor, not the noise).
+``--hub`` also measures the round trip through a fresh loopback hub.
+"""
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from typing import Any
+
+from .codec import Codec
+
+
+def typical_values(codec: Codec) -> dict[str, dict[str, Any]]:
+    """Mid-range values of every payload signal of every message."""
+    out = {}
+    for name, spec in codec.messages.items():
+        vals: dict[str, Any] = {}
+        for s in spec.signals:
+            raw = (s.raw_min + s.raw_max) // 2
+            vals[s.name] = s.to_physical(raw)
+        out[name] = vals
+    return out
+
+
+def measure(frames: int = 20_000, repeat: int = 5) -> dict[str, float]:
+    """Best-of-``repeat`` microseconds per frame for encode and for decode."""
+    tx, rx = Codec(), Codec()
+    cycle = list(typical_values(tx).items())
+    per_cycle = len(cycle)
+    cycles = max(1, frames // per_cycle)
+    n = cycles * per_cycle
+    best_enc = best_dec = float("inf")
+    now = 0.0
+    for _ in range(repeat):
+        msgs = []
+        t0 = time.perf_counter()
+        for _ in range(cycles):
+            for name, values in cycle:
+                msgs.append(tx.encode(name, values))
+        t1 = time.perf_counter()
+        for i, msg in enumerate(msgs):
+            if i % per_cycle == 0:
+                now += 0.01
+            res = rx.decode(msg, now)
+            if not res.ok:
+                raise AssertionError(f"bench frame rejected: {res}")
+        t2 = time.perf_counter()
+        best_enc = min(best_enc, (t1 - t0) / n * 1e6)
+        best_dec = min(best_dec, (t2 - t1) / n * 1e6)
+    return {"frames": n, "encode_us": best_enc, "decode_us": best_dec,
+            "total_us": best_enc + best_dec}
+
+
+def main(argv: list[str] | None = None) -> int:
+    parser = argparse.ArgumentParser(prog="python -m dbc.bench")
+    parser.add_argument("--frames", type=int, default=20_000)
+    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--hub", action="store_true", help="also time the hub round trip")
+    args = parser.parse_args(argv)
+    r = measure(args.frames, args.repeat)
+    print(f"codec: encode {r['encode_us']:.2f} us/frame, decode {r['decode_us']:.2f} "
+          f"us/frame, together {r['total_us']:.2f} us/frame (best of {args.repeat} x "
+          f"{r['frames']} frames)")
+    cycle_ms = r["total_us"] * 9 / 1000
+    print(f"one 10 ms cycle (9 frames, each encoded and decoded once): {cycle_ms:.3f} ms of codec time "
+          f"= {10 / cycle_ms:.0f}x real time if nothing else ran")
+    if args.hub:
+        from .hub import round_trip, start_hub
+        hub = start_hub()
+        try:
+            h = round_trip(hub)
+        finally:
+            hub.stop()
+        print(f"hub round trip: median {h['median_ms']:.3f} ms, p99 {h['p99_ms']:.3f} ms, "
+              f"max {h['max_ms']:.3f} ms over {h['n']} frames")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
