@@ -9,9 +9,6 @@ from __future__ import annotations
 
 import os
 import socket
-import subprocess
-import sys
-import time
 from dataclasses import dataclass
 from pathlib import Path
 
@@ -49,26 +46,13 @@ def hub_url(port: int, host: str = HUB_HOST) -> str:
 
 
 def open_bus(interface: str | None = None, channel: str | None = None, **kw) -> can.BusABC:
-    """Open a bus by configuration: arguments, else CAN_INTERFACE / CAN_CHANNEL, else
-    python-can's config files. Raises TransportError with a one-line reason."""
+    """Open a bus by configuration (``dbc.bus.open_bus``: arguments, else CAN_INTERFACE /
+    CAN_CHANNEL, else python-can's config files). Raises TransportError, one line."""
+    from dbc import bus as dbc_bus
     try:
-        from dbc import bus as dbc_bus  # the codec engineer's helper, where it exists
-        opener = getattr(dbc_bus, "open_bus", None)
-    except ImportError:
-        opener = None
-    interface = interface or os.environ.get("CAN_INTERFACE") or None
-    channel = channel or os.environ.get("CAN_CHANNEL") or None
-    try:
-        if opener is not None:
-            return opener(interface=interface, channel=channel, **kw)
-        args = {}
-        if interface:
-            args["interface"] = interface
-        if channel:
-            args["channel"] = channel
-        return can.Bus(**args, **kw)
-    except TransportError:
-        raise
+        return dbc_bus.open_bus(interface=interface, channel=channel, **kw)
+    except dbc_bus.BusOpenError as e:
+        raise TransportError(str(e)) from None
     except Exception as e:  # python-can raises many kinds; the person needs one line
         raise TransportError(describe_bus_error(interface, channel, e)) from None
 
@@ -104,124 +88,45 @@ def vcan_exists(channel: str = VCAN) -> bool:
 
 
 # ------------------------------------------------------------------------- the hub
-def port_free(port: int, host: str = HUB_HOST) -> bool:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
-        try:
-            s.bind((host, port))
-        except OSError:
-            return False
-    return True
-
-
-def free_port(host: str = HUB_HOST) -> int:
-    with socket.socket(socket.AF_INET, socket.SOCK_STREAM) as s:
-        s.bind((host, 0))
-        return s.getsockname()[1]
-
-
-def port_accepts(port: int, host: str = HUB_HOST, timeout: float = 0.2) -> bool:
-    try:
-        with socket.create_connection((host, port), timeout=timeout):
-            return True
-    except OSError:
-        return False
-
-
 class Hub:
-    """The python-can-remote loopback hub as a child process, bound to 127.0.0.1 only.
-
-    Uses ``dbc.hub`` where the codec package provides a starter, else runs
-    ``python -m can_remote -i virtual -c 0 -H 127.0.0.1 -p PORT`` itself.
-    """
+    """The python-can-remote loopback hub (``dbc.hub.Hub``) bound to 127.0.0.1 only;
+    ``port=0`` takes a free one. Errors are TransportError, one line."""
 
     def __init__(self, port: int = 0, log_path: Path | None = None):
-        self.port = port or free_port()
-        self.log_path = log_path
-        self.proc: subprocess.Popen | None = None
-        self._impl = None
+        from dbc import hub as dbc_hub
+        self._mod = dbc_hub
+        self._hub = dbc_hub.Hub(port or None, log_path=log_path)
+
+    @property
+    def port(self) -> int:
+        return self._hub.port
 
     @property
     def url(self) -> str:
-        return hub_url(self.port)
+        return self._hub.url
 
     @property
     def config(self) -> BusConfig:
         return BusConfig("remote", self.url)
 
     def start(self) -> "Hub":
-        if not port_free(self.port):
-            raise TransportError(f"port {self.port} on {HUB_HOST} is in use (another hub or "
-                                 f"program?): choose another with --port, or 0 for a free one")
-        impl = _dbc_hub_starter()
-        if impl is not None:
-            try:
-                self._impl = impl(self.port)
-                return self
-            except Exception as e:
-                raise TransportError(f"cannot start the hub on {HUB_HOST}:{self.port}: {e}") from None
-        out = open(self.log_path, "wb") if self.log_path else subprocess.DEVNULL
-        self.proc = subprocess.Popen(
-            [sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "0",
-             "-H", HUB_HOST, "-p", str(self.port), "-v", "0"],
-            stdout=out, stderr=subprocess.STDOUT, stdin=subprocess.DEVNULL)
-        if out is not subprocess.DEVNULL:
-            out.close()
-        deadline = time.monotonic() + HUB_START_TIMEOUT_S
-        while time.monotonic() < deadline:
-            if self.proc.poll() is not None:
-                raise TransportError(f"the hub exited at start (code {self.proc.returncode}); "
-                                     f"port {self.port} in use?")
-            if port_accepts(self.port):
-                return self
-            time.sleep(0.05)
-        self.stop()
-        raise TransportError(f"the hub did not listen on {HUB_HOST}:{self.port} within "
-                             f"{HUB_START_TIMEOUT_S:.0f} s")
+        try:
+            self._hub.start()
+        except self._mod.HubError as e:
+            raise TransportError(str(e)) from None
+        return self
 
     def alive(self) -> bool:
-        if self.proc is not None:
-            return self.proc.poll() is None
-        return port_accepts(self.port)
+        return self._hub.alive()
 
     def stop(self) -> None:
-        if self._impl is not None:
-            for name in ("stop", "close", "terminate", "shutdown"):
-                fn = getattr(self._impl, name, None)
-                if callable(fn):
-                    try:
-                        fn()
-                    except Exception:
-                        pass
-                    break
-            self._impl = None
-        if self.proc is not None and self.proc.poll() is None:
-            self.proc.terminate()
-            try:
-                self.proc.wait(3)
-            except subprocess.TimeoutExpired:
-                self.proc.kill()
-                self.proc.wait()
-        self.proc = None
+        self._hub.stop()
 
     def __enter__(self):
         return self.start()
 
     def __exit__(self, *exc):
         self.stop()
-
-
-def _dbc_hub_starter():
-    """``dbc.hub.start_hub(port)``-like callable if the codec package has one."""
-    try:
-        from dbc import hub as dbc_hub
-    except ImportError:
-        return None
-    for name in ("start_hub", "start"):
-        fn = getattr(dbc_hub, name, None)
-        if callable(fn):
-            return lambda port, fn=fn: fn(host=HUB_HOST, port=port)
-    return None
 
 
 def choose(transport: str = "auto", port: int = 0) -> tuple[str, BusConfig | None]:

@@ -93,6 +93,10 @@ def _state_code(v: Any, names: dict[str, int] | None = None) -> int:
 
 
 def _jsonable(x: Any) -> Any:
+    if hasattr(x, "_asdict"):                       # namedtuple (plant.model.Event)
+        return {k: _jsonable(v) for k, v in x._asdict().items()}
+    if hasattr(x, "as_dict") and callable(x.as_dict):   # plant.model.Energy
+        return _jsonable(x.as_dict())
     if dataclasses.is_dataclass(x) and not isinstance(x, type):
         return {k: _jsonable(v) for k, v in dataclasses.asdict(x).items()}
     if isinstance(x, enum.Enum):
@@ -235,7 +239,7 @@ class PlantNode:
         or a ``faults`` mapping."""
         m = self.model
         if on and hasattr(m, "inject_fault"):
-            m.inject_fault(name, **params)
+            m.inject_fault(name, **params) if params else m.inject_fault(name)
         elif not on and hasattr(m, "clear_fault"):
             m.clear_fault(name)
         elif hasattr(m, "faults") and isinstance(m.faults, dict):
@@ -349,18 +353,20 @@ class PlantNode:
         return self.sync_frame(max(self.k, 0) + 1, RUNSTATE_STOP)
 
     def _integrate(self) -> None:
+        """10 x 1 ms with the latest commands; driver inputs and plant faults are
+        sampled at the start of the cycle."""
         m = self.model
-        t_start = self.t
-        for i in range(STEPS_PER_CYCLE):
-            t = t_start + i * PLANT_DT_S
-            self._apply_driver(t)
-            self._update_plant_faults(t)
-            m.advance(1)
-            # eq. 8 / 12: power dissipated in the ACL and in the main clutch
-            dw_acl = m.omega_p - m.omega_s * self.tau5
-            dw_cl = m.omega_e - m.omega_p
-            self.E_ACL += abs(float(m.T_ACL) * dw_acl) * PLANT_DT_S
-            self.E_CL += abs(float(m.T_CL) * dw_cl) * PLANT_DT_S
+        t = self.t
+        self._apply_driver(t)
+        self._update_plant_faults(t)
+        m.advance(STEPS_PER_CYCLE)
+        en = getattr(m, "energy", None)
+        if en is not None and hasattr(en, "E_d_ACL"):
+            # the model's own bookkeeping (eq. 8, 12): dissipation in ACL and main clutch
+            self.E_ACL, self.E_CL = float(en.E_d_ACL), float(en.E_d_CL)
+        else:
+            self.E_ACL += abs(float(m.T_ACL) * (m.omega_p - m.omega_s * self.tau5)) * CYCLE_S
+            self.E_CL += abs(float(m.T_CL) * (m.omega_e - m.omega_p)) * CYCLE_S
 
     def _record(self, t: float) -> None:
         m = self.model
@@ -426,6 +432,9 @@ class PlantNode:
             "faults": self.fault_log,
             "rx_failures": self.rx_failures,
             "tau_V": self.tau5,
+            "tau": _jsonable(getattr(self.vehicle, "tau", None)),
+            "x_blocker_mm": _jsonable(getattr(getattr(self.vehicle, "synchroniser", None), "x_blocker_mm", None)),
+            "x_engaged_mm": _jsonable(getattr(getattr(self.vehicle, "synchroniser", None), "x_engaged_mm", None)),
         }
         with open(out_dir / "events.json", "w") as f:
             json.dump(events, f, indent=1)

@@ -1,0 +1,93 @@
+"""The closed loop in ONE process on python-can's ``virtual`` bus.
+
+Same node classes and the same lockstep protocol as the two-process bench (the plant's
+``PlantNode`` / ``LockstepMaster``, the TCU's ``TcuNode`` / ``LockstepFollower``), only
+interleaved in one thread instead of blocking in two processes: the virtual bus hands a
+sent frame to the other buses' queues at once, so each half can be pumped without a
+wait. For fast tests and benchmarks; ``hil run --transport virtual`` uses it too.
+"""
+from __future__ import annotations
+
+import time
+import uuid
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Any, Callable
+
+import can
+
+from hil.scenario import Scenario
+from hil.trace import TraceWriter
+
+
+@dataclass
+class InprocResult:
+    sim_time_s: float
+    wall_time_s: float
+    cycles: int
+    plant: Any = field(repr=False)
+    tcu: Any = field(repr=False)
+    trace_path: Path | None = None
+
+
+def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
+        strategy: str | None = None, out: str | Path | None = None,
+        progress: Callable[[int, Any], None] | None = None,
+        record: bool = True) -> InprocResult:
+    """Run ``scenario`` to its end; with ``out``, write trace.log, plant.csv and
+    events.json there (the report is made by the caller)."""
+    from plant.restbus import PlantNode, LockstepMaster, LockstepTimeout, TCU_FRAMES
+    from tcu.node import TcuNode, LockstepFollower
+
+    channel = f"hil-inproc-{uuid.uuid4().hex[:8]}"
+    pbus = can.Bus(interface="virtual", channel=channel)
+    tbus = can.Bus(interface="virtual", channel=channel)
+    rbus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False) \
+        if (out is not None and record) else None
+    out_dir = Path(out) if out is not None else None
+    writer = None
+    if out_dir is not None:
+        out_dir.mkdir(parents=True, exist_ok=True)
+        if rbus is not None:
+            writer = TraceWriter(out_dir / "trace.log", channel="virtual0")
+    plant = PlantNode(scenario, vehicle=vehicle)
+    tcu = TcuNode(calibration, strategy=strategy or scenario.strategy)
+    master = LockstepMaster(plant, pbus)
+    follower = LockstepFollower(tcu, tbus)
+
+    def drain_recorder():
+        if rbus is None:
+            return
+        m = rbus.recv(0)
+        while m is not None:
+            writer.write(m)
+            m = rbus.recv(0)
+
+    t0 = time.monotonic()
+    k = -1
+    try:
+        for k in range(scenario.n_cycles + 1):
+            master.send_all(plant.frames(k))
+            follower.pump(0)
+            pending = set(TCU_FRAMES)
+            master.poll(k, pending, 0)
+            if pending:
+                raise LockstepTimeout(f"TCU did not answer HIL_Sync StepCounter={k} "
+                                      f"(missing: {', '.join(sorted(pending))})")
+            drain_recorder()
+            if progress is not None:
+                progress(k, plant)
+        pbus.send(plant.stop_frame())
+        follower.pump(0)
+        drain_recorder()
+    finally:
+        wall = time.monotonic() - t0
+        if writer is not None:
+            writer.close()
+        if out_dir is not None:
+            plant.write_truth(out_dir)
+        for b in (pbus, tbus, rbus):
+            if b is not None:
+                b.shutdown()
+    return InprocResult(sim_time_s=plant.t, wall_time_s=wall, cycles=k + 1, plant=plant, tcu=tcu,
+                        trace_path=(out_dir / "trace.log") if writer is not None else None)

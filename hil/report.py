@@ -1,0 +1,470 @@
+"""Shift reports: report.json and report.md from the decoded bus trace and the plant's
+truth files (plant.csv, events.json).
+
+What comes from where:
+  - the shifts, their phases, gears and the strategy: TCU_Status in the trace (what the
+    TCU said on the bus, decoded with cantools);
+  - accelerations, energies, shaft speeds and sleeve positions: plant.csv, the plant's
+    true signals every 10 ms (the bus values are quantised to the DBC's resolution);
+    without plant.csv the report falls back to the bus values;
+  - clash and stall events: events.json (the plant model's own events).
+
+Definitions (the issue leaves them open; they are stated here once):
+  - a shift is a maximal run of TCU cycles whose ShiftPhase is a shift phase
+    (HANDOVER .. NEUTRAL, ABORT); it starts at its first such cycle and ends at the
+    first cycle back in DRIVE (or any non-shift phase);
+  - gearless: plant gear_engaged == 0 (no dog clutch engaged) within the shift;
+  - peak jerk: the largest |da/dt| within the shift, da/dt by central differences of the
+    10 ms acceleration after a 50 ms moving average;
+  - engage slip: |n_p - n_s * tau_to| [rpm] at the first 10 ms sample at which the sleeve
+    of the target gear has reached blocker-ring contact (the speed difference the
+    synchroniser has to remove when the sleeve engages);
+  - energies: the plant's running integrals of |T x slip| of the ACL and of the main
+    clutch (eq. 8 and 12), taken between the start and the end of the shift.
+"""
+from __future__ import annotations
+
+import csv
+import json
+import math
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from hil.trace import CYCLE_S, DecodedTrace, decode_trace
+
+PHASE_NAMES = {0: "DRIVE", 1: "HANDOVER", 2: "DISENGAGE", 3: "SYNC", 4: "ENGAGE", 5: "RELEASE",
+               6: "TORQUE_CUT", 7: "CLUTCH_OPEN", 8: "SYNCHRONISER", 9: "CLUTCH_CLOSE",
+               10: "TORQUE_RESUME", 11: "NEUTRAL", 12: "LAUNCH", 13: "CREEP",
+               14: "MOTORING_ASSIST", 15: "ABORT", 16: "LIMP"}
+SHIFT_PHASES = frozenset(range(1, 12)) | {15}
+STRATEGY_NAMES = {0: "acl", 1: "amt", 2: "mt"}
+FAULT_NAMES = {0: "NONE", 1: "TIMEOUT_ECU_ENGINE1", 2: "TIMEOUT_ECU_ENGINE2", 3: "TIMEOUT_GBX_SPEEDS",
+               4: "TIMEOUT_GBX_ACTUATORS", 5: "TIMEOUT_VEH_DYNAMICS", 11: "E2E_ECU_ENGINE1",
+               12: "E2E_ECU_ENGINE2", 13: "E2E_GBX_SPEEDS", 14: "E2E_GBX_ACTUATORS",
+               15: "E2E_VEH_DYNAMICS", 20: "SLEEVE_NOT_MOVING", 21: "SLEEVE_NOT_NEUTRAL",
+               22: "SLEEVE_NOT_ENGAGED", 23: "SYNC_TIMEOUT", 24: "HANDOVER_TIMEOUT",
+               25: "RELEASE_TIMEOUT", 30: "SPEED_IMPLAUSIBLE", 31: "TORQUE_INTERVENTION_IGNORED",
+               32: "ACL_NOT_FOLLOWING", 33: "CLUTCH_NOT_FOLLOWING", 34: "ENGINE_STALLED"}
+JERK_SMOOTH_SAMPLES = 5              # 50 ms moving average before differentiating
+REFERENCE_TAU = (3.80, 2.06, 1.36, 1.03, 0.79)
+REFERENCE_X_BLOCKER_MM = 3.0
+
+# targets of the full-acceleration test (issue 5, point 6)
+TARGET_ACL_MIN_ACCEL_MPS2 = 0.7
+TARGET_UPSHIFT_MAX_S = 0.6
+TARGET_ENGAGE_SLIP_MAX_RPM = 30.0
+TARGET_CONVENTIONAL_MAX_ACCEL_MPS2 = 0.0
+
+
+# ------------------------------------------------------------------------- inputs
+def load_truth(path: str | Path) -> dict[str, np.ndarray] | None:
+    path = Path(path)
+    if not path.is_file():
+        return None
+    with open(path, newline="") as f:
+        r = csv.reader(f)
+        try:
+            header = next(r)
+        except StopIteration:
+            return None
+        rows = [row for row in r if len(row) == len(header)]
+    if not rows:
+        return None
+    cols = {}
+    for i, h in enumerate(header):
+        try:
+            cols[h] = np.asarray([float(row[i]) for row in rows])
+        except ValueError:
+            cols[h] = np.asarray([row[i] for row in rows])
+    return cols
+
+
+def load_events(path: str | Path) -> dict[str, Any]:
+    path = Path(path)
+    if not path.is_file():
+        return {}
+    try:
+        return json.loads(path.read_text())
+    except (OSError, ValueError):
+        return {}
+
+
+def _event_time(ev: Any) -> float | None:
+    if isinstance(ev, dict):
+        for key in ("t", "t_s", "time", "time_s"):
+            if isinstance(ev.get(key), (int, float)):
+                return float(ev[key])
+    if isinstance(ev, (list, tuple)) and ev and isinstance(ev[0], (int, float)):
+        return float(ev[0])
+    return None
+
+
+def _event_kind(ev: Any) -> str:
+    if isinstance(ev, dict):
+        for key in ("kind", "type", "event", "name"):
+            if isinstance(ev.get(key), str):
+                return ev[key].lower()
+        return json.dumps(ev).lower()
+    if isinstance(ev, (list, tuple)) and len(ev) > 1:
+        return str(ev[1]).lower()
+    return str(ev).lower()
+
+
+# ------------------------------------------------------------------------- shifts
+def _smooth(x: np.ndarray, n: int) -> np.ndarray:
+    if len(x) < n or n <= 1:
+        return x
+    k = np.ones(n) / n
+    pad = n // 2
+    xp = np.concatenate([np.full(pad, x[0]), x, np.full(n - 1 - pad, x[-1])])
+    return np.convolve(xp, k, mode="valid")
+
+
+def find_shifts(trace: DecodedTrace) -> list[dict[str, Any]]:
+    st = trace.get("TCU_Status")
+    if st is None or len(st) == 0:
+        return []
+    t = st.t
+    phase = st["ShiftPhase"].astype(int)
+    cur = st["CurrentGear"].astype(int)
+    tgt = st["TargetGear"].astype(int)
+    in_shift = np.isin(phase, list(SHIFT_PHASES))
+    shifts = []
+    i, n = 0, len(t)
+    while i < n:
+        if not in_shift[i]:
+            i += 1
+            continue
+        j = i
+        while j < n and in_shift[j]:
+            j += 1
+        from_gear = int(cur[i - 1]) if i > 0 else int(cur[i])
+        after = int(cur[j]) if j < n else None
+        targets = [int(g) for g in tgt[i:j] if g != 15]
+        to_gear = after if after is not None else (targets[-1] if targets else from_gear)
+        phases = [int(p) for p in phase[i:j]]
+        durations: dict[str, float] = {}
+        order: list[str] = []
+        for p in phases:
+            name = PHASE_NAMES.get(p, str(p))
+            durations[name] = round(durations.get(name, 0.0) + CYCLE_S, 3)
+            if not order or order[-1] != name:
+                order.append(name)
+        aborted = 15 in phases
+        if aborted or to_gear == from_gear:
+            kind = "abort"
+        elif to_gear == 0:
+            kind = "to_neutral"
+        elif from_gear == 0:
+            kind = "from_neutral"
+        elif to_gear > from_gear:
+            kind = "upshift"
+        else:
+            kind = "downshift"
+        t_start = float(t[i])
+        t_end = float(t[j]) if j < n else float(t[j - 1]) + CYCLE_S
+        strategy = STRATEGY_NAMES.get(int(st["Strategy"][i]), str(int(st["Strategy"][i])))
+        shifts.append({
+            "from_gear": from_gear, "to_gear": to_gear, "kind": kind, "strategy": strategy,
+            "t_start_s": round(t_start, 3), "t_end_s": round(t_end, 3),
+            "duration_s": round(t_end - t_start, 3), "complete": j < n,
+            "phases": order, "phase_durations_s": durations,
+        })
+        i = j
+    return shifts
+
+
+def _window(tt: np.ndarray, t0: float, t1: float) -> np.ndarray:
+    return (tt >= t0 - 1e-9) & (tt < t1 - 1e-9)
+
+
+def _measure(shift: dict[str, Any], truth: dict[str, np.ndarray] | None, trace: DecodedTrace,
+             events: dict[str, Any]) -> None:
+    t0, t1 = shift["t_start_s"], shift["t_end_s"]
+    tau = events.get("tau") or REFERENCE_TAU
+    x_blk = float(events.get("x_blocker_mm") or REFERENCE_X_BLOCKER_MM)
+    to = shift["to_gear"]
+    if truth is not None and "t_s" in truth:
+        tt = truth["t_s"]
+        w = _window(tt, t0, t1)
+        a = truth["a_mps2"]
+        gear = truth["gear_engaged"].astype(int)
+        n_p, n_s = truth["n_p_rpm"], truth["n_s_rpm"]
+        x12, x34 = truth["x_12_mm"], truth["x_34_mm"]
+        e_acl, e_cl = truth.get("E_ACL_J"), truth.get("E_CL_J")
+        source = "plant"
+    else:
+        vd, gs, ga = trace.get("VEH_Dynamics"), trace.get("GBX_Speeds"), trace.get("GBX_Actuators")
+        st = trace.get("TCU_Status")
+        if vd is None or gs is None or ga is None or st is None:
+            return
+        tt = vd.t
+        w = _window(tt, t0, t1)
+        a = vd["LongAccel"]
+        gear = np.interp(tt, st.t, st["CurrentGear"]).round().astype(int)
+        n_p = np.interp(tt, gs.t, gs["PrimaryShaftSpeed"])
+        n_s = np.interp(tt, gs.t, gs["SecondaryShaftSpeed"])
+        x12 = np.interp(tt, ga.t, ga["SleevePos12"])
+        x34 = np.interp(tt, ga.t, ga["SleevePos34"])
+        e_acl = e_cl = None
+        source = "bus"
+    shift["signal_source"] = source
+    gearless = w & (gear == 0)
+    if gearless.any():
+        ag = a[gearless]
+        shift["gearless_s"] = round(float(gearless.sum()) * CYCLE_S, 3)
+        shift["min_accel_gearless_mps2"] = round(float(ag.min()), 4)
+        shift["mean_accel_gearless_mps2"] = round(float(ag.mean()), 4)
+    else:
+        shift["gearless_s"] = 0.0
+        shift["min_accel_gearless_mps2"] = None
+        shift["mean_accel_gearless_mps2"] = None
+    if w.sum() >= 3:
+        a_s = _smooth(a, JERK_SMOOTH_SAMPLES)
+        jerk = np.gradient(a_s, CYCLE_S)
+        shift["peak_jerk_mps3"] = round(float(np.abs(jerk[w]).max()), 3)
+        shift["min_accel_mps2"] = round(float(a[w].min()), 4)
+    else:
+        shift["peak_jerk_mps3"] = None
+        shift["min_accel_mps2"] = None
+    if e_acl is not None and w.any():
+        idx = np.nonzero(w)[0]
+        i0, i1 = idx[0], min(idx[-1] + 1, len(tt) - 1)
+        shift["acl_energy_J"] = round(float(e_acl[i1] - e_acl[i0]), 1)
+        shift["clutch_energy_J"] = round(float(e_cl[i1] - e_cl[i0]), 1)
+    else:
+        shift["acl_energy_J"] = None
+        shift["clutch_energy_J"] = None
+    # sleeve engagement
+    slip = None
+    if 1 <= to <= 4:
+        x = x12 if to in (1, 2) else x34
+        sign = -1.0 if to in (1, 3) else 1.0
+        reach = w & (sign * x >= x_blk)
+        idx = np.nonzero(reach)[0]
+        if len(idx):
+            i = idx[0]
+            slip = round(float(abs(n_p[i] - n_s[i] * float(tau[to - 1]))), 1)
+            shift["t_engage_s"] = round(float(tt[i]), 3)
+    shift["engage_slip_rpm"] = slip
+    # clash from the plant's events
+    clash = False
+    for ev in events.get("events", []) or []:
+        te = _event_time(ev)
+        if te is not None and t0 - 1e-9 <= te <= t1 + 0.05 and "clash" in _event_kind(ev):
+            clash = True
+    shift["clash"] = clash
+
+
+def _faults(scenario: dict | None, trace: DecodedTrace, events: dict) -> list[dict[str, Any]]:
+    out = []
+    for f in (scenario or {}).get("faults", []):
+        out.append({"source": "scenario", **f})
+    for f in events.get("faults", []) or []:
+        out.append({"source": "plant", **f})
+    st = trace.get("TCU_Status")
+    if st is not None and len(st):
+        fc = st["FaultCode"].astype(int)
+        prev = 0
+        for t, c in zip(st.t, fc):
+            if c != prev:
+                if c:
+                    out.append({"source": "tcu", "t_s": round(float(t), 3),
+                                "code": FAULT_NAMES.get(int(c), str(int(c)))})
+                prev = c
+        limp = st["LimpMode"].astype(int)
+        if limp.any():
+            out.append({"source": "tcu", "t_s": round(float(st.t[np.argmax(limp > 0)]), 3),
+                        "code": "LIMP_MODE"})
+    for ev in events.get("events", []) or []:
+        k = _event_kind(ev)
+        if any(w in k for w in ("clash", "stall")):
+            out.append({"source": "plant", "event": ev})
+    return out
+
+
+def check_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
+    """Issue 5, point 6, on the upshifts of this run."""
+    checks = []
+    for i, s in enumerate(report["shifts"]):
+        if s["kind"] != "upshift":
+            continue
+        name = f"{s['from_gear']}->{s['to_gear']}"
+        strat = s.get("strategy", "acl")
+        a_min = s.get("min_accel_gearless_mps2")
+        if strat == "acl":
+            checks.append(_check(name, "gearless accel min >= 0.7 m/s^2", a_min,
+                                 a_min is not None and a_min >= TARGET_ACL_MIN_ACCEL_MPS2))
+            d = s["duration_s"]
+            checks.append(_check(name, "handover to end of release <= 0.6 s", d,
+                                 s["complete"] and d <= TARGET_UPSHIFT_MAX_S))
+        else:
+            checks.append(_check(name, f"{strat}: gearless accel falls to <= 0 m/s^2", a_min,
+                                 a_min is not None and a_min <= TARGET_CONVENTIONAL_MAX_ACCEL_MPS2))
+        slip = s.get("engage_slip_rpm")
+        checks.append(_check(name, "engage slip <= 30 rpm", slip,
+                             slip is not None and slip <= TARGET_ENGAGE_SLIP_MAX_RPM))
+        checks.append(_check(name, "no clash", s.get("clash"), not s.get("clash")))
+    return checks
+
+
+def _check(shift: str, target: str, value: Any, ok: bool) -> dict[str, Any]:
+    return {"shift": shift, "target": target, "value": value, "pass": bool(ok)}
+
+
+def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
+                 trace: DecodedTrace | None = None) -> dict[str, Any]:
+    """report dict from DIR/trace.log, DIR/plant.csv and DIR/events.json."""
+    out_dir = Path(out_dir)
+    meta = dict(meta or {})
+    if trace is None:
+        tp = out_dir / "trace.log"
+        trace = decode_trace(tp) if tp.is_file() else DecodedTrace()
+    truth = load_truth(out_dir / "plant.csv")
+    events = load_events(out_dir / "events.json")
+    shifts = find_shifts(trace)
+    for s in shifts:
+        _measure(s, truth, trace, events)
+    sync = trace.get("HIL_Sync")
+    sim_time = meta.get("sim_time_s")
+    if sim_time is None:
+        if truth is not None:
+            sim_time = float(truth["t_s"][-1])
+        elif sync is not None and len(sync):
+            sim_time = float(sync.t.max())
+        else:
+            sim_time = 0.0
+    st = trace.get("TCU_Status")
+    strategy = meta.get("strategy")
+    if strategy is None and st is not None and len(st):
+        strategy = STRATEGY_NAMES.get(int(st["Strategy"][0]))
+    scen = meta.get("scenario_def")
+    report = {
+        "scenario": meta.get("scenario") or events.get("scenario"),
+        "description": (scen or {}).get("description", ""),
+        "strategy": strategy,
+        "transport": meta.get("transport"),
+        "mode": meta.get("mode", "lockstep"),
+        "sim_time_s": round(float(sim_time), 3),
+        "wall_time_s": round(float(meta["wall_time_s"]), 3) if meta.get("wall_time_s") is not None else None,
+        "frames": trace.frames,
+        "faults": _faults(scen, trace, events),
+        "shifts": shifts,
+    }
+    if report["wall_time_s"]:
+        report["speedup"] = round(report["sim_time_s"] / report["wall_time_s"], 2)
+    if truth is not None:
+        report["final_speed_kph"] = round(float(truth["v_kph"][-1]), 2)
+        report["final_gear"] = int(truth["gear_engaged"][-1])
+        report["max_speed_kph"] = round(float(truth["v_kph"].max()), 2)
+    if events.get("rx_failures"):
+        report["plant_rx_failures"] = events["rx_failures"]
+    for k in ("exit_codes", "result", "tcu_rx_failures"):
+        if k in meta:
+            report[k] = meta[k]
+    report["targets"] = check_targets(report)
+    return report
+
+
+# ------------------------------------------------------------------------- writing
+def _fmt(v: Any, nd: int = 2) -> str:
+    if v is None:
+        return "-"
+    if isinstance(v, bool):
+        return "yes" if v else "no"
+    if isinstance(v, float):
+        return f"{v:.{nd}f}"
+    return str(v)
+
+
+def to_markdown(r: dict[str, Any]) -> str:
+    L = [f"# Shift report: {r.get('scenario')}", ""]
+    if r.get("description"):
+        L += [r["description"], ""]
+    L += ["| run | |", "|---|---|",
+          f"| strategy | {r.get('strategy')} |", f"| transport | {r.get('transport')} |",
+          f"| mode | {r.get('mode')} |", f"| simulated time | {_fmt(r.get('sim_time_s'))} s |",
+          f"| wall time | {_fmt(r.get('wall_time_s'))} s |", f"| frames on the bus | {r.get('frames')} |"]
+    if "final_speed_kph" in r:
+        L.append(f"| final speed / gear | {_fmt(r['final_speed_kph'], 1)} km/h / {r['final_gear']} |")
+    if r.get("result"):
+        L.append(f"| result | {r['result']} |")
+    L += ["", "## Shifts", ""]
+    if not r["shifts"]:
+        L.append("No shift in this run.")
+    else:
+        L += ["| # | shift | kind | start s | duration s | gearless s | accel min / mean gearless m/s^2 "
+              "| peak jerk m/s^3 | ACL energy J | clutch energy J | engage slip rpm | clash |",
+              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+        for i, s in enumerate(r["shifts"], 1):
+            L.append(
+                f"| {i} | {s['from_gear']}->{s['to_gear']} | {s['kind']} | {_fmt(s['t_start_s'])} | "
+                f"{_fmt(s['duration_s'])} | {_fmt(s.get('gearless_s'))} | "
+                f"{_fmt(s.get('min_accel_gearless_mps2'))} / {_fmt(s.get('mean_accel_gearless_mps2'))} | "
+                f"{_fmt(s.get('peak_jerk_mps3'), 1)} | {_fmt(s.get('acl_energy_J'), 0)} | "
+                f"{_fmt(s.get('clutch_energy_J'), 0)} | {_fmt(s.get('engage_slip_rpm'), 1)} | "
+                f"{_fmt(s.get('clash'))} |")
+        L += ["", "Phase durations (s):", ""]
+        for i, s in enumerate(r["shifts"], 1):
+            ph = ", ".join(f"{k} {v:.2f}" for k, v in s["phase_durations_s"].items())
+            L.append(f"- {i} ({s['from_gear']}->{s['to_gear']}): {ph}")
+    if r.get("targets"):
+        n_ok = sum(c["pass"] for c in r["targets"])
+        L += ["", f"## Targets ({n_ok}/{len(r['targets'])} pass)", "",
+              "| shift | target | value | result |", "|---|---|---|---|"]
+        for c in r["targets"]:
+            L.append(f"| {c['shift']} | {c['target']} | {_fmt(c['value'])} | "
+                     f"{'PASS' if c['pass'] else 'FAIL'} |")
+    L += ["", "## Faults", ""]
+    if not r["faults"]:
+        L.append("None.")
+    for f in r["faults"]:
+        L.append("- " + ", ".join(f"{k}={v}" for k, v in f.items()))
+    L.append("")
+    return "\n".join(L)
+
+
+def write_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
+                 trace: DecodedTrace | None = None) -> dict[str, Any]:
+    out_dir = Path(out_dir)
+    r = build_report(out_dir, meta, trace)
+    (out_dir / "report.json").write_text(json.dumps(r, indent=1, default=_json_default) + "\n")
+    (out_dir / "report.md").write_text(to_markdown(r))
+    return r
+
+
+def _json_default(x):
+    if isinstance(x, (np.integer,)):
+        return int(x)
+    if isinstance(x, (np.floating,)):
+        v = float(x)
+        return v if math.isfinite(v) else None
+    return str(x)
+
+
+def summary_lines(r: dict[str, Any]) -> list[str]:
+    """The one-screen summary the runner prints at the end."""
+    L = [f"scenario {r.get('scenario')} | strategy {r.get('strategy')} | {r.get('transport')} | "
+         f"{r.get('mode')} | {_fmt(r.get('sim_time_s'))} s simulated in {_fmt(r.get('wall_time_s'))} s wall"]
+    if "final_speed_kph" in r:
+        L.append(f"end: {r['final_speed_kph']:.1f} km/h in gear {r['final_gear']}, "
+                 f"max {r['max_speed_kph']:.1f} km/h, {r['frames']} frames")
+    L.append(f"{'shift':7} {'kind':10} {'start':>6} {'dur':>5} {'a_min':>6} {'a_mean':>6} "
+             f"{'jerk':>6} {'E_ACL':>6} {'E_CL':>6} {'slip':>5} clash")
+    for s in r["shifts"]:
+        L.append(f"{s['from_gear']}->{s['to_gear']:<4} {s['kind']:10} {_fmt(s['t_start_s']):>6} "
+                 f"{_fmt(s['duration_s']):>5} {_fmt(s.get('min_accel_gearless_mps2')):>6} "
+                 f"{_fmt(s.get('mean_accel_gearless_mps2')):>6} {_fmt(s.get('peak_jerk_mps3'), 1):>6} "
+                 f"{_fmt(s.get('acl_energy_J'), 0):>6} {_fmt(s.get('clutch_energy_J'), 0):>6} "
+                 f"{_fmt(s.get('engage_slip_rpm'), 1):>5} {_fmt(s.get('clash'))}")
+    if r.get("targets"):
+        bad = [c for c in r["targets"] if not c["pass"]]
+        L.append(f"targets: {len(r['targets']) - len(bad)}/{len(r['targets'])} pass"
+                 + ("" if not bad else "; FAIL: " + "; ".join(
+                     f"{c['shift']} {c['target']} ({_fmt(c['value'])})" for c in bad[:6])))
+    nf = len(r["faults"])
+    if nf:
+        L.append(f"faults: {nf} (see report.md)")
+    return L

@@ -1,0 +1,161 @@
+"""The bus trace: written in candump -L format, read back and decoded with cantools.
+
+    (1702425600.123456) vcan0 110#A10300A00F000050
+
+Decoding puts every frame on the simulated time axis of the lockstep protocol: the
+sensor frames sent before ``HIL_Sync(k)`` belong to cycle k (t = k x 10 ms); a TCU frame
+belongs to the cycle whose counter it echoes (``SyncEcho``, unwrapped from 16 bits).
+The same rule holds in real time, where HIL_Sync still counts the plant's cycles.
+"""
+from __future__ import annotations
+
+import re
+import threading
+from dataclasses import dataclass, field
+from pathlib import Path
+from typing import Iterator
+
+import can
+import cantools
+import numpy as np
+
+from dbc import DBC_PATH
+
+CYCLE_S = 0.010
+SYNC_ID = 0x010
+TCU_IDS = (0x0A0, 0x0A8, 0x200)
+_LINE = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{3,8})#([0-9A-Fa-f]*)")
+
+
+def load_db():
+    return cantools.database.load_file(str(DBC_PATH))
+
+
+class TraceWriter:
+    """Every frame to a candump -L file (``dbc.log``'s writer), flushed often enough
+    that a crash keeps the trace."""
+
+    def __init__(self, path: str | Path, channel: str = "vcan0", flush_every: int = 200):
+        from dbc import log as dbc_log
+        self.path = Path(path)
+        self.channel = channel
+        self._w = dbc_log.open_writer(self.path, channel=channel)
+        self.n = 0
+        self.flush_every = flush_every
+        self.lock = threading.Lock()
+        self.closed = False
+
+    def write(self, msg: can.Message) -> None:
+        with self.lock:
+            if self.closed:
+                return
+            msg.channel = self.channel      # one name per trace, as candump shows it
+            self._w.on_message_received(msg)
+            self.n += 1
+            if self.n % self.flush_every == 0:
+                self._flush()
+
+    def _flush(self) -> None:
+        f = getattr(self._w, "file", None)
+        if f is not None and not f.closed:
+            f.flush()
+
+    def flush(self) -> None:
+        with self.lock:
+            if not self.closed:
+                self._flush()
+
+    def close(self) -> None:
+        with self.lock:
+            if not self.closed:
+                self.closed = True
+                self._w.stop()
+
+
+def read_frames(path: str | Path) -> Iterator[tuple[float, int, bytes]]:
+    """(wall timestamp, arbitration id, data) per line; malformed lines are skipped
+    (a trace cut by a crash may end in half a line)."""
+    with open(path, "r", errors="replace") as f:
+        for line in f:
+            m = _LINE.match(line)
+            if not m:
+                continue
+            try:
+                yield float(m.group(1)), int(m.group(3), 16), bytes.fromhex(m.group(4))
+            except ValueError:
+                continue
+
+
+@dataclass
+class Series:
+    """One message's decoded signals on the simulated time axis."""
+    t: np.ndarray
+    wall: np.ndarray
+    values: dict[str, np.ndarray]
+
+    def __getitem__(self, sig: str) -> np.ndarray:
+        return self.values[sig]
+
+    def __len__(self) -> int:
+        return len(self.t)
+
+
+@dataclass
+class DecodedTrace:
+    messages: dict[str, Series] = field(default_factory=dict)
+    frames: int = 0
+    undecodable: int = 0
+    sequence: list[tuple[str, tuple]] = field(default_factory=list)
+    """(message, decoded signal values in DBC order) per frame, timestamps left out:
+    what two lockstep runs must have identical."""
+
+    def get(self, name: str) -> Series | None:
+        return self.messages.get(name)
+
+
+def decode_trace(path: str | Path, db=None, keep_sequence: bool = False) -> DecodedTrace:
+    db = db or load_db()
+    rows: dict[str, list] = {}
+    walls: dict[str, list] = {}
+    times: dict[str, list] = {}
+    out = DecodedTrace()
+    k_last = -1
+    for wall, fid, data in read_frames(path):
+        out.frames += 1
+        try:
+            msg = db.get_message_by_frame_id(fid)
+            vals = msg.decode(data, decode_choices=False, scaling=True)
+        except Exception:
+            out.undecodable += 1
+            continue
+        name = msg.name
+        if fid == SYNC_ID:
+            k = int(vals["StepCounter"])
+            t = k * CYCLE_S
+            if int(vals["RunState"]) != 2:
+                k_last = k
+        elif fid in TCU_IDS:
+            echo = int(vals.get("SyncEcho", 0))
+            base = max(k_last, 0)
+            k = base - ((base - echo) & 0xFFFF)   # the latest counter <= base whose low bits are echo
+            if k < 0:
+                k = echo
+            t = k * CYCLE_S
+        else:
+            t = (k_last + 1) * CYCLE_S
+        rows.setdefault(name, []).append(vals)
+        walls.setdefault(name, []).append(wall)
+        times.setdefault(name, []).append(t)
+        if keep_sequence:
+            out.sequence.append((name, tuple(vals[s.name] for s in msg.signals)))
+    for name, vs in rows.items():
+        keys = list(vs[0].keys())
+        out.messages[name] = Series(
+            t=np.asarray(times[name], dtype=float), wall=np.asarray(walls[name], dtype=float),
+            values={k: np.asarray([v[k] for v in vs], dtype=float) for k in keys})
+    return out
+
+
+def signal_sequence(path: str | Path, db=None) -> list[tuple[str, tuple]]:
+    """Decoded signals of every frame in order, timestamps aside (determinism check)."""
+    return decode_trace(path, db, keep_sequence=True).sequence
