@@ -144,6 +144,7 @@ echo 8388608 > /proc/sys/net/core/wmem_default
 echo 8388608 > /proc/sys/net/core/wmem_max
 echo 10000 > /proc/sys/net/core/netdev_max_backlog
 
+ip link set dev lo up || die "ip link set dev lo up failed"
 ip link add dev vcan0 type vcan || die "ip link add dev vcan0 type vcan failed"
 ip link set dev vcan0 up || die "ip link set dev vcan0 up failed"
 ip link show dev vcan0 | head -1
@@ -639,7 +640,11 @@ def vm_run_result(command: Sequence[str] | str, out_dir: str | Path, timeout_s: 
     run_sh.chmod(0o755)
 
     accel = os.environ.get("ACLAMT_VM_ACCEL", "tcg,thread=multi")
+    # ACLAMT_VM_APPEND: extra kernel arguments, e.g. "aclamt_cache=none aclamt_msize=131072"
+    # (9p cache mode and message size of the host-root mount; defaults loose / 262144)
     append = f"console=ttyS0 panic=-1 loglevel=4 aclamt_run={run_sh}"
+    if os.environ.get("ACLAMT_VM_APPEND"):
+        append += " " + os.environ["ACLAMT_VM_APPEND"]
     qemu = [_which("qemu-system-x86_64"), "-accel", accel, "-cpu", "max",
             "-smp", str(smp), "-m", str(mem_mb),
             "-nodefaults", "-no-user-config", "-display", "none", "-serial", "stdio",
