@@ -244,6 +244,35 @@ else:                                                  # pragma: no cover
     HubBus = None
 
 
+def bus_alive(bus: can.BusABC) -> bool:
+    """Health check: False once the bus is shut down or its hub is gone (no I/O wait)."""
+    if getattr(bus, "_is_shutdown", False):
+        return False
+    check = getattr(bus, "hub_alive", None)
+    return bool(check()) if check is not None else True
+
+
+def add_bus_arguments(parser: Any) -> None:
+    """``--interface/--channel/--bitrate/--can-context`` for an entry point's argparse
+    parser; unset options fall back to python-can's configuration."""
+    group = parser.add_argument_group("CAN bus (default: python-can configuration: "
+                                      "CAN_INTERFACE, CAN_CHANNEL, ~/.canrc)")
+    group.add_argument("--interface", "-i", default=None,
+                       help=f"one of {', '.join(SUPPORTED_INTERFACES)}")
+    group.add_argument("--channel", "-c", default=None,
+                       help="vcan0 | ws://127.0.0.1:PORT/ | a virtual channel name")
+    group.add_argument("--bitrate", type=int, default=None)
+    group.add_argument("--can-context", default=None,
+                       help="~/.canrc section / CAN_*_<context> variables to use")
+
+
+def open_bus_from_args(args: Any, **kw: Any) -> can.BusABC:
+    """open_bus() with the options :func:`add_bus_arguments` added."""
+    return open_bus(getattr(args, "interface", None), getattr(args, "channel", None),
+                    getattr(args, "bitrate", None),
+                    context=getattr(args, "can_context", None), **kw)
+
+
 def describe(bus: can.BusABC) -> str:
     """One line naming the bus, for logs and reports."""
     return f"{type(bus).__name__}: {bus.channel_info}"

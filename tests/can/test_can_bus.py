@@ -296,3 +296,22 @@ def test_hub_process_that_exits_is_reported(tmp_path) -> None:
         Hub(python=str(fake)).start()
     text = one_line(err.value)
     assert "code 3" in text and "Address already in use" in text
+
+
+def test_command_line_options_and_health_check() -> None:
+    import argparse
+
+    from dbc.bus import add_bus_arguments, bus_alive, open_bus_from_args
+    parser = argparse.ArgumentParser()
+    add_bus_arguments(parser)
+    args = parser.parse_args(["-i", "virtual", "-c", "t-cli"])
+    bus = open_bus_from_args(args)
+    assert "t-cli" in bus.channel_info and bus_alive(bus)
+    bus.shutdown()
+    assert not bus_alive(bus)
+
+
+def test_health_check_on_a_live_hub_bus(hub: Hub) -> None:
+    from dbc.bus import bus_alive
+    with open_bus(**hub.config) as bus:
+        assert bus_alive(bus)
