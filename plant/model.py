@@ -809,7 +809,7 @@ class Plant:
                 th += (ws_n / tf - ww_n) * dt
 
             # ---- zero crossings: lock-up, standstill, synchronisation
-            if not cl_lk and cap_cl > 0.0:
+            if not cl_lk and cap_cl > 1e-3:
                 s0 = we - wp
                 s1 = we_n - wp_n
                 if (s0 > 0.0 and s1 <= 0.0) or (s0 < 0.0 and s1 >= 0.0):
@@ -821,7 +821,7 @@ class Plant:
                     E_cl += _merge(J, topo, wv)
                     we_n, wp_n, ws_n, ww_n = wv
                     events.append(Event((k + 1) * dt, "lock_up", "CL", cap_cl))
-            if not acl_lk and not g and cap_a > 0.0:
+            if not acl_lk and not g and cap_a > 1e-3:
                 s0 = wp - tV * ws
                 s1 = wp_n - tV * ws_n
                 if (s0 > 0.0 and s1 <= 0.0) or (s0 < 0.0 and s1 >= 0.0):
