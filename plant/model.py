@@ -331,23 +331,21 @@ class Plant:
             self.p_ACL = self._p_kiss + self._acl_Tmax / self._k_acl
             self.omega_p = self.omega_s * self._tau_V
         else:
-            self.omega_p = self.omega_s * self._tau[0] if omega_p0 is None else float(omega_p0)
-        if omega_p0 is not None and gear in (0,):
-            self.omega_p = float(omega_p0)
-        # main clutch: locked when moving in a gear (or when omega_e0 matches), open at standstill
-        moving = v0 > 0.0 and gear != 0
+            # neutral: the primary turns with the engine (clutch locked) unless told otherwise
+            if omega_p0 is not None:
+                self.omega_p = float(omega_p0)
+            elif omega_e0 is not None:
+                self.omega_p = float(omega_e0)
+            else:
+                self.omega_p = self.omega_s * self._tau[0]
+        # main clutch: locked when the engine turns with the primary, open at standstill
         if omega_e0 is not None:
             self.omega_e = float(omega_e0)
-            self.cl_locked = abs(self.omega_e - self.omega_p) < 1e-9
-        elif moving:
+        elif self.omega_p > 0.0:
             self.omega_e = self.omega_p
-            self.cl_locked = True
-        elif gear == 0 and v0 > 0.0:
-            self.omega_e = self.omega_p
-            self.cl_locked = True
         else:
             self.omega_e = self._w_idle
-            self.cl_locked = False
+        self.cl_locked = self.omega_e > 0.0 and abs(self.omega_e - self.omega_p) < 1e-9
         if self.cl_locked:
             cmd.T_CL_req = self._cl_max
             self.T_CL_cap = self._cl_max

@@ -27,7 +27,7 @@ def run_acl_upshift(vehicle, clutch_closed, dt=0.001):
         p = Plant(vehicle, dt=dt, gear=0, v0=v0)
         assert p.cl_locked
     else:
-        p = Plant(vehicle, dt=dt, gear=0, v0=v0, omega_e0=N_PI * 0.5)  # engine elsewhere, clutch open
+        p = Plant(vehicle, dt=dt, gear=0, v0=v0, omega_e0=N_PI * 0.5, omega_p0=N_PI)  # clutch open
         assert not p.cl_locked
     p.cmd.tq_req_type, p.cmd.tq_req_path, p.cmd.tq_req_value = TQ_EXACT, PATH_SLOW, 0.0
     p.cmd.T_ACL_req = T_ACL
