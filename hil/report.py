@@ -16,9 +16,11 @@ Definitions (the issue leaves them open; they are stated here once):
   - gearless: plant gear_engaged == 0 (no dog clutch engaged) within the shift;
   - peak jerk: the largest |da/dt| within the shift, da/dt by central differences of the
     10 ms acceleration after a 50 ms moving average;
-  - engage slip: |n_p - n_s * tau_to| [rpm] at the first 10 ms sample at which the sleeve
-    of the target gear has reached blocker-ring contact (the speed difference the
-    synchroniser has to remove when the sleeve engages);
+  - engage slip: the speed difference across the synchroniser of the target gear,
+    |n_p / tau_to - n_s| [rpm, secondary-shaft side, where the sleeve turns], when the
+    sleeve reaches blocker-ring contact: the value of the plant's ``blocker`` (or
+    ``clash``) event; if the sleeve went straight through (slip under the synchroniser
+    tolerance, ``engage`` event), the slip at the last 10 ms sample before it;
   - energies: the plant's running integrals of |T x slip| of the ACL and of the main
     clutch (eq. 8 and 12), taken between the start and the end of the shift.
 """
@@ -237,17 +239,35 @@ def _measure(shift: dict[str, Any], truth: dict[str, np.ndarray] | None, trace: 
     else:
         shift["acl_energy_J"] = None
         shift["clutch_energy_J"] = None
-    # sleeve engagement
+    # sleeve engagement: the plant's own event where there is one
     slip = None
     if 1 <= to <= 4:
+        rail = "rail12" if to in (1, 2) else "rail34"
+        evs = [e for e in (events.get("events") or []) if isinstance(e, dict)
+               and e.get("where") == rail and _event_time(e) is not None
+               and t0 - 1e-9 <= _event_time(e) <= t1 + 1e-9]
+        blk = [e for e in evs if e.get("kind") in ("blocker", "clash")]
+        eng = [e for e in evs if e.get("kind") == "engage" and e.get("value") == to]
         x = x12 if to in (1, 2) else x34
         sign = -1.0 if to in (1, 3) else 1.0
-        reach = w & (sign * x >= x_blk)
-        idx = np.nonzero(reach)[0]
-        if len(idx):
-            i = idx[0]
-            slip = round(float(abs(n_p[i] - n_s[i] * float(tau[to - 1]))), 1)
-            shift["t_engage_s"] = round(float(tt[i]), 3)
+        if blk:
+            # speed difference across the cone when the sleeve reached the blocker ring
+            slip = round(abs(float(blk[0]["value"])), 1)
+            shift["t_engage_s"] = round(float(_event_time(blk[0])), 3)
+        elif eng:
+            # engaged straight through: the slip was below the synchroniser's tolerance;
+            # take it from the last 10 ms sample before the engagement
+            te = float(_event_time(eng[0]))
+            i = max(int(np.searchsorted(tt, te, side="right")) - 1, 0)
+            slip = round(float(abs(n_p[i] / float(tau[to - 1]) - n_s[i])), 1)
+            shift["t_engage_s"] = round(te, 3)
+        else:
+            reach = w & (sign * x >= x_blk)
+            idx = np.nonzero(reach)[0]
+            if len(idx):
+                i = idx[0]
+                slip = round(float(abs(n_p[i] / float(tau[to - 1]) - n_s[i])), 1)
+                shift["t_engage_s"] = round(float(tt[i]), 3)
     shift["engage_slip_rpm"] = slip
     # clash from the plant's events
     clash = False

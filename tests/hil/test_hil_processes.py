@@ -1,0 +1,172 @@
+"""Processes and their failures: clear one-line messages, defined exit codes, the logs
+kept. The tests that need the whole loop (TCU core) are skipped until it is in the tree."""
+from __future__ import annotations
+
+import json
+import os
+import signal
+import socket
+import subprocess
+import sys
+import time
+from pathlib import Path
+
+import pytest
+
+from conftest import needs_loop
+from dbc.hub import Hub, free_port
+
+ROOT = Path(__file__).resolve().parents[2]
+PY = sys.executable
+
+
+def _env():
+    env = dict(os.environ)
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    for k in ("CAN_INTERFACE", "CAN_CHANNEL"):
+        env.pop(k, None)
+    return env
+
+
+def _run(args, timeout=60, **kw):
+    return subprocess.run([PY, "-m", *args], cwd=ROOT, env=_env(), capture_output=True, text=True,
+                          timeout=timeout, **kw)
+
+
+def _one_line(text):
+    lines = [ln for ln in text.strip().splitlines() if ln.strip()]
+    assert "Traceback" not in text
+    return lines
+
+
+def test_unreachable_hub_is_one_line():
+    url = f"ws://127.0.0.1:{free_port()}/"
+    for prog in ("plant", "tcu"):
+        r = _run([prog, "--interface", "remote", "--channel", url])
+        out = r.stdout + r.stderr
+        assert r.returncode in (1, 3), out   # 1 if the TCU core is not in the tree yet
+        lines = _one_line(out)
+        assert len(lines) == 1, out
+        if r.returncode == 3:
+            assert url in lines[0]
+
+
+def test_missing_vcan0_is_one_line():
+    r = _run(["hil", "run", "--transport", "socketcan"])
+    assert r.returncode == 3
+    lines = _one_line(r.stdout + r.stderr)
+    assert len(lines) == 1 and ("SocketCAN" in lines[0] or "vcan0" in lines[0])
+
+
+def test_port_in_use_is_one_line(tmp_path):
+    with socket.socket() as s:
+        s.bind(("127.0.0.1", 0))
+        s.listen(1)
+        port = s.getsockname()[1]
+        r = _run(["hil", "run", "--transport", "hub", "--port", str(port), "--out", str(tmp_path)])
+    assert r.returncode == 3
+    out = r.stdout + r.stderr
+    assert f"port {port}" in out and "in use" in out
+    assert "Traceback" not in out
+
+
+def test_bad_scenario_refused_before_anything_starts(tmp_path):
+    bad = tmp_path / "bad.toml"
+    bad.write_text('name = "b"\nduration_s = 2\n[initial]\ngear = 9\n')
+    r = _run(["hil", "run", "--scenario", str(bad), "--out", str(tmp_path / "o")])
+    assert r.returncode == 1
+    assert "initial.gear" in r.stdout and "not a gear" in r.stdout
+    r = _run(["plant", "--scenario", str(bad)])
+    assert r.returncode == 1 and "initial.gear" in r.stdout
+
+
+def test_bad_vehicle_refused(tmp_path):
+    bad = tmp_path / "veh.toml"
+    bad.write_text("[vehicle]\nmass_kg = -3\n")
+    r = _run(["hil", "run", "--vehicle", str(bad), "--out", str(tmp_path / "o")])
+    assert r.returncode == 1
+    assert "refused vehicle" in r.stdout and "Traceback" not in r.stdout + r.stderr
+
+
+def test_plant_without_tcu_names_the_tcu_and_keeps_its_files(tmp_path):
+    with Hub() as hub:
+        r = _run(["plant", "--interface", "remote", "--channel", hub.url, "--scenario", "one_upshift",
+                  "--startup-timeout", "1.0", "--out", str(tmp_path)])
+    assert r.returncode == 2, r.stdout + r.stderr
+    assert "TCU did not send" in r.stdout and "HIL_Sync INIT" in r.stdout
+    assert (tmp_path / "plant.csv").is_file() and (tmp_path / "events.json").is_file()
+
+
+# ------------------------------------------------------------------ the whole loop
+def _children(pid):
+    kids = []
+    for task in Path(f"/proc/{pid}/task").iterdir():
+        try:
+            kids += [int(x) for x in (task / "children").read_text().split()]
+        except OSError:
+            pass
+    return kids
+
+
+def _cmdline(pid):
+    try:
+        return Path(f"/proc/{pid}/cmdline").read_bytes().replace(b"\0", b" ").decode()
+    except OSError:
+        return ""
+
+
+def _wait_trace(out, n_lines, proc, timeout=60):
+    t0 = time.monotonic()
+    while time.monotonic() - t0 < timeout:
+        p = out / "trace.log"
+        if p.is_file() and p.stat().st_size > n_lines * 40:
+            return
+        assert proc.poll() is None, proc.communicate()[0]
+        time.sleep(0.1)
+    raise AssertionError("no trace written")
+
+
+@needs_loop
+def test_dead_child_stops_the_other_and_says_who(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([PY, "-m", "hil", "run", "--transport", "hub", "--out", str(out)],
+                            cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        _wait_trace(out, 2000, proc)
+        tcu = [p for p in _children(proc.pid) if " -m tcu" in _cmdline(p)]
+        assert tcu, "no tcu child"
+        os.kill(tcu[0], signal.SIGKILL)
+        text, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 2, text
+    assert "tcu died (killed by signal SIGKILL)" in text
+    assert "stopped the plant" in text
+    assert (out / "trace.log").stat().st_size > 0
+    assert (out / "plant.csv").is_file()            # the plant flushed its truth when stopped
+    r = json.loads((out / "report.json").read_text())
+    assert r["exit_codes"]["tcu"] == -signal.SIGKILL
+
+
+@needs_loop
+def test_ctrl_c_stops_everything_cleanly(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([PY, "-m", "hil", "run", "--transport", "hub", "--out", str(out)],
+                            cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
+                            start_new_session=True)
+    try:
+        _wait_trace(out, 2000, proc)
+        kids = _children(proc.pid)
+        os.killpg(proc.pid, signal.SIGINT)           # what the terminal does on Ctrl-C
+        text, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            os.killpg(proc.pid, signal.SIGKILL)
+    assert proc.returncode == 130, text
+    assert "interrupted" in text and "Traceback" not in text
+    assert (out / "plant.csv").is_file()
+    lines = (out / "trace.log").read_text().splitlines()
+    assert len(lines) > 2000 and lines[-1].endswith(("R", "T"))    # flushed, not cut
+    for k in kids:
+        assert not Path(f"/proc/{k}").exists() or "zombie" in Path(f"/proc/{k}/status").read_text().lower()

@@ -1,0 +1,131 @@
+"""Report and plot computed from a recorded trace and the plant's truth files: a
+synthetic ACL upshift 1->2 written through the real codec and trace writer."""
+from __future__ import annotations
+
+import csv
+import json
+
+import can
+import pytest
+
+from dbc.codec import Codec
+from hil import plot, report
+from hil.trace import TraceWriter, decode_trace, signal_sequence
+from plant.restbus import TRUTH_COLUMNS
+
+# cycle -> (phase, current gear, target gear)
+PHASES = [(0, 99, 0, 1, 1), (100, 119, 1, 1, 2), (120, 124, 2, 1, 2), (125, 149, 3, 0, 2),
+          (150, 154, 4, 0, 2), (155, 169, 5, 2, 2), (170, 250, 0, 2, 2)]
+GEARLESS = range(122, 153)
+
+
+def _phase(k):
+    for a, b, ph, cur, tgt in PHASES:
+        if a <= k <= b:
+            return ph, cur, tgt
+    raise AssertionError(k)
+
+
+def _write_run(d, n=250):
+    codec = Codec()
+    w = TraceWriter(d / "trace.log")
+    for k in range(n + 1):
+        w.write(codec.encode("GBX_Speeds", {"PrimaryShaftSpeed": 3000.0, "SecondaryShaftSpeed": 800.0,
+                                            "GbxOilTemp": 80}))
+        w.write(codec.encode("HIL_Sync", {"RunMode": 0, "RunState": 0 if k == 0 else 1, "StepCounter": k}))
+        ph, cur, tgt = _phase(k)
+        w.write(codec.encode("TCU_Status", {"Strategy": 0, "LimpMode": 0, "CurrentGear": cur,
+                                            "TargetGear": tgt, "ShiftPhase": ph, "FaultCode": 0,
+                                            "ShiftCounter": 0, "SyncEcho": k & 0xFFFF}))
+    w.write(codec.encode("HIL_Sync", {"RunMode": 0, "RunState": 2, "StepCounter": n + 1}))
+    w.close()
+    with open(d / "plant.csv", "w", newline="") as f:
+        cw = csv.writer(f)
+        cw.writerow(TRUTH_COLUMNS)
+        for k in range(n + 1):
+            row = dict.fromkeys(TRUTH_COLUMNS, 0.0)
+            row["t_s"] = k * 0.01
+            row["gear_engaged"] = 0 if k in GEARLESS else (1 if k < 122 else 2)
+            row["a_mps2"] = (0.9 if k == 130 else 1.1) if k in GEARLESS else 2.0
+            row["n_p_rpm"], row["n_s_rpm"] = 3000.0, 800.0
+            row["x_12_mm"] = -8.0 if k < 120 else (0.0 if k < 150 else 8.0)
+            row["E_ACL_J"] = 10.0 * k
+            row["E_CL_J"] = 1.0 * k
+            row["v_kph"] = 30.0
+            cw.writerow([row[c] for c in TRUTH_COLUMNS])
+    (d / "events.json").write_text(json.dumps({
+        "scenario": "synthetic", "tau": [3.8, 2.06, 1.36, 1.03, 0.79], "x_blocker_mm": 3.0,
+        "events": [{"t": 1.50, "kind": "blocker", "where": "rail12", "value": -12.5},
+                   {"t": 1.53, "kind": "engage", "where": "rail12", "value": 2}],
+        "faults": []}))
+
+
+def test_shift_found_with_phases_in_order(tmp_path):
+    _write_run(tmp_path)
+    tr = decode_trace(tmp_path / "trace.log")
+    shifts = report.find_shifts(tr)
+    assert len(shifts) == 1
+    s = shifts[0]
+    assert (s["from_gear"], s["to_gear"], s["kind"]) == (1, 2, "upshift")
+    assert s["phases"] == ["HANDOVER", "DISENGAGE", "SYNC", "ENGAGE", "RELEASE"]
+    assert s["t_start_s"] == pytest.approx(1.00) and s["t_end_s"] == pytest.approx(1.70)
+    assert s["phase_durations_s"]["SYNC"] == pytest.approx(0.25)
+
+
+def test_report_fields_and_targets(tmp_path):
+    _write_run(tmp_path)
+    r = report.write_report(tmp_path, {"scenario": "synthetic", "transport": "hub", "mode": "lockstep",
+                                       "wall_time_s": 1.0})
+    for key in ("scenario", "transport", "mode", "sim_time_s", "wall_time_s", "faults", "shifts"):
+        assert key in r
+    s = r["shifts"][0]
+    for key in ("from_gear", "to_gear", "kind", "t_start_s", "t_end_s", "duration_s", "phase_durations_s",
+                "min_accel_gearless_mps2", "mean_accel_gearless_mps2", "peak_jerk_mps3", "acl_energy_J",
+                "clutch_energy_J", "engage_slip_rpm", "clash"):
+        assert key in s
+    assert s["min_accel_gearless_mps2"] == pytest.approx(0.9)
+    assert 1.0 < s["mean_accel_gearless_mps2"] < 1.1
+    assert s["engage_slip_rpm"] == pytest.approx(12.5)
+    assert s["acl_energy_J"] == pytest.approx(700.0)      # 70 cycles x 10 J
+    assert s["clash"] is False
+    assert r["sim_time_s"] == pytest.approx(2.5)
+    by = {c["target"]: c for c in r["targets"]}
+    assert by["gearless accel min >= 0.7 m/s^2"]["pass"]
+    assert not by["handover to end of release <= 0.6 s"]["pass"]     # 0.70 s
+    md = (tmp_path / "report.md").read_text()
+    assert "| 1 | 1->2 | upshift |" in md and "FAIL" in md
+    assert json.loads((tmp_path / "report.json").read_text())["shifts"][0]["to_gear"] == 2
+
+
+def test_clash_event_marks_the_shift(tmp_path):
+    _write_run(tmp_path)
+    ev = json.loads((tmp_path / "events.json").read_text())
+    ev["events"].insert(0, {"t": 1.49, "kind": "clash", "where": "rail12", "value": 300.0})
+    (tmp_path / "events.json").write_text(json.dumps(ev))
+    r = report.build_report(tmp_path)
+    assert r["shifts"][0]["clash"] is True
+    assert r["shifts"][0]["engage_slip_rpm"] == pytest.approx(300.0)
+    assert any(f.get("source") == "plant" for f in r["faults"])
+
+
+def test_report_without_truth_falls_back_to_bus(tmp_path):
+    _write_run(tmp_path)
+    (tmp_path / "plant.csv").unlink()
+    r = report.build_report(tmp_path)
+    assert r["shifts"][0]["kind"] == "upshift"
+
+
+def test_plot_written(tmp_path):
+    _write_run(tmp_path)
+    p = plot.plot_run(tmp_path)
+    assert p.stat().st_size > 10_000
+    p2 = plot.plot_compare({"acl": tmp_path, "amt": tmp_path}, tmp_path / "compare.png")
+    assert p2.stat().st_size > 10_000
+
+
+def test_truncated_trace_still_decodes(tmp_path):
+    _write_run(tmp_path)
+    text = (tmp_path / "trace.log").read_text()
+    (tmp_path / "trace.log").write_text(text[: len(text) // 2 + 7])   # cut mid-line, as a crash does
+    seq = signal_sequence(tmp_path / "trace.log")
+    assert len(seq) > 100
