@@ -556,7 +556,7 @@ def hil_run_command(scenario: str, out_dir: str | Path) -> list[str]:
     This is the one place to adapt when the HIL runner's options change.
     """
     return [sys.executable, "-m", "hil", "run", "--transport", "socketcan",
-            "--channel", "vcan0", "--scenario", scenario, "--out", str(out_dir)]
+            "--scenario", scenario, "--out", str(out_dir)]
 
 
 def smoke_command(out_dir: str | Path, frames: int = 200) -> list[str]:
