@@ -1,0 +1,58 @@
+"""Power bookkeeping (eq. 12-15): closure over a whole run; conservation with losses off."""
+import math
+
+import pytest
+
+from plant import analysis as an
+from plant.drive import ScriptedDrive
+from plant.model import RAD_S, TQ_EXACT, Plant
+from plant.params import load_vehicle, with_overrides
+
+
+def test_energy_balance_closes_over_a_60s_drive():
+    p = Plant(load_vehicle(), gear=1, v0=0.0)
+    d = ScriptedDrive()
+    d.run(p, 60.0)
+    e = p.energy
+    assert d.shifts == 3                                   # 1-2, 2-3, 3-4 with the ACL
+    kinds = {ev.kind for ev in p.events}
+    assert {"lock_up", "engage", "disengage", "blocker"} <= kinds
+    assert "clash" not in kinds and "stall" not in kinds
+    assert e.E_e > 5e5 and e.E_d_ACL > 1e4 and e.E_d_CL > 1e3 and e.E_brake > 1e4
+    assert e.closure() < 0.005                             # the issue's 0.5 %
+    assert e.closure() < 1e-4                              # what the scheme actually achieves
+
+
+def test_energy_conserved_with_friction_and_losses_off():
+    v = with_overrides(load_vehicle(), {
+        "vehicle.rolling_coeff": 0.0, "vehicle.CdA_m2": 0.0, "driveline.c_ds": 0.0,
+        "acl.drag_Nm_s": 0.0})
+    v0 = 2000 * RAD_S / (an.tau(v, 1) * v.driveline.tau_f) * v.vehicle.wheel_radius_m
+    p = Plant(v, gear=1, v0=v0)
+    p.cmd.tq_req_type, p.cmd.tq_req_value = TQ_EXACT, 0.0
+    p.settle_actuators()
+    p.theta_ds = 0.02                                       # wind the half-shafts: shuffle
+    p.energy.PE0 = 0.5 * v.driveline.k_ds * p.theta_ds ** 2
+    E0 = p.energy.KE0_pt + p.energy.KE0_veh + p.energy.PE0
+    crossings = []
+    prev = p.theta_ds
+    E_min = E_max = E0
+    for _ in range(3000):
+        p.advance(1)
+        ke_pt, ke_v, pe = p._energies()
+        E = ke_pt + ke_v + pe
+        E_min, E_max = min(E_min, E), max(E_max, E)
+        if prev > 0.0 >= p.theta_ds:
+            crossings.append(p.t)
+        prev = p.theta_ds
+    assert p.energy.E_e == 0.0
+    assert (E_max - E_min) / E0 < 1e-3
+    assert p.energy.closure() < 1e-3
+    # the shuffle mode at the frequency of the two-inertia system (engine side through 1st)
+    J1 = (v.driveline.J_e + v.driveline.J_p) * (an.tau(v, 1) * v.driveline.tau_f) ** 2 \
+        + v.driveline.J_s * v.driveline.tau_f ** 2
+    J2 = v.J_wheel_side
+    f = math.sqrt(v.driveline.k_ds * (J1 + J2) / (J1 * J2)) / (2 * math.pi)
+    period = (crossings[-1] - crossings[0]) / (len(crossings) - 1)
+    assert 1.0 / period == pytest.approx(f, rel=0.02)
+    assert 2.0 < f < 6.0                                  # a shuffle mode, a few hertz
