@@ -1,0 +1,383 @@
+"""The TCU calibration: one TOML file holds every tunable of the controller.
+
+``load_calibration(path=None, overrides=None)`` reads ``tcu/data/calibration.toml``
+(or ``path``), applies ``overrides`` (``{"strategy": "amt"}``, ``{"sync.kp": 2.0}`` or
+nested ``{"sync": {"kp": 2.0}}``), checks every key against ``SCHEMA`` and returns a
+frozen ``Calibration``. A missing, unknown, mistyped or out-of-range key raises
+``CalibrationError`` naming the key and the reason. The controller itself holds no
+calibration literal: everything it tunes comes from here.
+
+The ``vehicle`` and ``engine`` sections are the TCU's own model of the car (gear
+ratios, inertias, torque limits); they are not read from the plant package.
+"""
+from __future__ import annotations
+
+import math
+import tomllib
+from dataclasses import dataclass, field, make_dataclass, replace
+from pathlib import Path
+from typing import Any, Mapping
+
+from tcu.types import STRATEGY_BY_NAME
+
+DEFAULT_PATH = Path(__file__).with_name("data") / "calibration.toml"
+
+
+class CalibrationError(ValueError):
+    """A calibration key is missing, unknown, of the wrong type or out of range."""
+
+    def __init__(self, key: str, reason: str):
+        super().__init__(f"calibration key '{key}': {reason}")
+        self.key = key
+        self.reason = reason
+
+
+# (kind, low, high, unit / meaning). kind: "float", "int", "bool", "str:<a>|<b>", "floats:<n>"
+# ("floats:*" any length >= 2). Bounds are inclusive.
+SCHEMA: dict[str, dict[str, tuple]] = {
+    "": {
+        "strategy": ("str:acl|amt|mt", None, None, "shift strategy: ACL-AMT, conventional AMT, MT driver emulation"),
+        "cycle_time": ("float", 0.001, 0.1, "s, fixed controller period"),
+    },
+    "vehicle": {
+        "gear_ratios": ("floats:5", 0.3, 8.0, "tau_I..tau_V (5th = ACL path)"),
+        "final_ratio": ("float", 1.0, 10.0, "tau_f"),
+        "wheel_radius": ("float", 0.1, 1.0, "m, R"),
+        "J_e": ("float", 0.01, 2.0, "kg m^2 engine + flywheel"),
+        "J_p": ("float", 0.0001, 0.5, "kg m^2 primary shaft side"),
+    },
+    "engine": {
+        "T_max": ("float", 10.0, 1000.0, "Nm, never request more (also when ECU limits are not valid)"),
+        "T_min": ("float", -500.0, 0.0, "Nm, never request less"),
+        "idle_rpm": ("float", 300.0, 2000.0, "rpm, idle speed used when the ECU sends none"),
+        "max_rpm": ("float", 3000.0, 12000.0, "rpm, above this a speed reading is implausible"),
+        "response_time": ("float", 0.005, 1.0, "s, first-order model of the torque response (supervision)"),
+    },
+    "clutch": {
+        "T_full": ("float", 50.0, 1000.0, "Nm, main clutch capacity commanded in gear"),
+        "open_threshold": ("float", 0.0, 100.0, "Nm, capacity under which the clutch counts as open"),
+        "lock_slip_rpm": ("float", 1.0, 500.0, "rpm, slip under which the clutch counts as locked"),
+        "lock_cycles": ("int", 1, 100, "cycles of small slip to declare lock-up"),
+    },
+    "acl": {
+        "T_cap": ("float", 10.0, 400.0, "Nm, largest ACL request (capacity)"),
+        "T_lock": ("float", 10.0, 400.0, "Nm, ACL capacity commanded as 5th gear (locked)"),
+        "release_threshold": ("float", 0.0, 50.0, "Nm, ACL counts as released under this"),
+        "lock_slip_rpm": ("float", 1.0, 500.0, "rpm, ACL slip under which it counts as locked"),
+    },
+    "sleeve": {
+        "neutral_band_mm": ("float", 0.1, 3.0, "mm, |x| under this is neutral"),
+        "blocker_mm": ("float", 0.5, 7.0, "mm, blocker-ring contact"),
+        "engaged_mm": ("float", 1.0, 12.0, "mm, |x| over this is engaged"),
+        "moved_mm": ("float", 0.05, 3.0, "mm, travel that proves a sleeve is moving"),
+        "F_engage": ("float", 0.0, 2500.0, "N, engagement force, ACL shift (speeds already synchronous)"),
+        "F_disengage": ("float", 0.0, 2500.0, "N, force toward neutral"),
+        "F_hold": ("float", 0.0, 2500.0, "N, holding force on an engaged gear"),
+        "F_max": ("float", 0.0, 2500.0, "N, largest force ever commanded"),
+        "engage_dw_max_rpm": ("float", 1.0, 500.0, "rpm, invariant: no engagement above this with the main clutch closed"),
+        "synchroniser_dw_max_rpm": ("float", 10.0, 10000.0, "rpm, invariant: no synchroniser engagement above this (clutch open)"),
+    },
+    "launch": {
+        "pedal_on": ("float", 0.0, 1.0, "pedal that starts a launch"),
+        "pedal_off": ("float", 0.0, 1.0, "pedal under which a launch is given up (creep)"),
+        "creep_torque": ("float", 0.0, 200.0, "Nm, clutch capacity while creeping"),
+        "creep_ramp": ("float", 1.0, 5000.0, "Nm/s"),
+        "hold_brake_bar": ("float", 0.0, 200.0, "bar, brake over this at standstill: clutch open, no creep"),
+        "standstill_speed": ("float", 0.0, 5.0, "m/s, under this the vehicle is at standstill"),
+        "creep_speed_max": ("float", 0.1, 10.0, "m/s, over this a rolling car in neutral re-engages a gear"),
+        "rpm_target_min": ("float", 500.0, 4000.0, "rpm, engine speed held by the slipping clutch at small pedal"),
+        "rpm_target_max": ("float", 500.0, 6000.0, "rpm, ... at full pedal"),
+        "kp_speed": ("float", 0.0, 50.0, "Nm/(rad/s), clutch capacity per engine overspeed"),
+        "cl_ramp": ("float", 10.0, 20000.0, "Nm/s, clutch capacity rate in launch"),
+        "open_rpm": ("float", 300.0, 3000.0, "rpm, in gear under this engine speed the clutch opens (stall guard)"),
+    },
+    "schedule": {
+        "pedal_points": ("floats:*", 0.0, 1.0, "pedal breakpoints of the shift lines"),
+        "upshift_rpm": ("floats:*", 500.0, 8000.0, "rpm, upshift at engine speed over this (per pedal point)"),
+        "downshift_rpm": ("floats:*", 300.0, 8000.0, "rpm, downshift at engine speed under this (per pedal point)"),
+        "hysteresis_rpm": ("float", 0.0, 2000.0, "rpm, margin a shift must leave to the opposite line"),
+        "min_interval": ("float", 0.0, 10.0, "s, no new shift sooner after the last one"),
+        "brake_downshift_rpm": ("float", 300.0, 8000.0, "rpm, downshift while braking under this"),
+        "kickdown_pedal": ("float", 0.5, 1.0, "pedal over this (rising) is kick-down"),
+        "kickdown_rate": ("float", 0.0, 100.0, "1/s, pedal rate that arms kick-down"),
+        "kickdown_release": ("float", 0.0, 1.0, "pedal under this ends kick-down"),
+        "kickdown_rpm": ("float", 500.0, 8000.0, "rpm, kick-down downshifts while the lower gear stays under this"),
+        "max_gear": ("int", 1, 5, "highest gear the schedule uses"),
+    },
+    "upshift": {
+        "T_acl_min": ("float", 0.0, 400.0, "Nm, ACL plateau lower bound"),
+        "T_acl_max": ("float", 0.0, 400.0, "Nm, ACL plateau upper bound (gap-filling torque)"),
+        "sync_time": ("float", 0.02, 2.0, "s, target synchronisation time (eq. 24)"),
+        "acl_ramp_up": ("float", 10.0, 50000.0, "Nm/s, trapezoid rising edge"),
+        "acl_ramp_down": ("float", 10.0, 50000.0, "Nm/s, trapezoid falling edge"),
+        "tq_ramp_down": ("float", 10.0, 50000.0, "Nm/s, engine torque limit during handover"),
+        "tq_ramp_up": ("float", 10.0, 50000.0, "Nm/s, engine torque back to the driver in release"),
+        "handover_tol": ("float", 0.0, 200.0, "Nm, |gear torque| (eq. 9) counted as unloaded"),
+    },
+    "downshift": {
+        "T_acl_min": ("float", 0.0, 400.0, "Nm, power downshift ACL plateau lower bound"),
+        "T_acl_max": ("float", 0.0, 400.0, "Nm, ... upper bound"),
+        "sync_time": ("float", 0.02, 2.0, "s, target synchronisation time (eq. 24)"),
+    },
+    "sync": {
+        "dw_rpm": ("float", 1.0, 500.0, "rpm, |delta omega| under this counts as synchronous"),
+        "cycles": ("int", 1, 100, "cycles |delta omega| must stay under dw_rpm before engagement"),
+        "kp": ("float", 0.0, 100.0, "Nm/(rad/s), eq. 26"),
+        "ki": ("float", 0.0, 1000.0, "Nm/(rad s^-1 s)"),
+        "kd": ("float", 0.0, 10.0, "Nm s/(rad/s)"),
+        "d_filter": ("float", 0.0, 1.0, "s, derivative filter time constant"),
+        "i_limit": ("float", 0.0, 500.0, "Nm, anti-windup clamp of the integral term"),
+        "out_limit": ("float", 0.0, 1000.0, "Nm, clamp of the PID output"),
+        "ff_lead": ("float", 0.0, 0.5, "s, feed-forward ends this early (engine lag)"),
+        "reference_ramp": ("bool", None, None, "e from a ramp to (omega_p)_next (true) or the bare eq. 25 (false)"),
+    },
+    "motoring": {
+        "enable": ("bool", None, None, "ACL-assisted engine braking at tip-out"),
+        "T_acl": ("float", 0.0, 400.0, "Nm, ACL torque while motoring"),
+        "ramp": ("float", 1.0, 50000.0, "Nm/s"),
+        "pedal_max": ("float", 0.0, 1.0, "pedal under which the driver has lifted off"),
+        "speed_min": ("float", 0.0, 100.0, "m/s, no assist under this"),
+        "gear_min": ("int", 1, 4, "lowest gear with assist"),
+    },
+    "amt": {
+        "cut_torque": ("float", -500.0, 100.0, "Nm, engine torque limit in the gap (MT: lift-off, clamped to motoring)"),
+        "cut_ramp": ("float", 10.0, 1.0e6, "Nm/s"),
+        "cut_threshold": ("float", -100.0, 200.0, "Nm, engine torque under which the clutch may open"),
+        "cl_open_ramp": ("float", 10.0, 1.0e6, "Nm/s"),
+        "F_synchroniser": ("float", 0.0, 2500.0, "N, synchroniser force"),
+        "cl_close_start": ("float", 0.0, 500.0, "Nm, capacity jump at the start of closing (kiss point)"),
+        "cl_close_ramp": ("float", 10.0, 1.0e6, "Nm/s"),
+        "speed_match": ("bool", None, None, "engine speed matched to the primary before closing (EXACT request)"),
+        "kp_match": ("float", 0.0, 50.0, "Nm/(rad/s), speed-match gain"),
+        "resume_ramp": ("float", 10.0, 1.0e6, "Nm/s, torque back to the driver"),
+    },
+    "mt": {},  # same keys as amt, filled in below
+    "supervision": {
+        "t_handover": ("float", 0.01, 10.0, "s, phase timeouts"),
+        "t_disengage": ("float", 0.01, 10.0, "s"),
+        "t_sleeve_move": ("float", 0.005, 10.0, "s, a commanded sleeve must have moved by then"),
+        "t_sync": ("float", 0.01, 10.0, "s"),
+        "t_engage": ("float", 0.01, 10.0, "s"),
+        "t_release": ("float", 0.01, 10.0, "s"),
+        "t_torque_cut": ("float", 0.01, 10.0, "s"),
+        "t_clutch_open": ("float", 0.01, 10.0, "s"),
+        "t_synchroniser": ("float", 0.01, 10.0, "s"),
+        "t_clutch_close": ("float", 0.01, 10.0, "s"),
+        "t_torque_resume": ("float", 0.01, 10.0, "s"),
+        "t_launch": ("float", 0.1, 120.0, "s"),
+        "t_gear_select": ("float", 0.05, 10.0, "s, gear selection in NEUTRAL / CREEP"),
+        "t_motoring_exit": ("float", 0.01, 10.0, "s, ACL release after motoring assist"),
+        "t_abort": ("float", 0.05, 10.0, "s, an abort not settled by then ends in LIMP"),
+        "t_startup": ("float", 0.0, 5.0, "s, after power-up message timeouts do not count yet"),
+        "max_aborts": ("int", 1, 100, "consecutive aborted shifts before LIMP"),
+        "speed_tol_rpm": ("float", 10.0, 5000.0, "rpm, shaft speeds that disagree by more are implausible"),
+        "speed_tol_v": ("float", 0.1, 20.0, "m/s, vehicle speed vs secondary shaft"),
+        "plaus_cycles": ("int", 1, 1000, "cycles of disagreement before SPEED_IMPLAUSIBLE"),
+        "tq_tol": ("float", 1.0, 500.0, "Nm, engine torque deviation from its expected response"),
+        "tq_time": ("float", 0.01, 10.0, "s, ... for this long: TORQUE_INTERVENTION_IGNORED"),
+        "acl_tol": ("float", 1.0, 400.0, "Nm, ACL deviation from its expected response"),
+        "acl_time": ("float", 0.01, 10.0, "s, ... for this long: ACL_NOT_FOLLOWING"),
+        "acl_response_time": ("float", 0.001, 1.0, "s, first-order model of the ACL pressure response"),
+        "cl_slip_time": ("float", 0.01, 10.0, "s, main clutch slipping in DRIVE this long: CLUTCH_NOT_FOLLOWING"),
+    },
+}
+SCHEMA["mt"] = dict(SCHEMA["amt"])
+
+
+def _check(key: str, spec: tuple, value: Any) -> Any:
+    kind, lo, hi, _ = spec
+    if kind == "bool":
+        if not isinstance(value, bool):
+            raise CalibrationError(key, f"must be true or false, got {value!r}")
+        return value
+    if kind.startswith("str:"):
+        choices = kind[4:].split("|")
+        if not isinstance(value, str) or value not in choices:
+            raise CalibrationError(key, f"must be one of {', '.join(choices)}, got {value!r}")
+        return value
+    if kind.startswith("floats:"):
+        if not isinstance(value, (list, tuple)):
+            raise CalibrationError(key, f"must be a list of numbers, got {value!r}")
+        n = kind[7:]
+        if n != "*" and len(value) != int(n):
+            raise CalibrationError(key, f"must have {n} entries, got {len(value)}")
+        if n == "*" and len(value) < 2:
+            raise CalibrationError(key, "must have at least 2 entries")
+        out = []
+        for i, v in enumerate(value):
+            out.append(_check(f"{key}[{i}]", ("float", lo, hi, ""), v))
+        return tuple(out)
+    if kind == "int":
+        if isinstance(value, bool) or not isinstance(value, int):
+            raise CalibrationError(key, f"must be an integer, got {value!r}")
+    else:
+        if isinstance(value, bool) or not isinstance(value, (int, float)):
+            raise CalibrationError(key, f"must be a number, got {value!r}")
+        value = float(value)
+        if not math.isfinite(value):
+            raise CalibrationError(key, f"must be finite, got {value!r}")
+    if lo is not None and value < lo:
+        raise CalibrationError(key, f"{value!r} is below the minimum {lo}")
+    if hi is not None and value > hi:
+        raise CalibrationError(key, f"{value!r} is above the maximum {hi}")
+    return value
+
+
+# one frozen dataclass per section, generated from the schema (fields = keys)
+_SECTION_TYPES = {
+    sec: make_dataclass(f"Cal_{sec}", [(k, Any) for k in keys], frozen=True)
+    for sec, keys in SCHEMA.items() if sec
+}
+
+
+@dataclass(frozen=True)
+class Calibration:
+    """Validated calibration. Sections are attributes (``cal.sync.kp``); ``strategy``
+    is the name ("acl", "amt", "mt"); ``source`` the file it came from."""
+    strategy: str
+    cycle_time: float
+    vehicle: Any
+    engine: Any
+    clutch: Any
+    acl: Any
+    sleeve: Any
+    launch: Any
+    schedule: Any
+    upshift: Any
+    downshift: Any
+    sync: Any
+    motoring: Any
+    amt: Any
+    mt: Any
+    supervision: Any
+    source: str = field(default="", compare=False)
+
+    @property
+    def strategy_id(self) -> int:
+        return int(STRATEGY_BY_NAME[self.strategy])
+
+    def tau(self, gear: int) -> float:
+        """Ratio of gear 1..5 (0 for neutral or undefined)."""
+        if 1 <= gear <= 5:
+            return self.vehicle.gear_ratios[gear - 1]
+        return 0.0
+
+    @property
+    def J_star(self) -> float:
+        """J_p* = J_e + J_p, primary-side inertia with the main clutch closed (section 5.1)."""
+        return self.vehicle.J_e + self.vehicle.J_p
+
+
+def _apply_overrides(raw: dict, overrides: Mapping[str, Any] | None) -> dict:
+    if not overrides:
+        return raw
+    out = {k: (dict(v) if isinstance(v, dict) else v) for k, v in raw.items()}
+    for key, value in overrides.items():
+        if isinstance(value, Mapping) and key in SCHEMA and key != "":
+            for sub, v in value.items():
+                out.setdefault(key, {})[sub] = v
+        elif "." in key:
+            sec, sub = key.split(".", 1)
+            if sec not in SCHEMA or not sec:
+                raise CalibrationError(key, "unknown section in override")
+            out.setdefault(sec, {})[sub] = value
+        else:
+            out[key] = value
+    return out
+
+
+def validate(raw: Mapping[str, Any], source: str = "") -> Calibration:
+    """Check a parsed TOML document against SCHEMA and build the Calibration."""
+    top_keys = set(SCHEMA[""])
+    sections = {s for s in SCHEMA if s}
+    for key in raw:
+        if key not in top_keys and key not in sections:
+            raise CalibrationError(key, "unknown key")
+    values: dict[str, Any] = {}
+    for key, spec in SCHEMA[""].items():
+        if key not in raw:
+            raise CalibrationError(key, "missing")
+        values[key] = _check(key, spec, raw[key])
+    for sec in SCHEMA:
+        if not sec:
+            continue
+        table = raw.get(sec)
+        if not isinstance(table, Mapping):
+            raise CalibrationError(sec, "missing section" if table is None else "must be a table")
+        for k in table:
+            if k not in SCHEMA[sec]:
+                raise CalibrationError(f"{sec}.{k}", "unknown key")
+        fields = {}
+        for k, spec in SCHEMA[sec].items():
+            if k not in table:
+                raise CalibrationError(f"{sec}.{k}", "missing")
+            fields[k] = _check(f"{sec}.{k}", spec, table[k])
+        values[sec] = _SECTION_TYPES[sec](**fields)
+    cal = Calibration(source=source, **values)
+    _cross_checks(cal)
+    return cal
+
+
+def _cross_checks(cal: Calibration) -> None:
+    r = cal.vehicle.gear_ratios
+    if any(r[i] <= r[i + 1] for i in range(4)):
+        raise CalibrationError("vehicle.gear_ratios", "must be strictly decreasing from 1st to 5th")
+    s = cal.schedule
+    n = len(s.pedal_points)
+    for k in ("upshift_rpm", "downshift_rpm"):
+        if len(getattr(s, k)) != n:
+            raise CalibrationError(f"schedule.{k}", f"must have as many entries as schedule.pedal_points ({n})")
+    if any(s.pedal_points[i] >= s.pedal_points[i + 1] for i in range(n - 1)):
+        raise CalibrationError("schedule.pedal_points", "must be strictly increasing")
+    for i in range(n):
+        if s.downshift_rpm[i] >= s.upshift_rpm[i]:
+            raise CalibrationError(f"schedule.downshift_rpm[{i}]", "must be below schedule.upshift_rpm at the same pedal")
+    if s.kickdown_release >= s.kickdown_pedal:
+        raise CalibrationError("schedule.kickdown_release", "must be below schedule.kickdown_pedal")
+    sl = cal.sleeve
+    if not sl.neutral_band_mm < sl.blocker_mm < sl.engaged_mm:
+        raise CalibrationError("sleeve.blocker_mm", "must lie between sleeve.neutral_band_mm and sleeve.engaged_mm")
+    for k in ("F_engage", "F_disengage", "F_hold"):
+        if getattr(sl, k) > sl.F_max:
+            raise CalibrationError(f"sleeve.{k}", "must not exceed sleeve.F_max")
+    for sec in ("amt", "mt"):
+        if getattr(cal, sec).F_synchroniser > sl.F_max:
+            raise CalibrationError(f"{sec}.F_synchroniser", "must not exceed sleeve.F_max")
+    for sec in ("upshift", "downshift"):
+        c = getattr(cal, sec)
+        if c.T_acl_min > c.T_acl_max:
+            raise CalibrationError(f"{sec}.T_acl_min", f"must not exceed {sec}.T_acl_max")
+        if c.T_acl_max > cal.acl.T_cap:
+            raise CalibrationError(f"{sec}.T_acl_max", "must not exceed acl.T_cap")
+    if cal.acl.T_lock > cal.acl.T_cap:
+        raise CalibrationError("acl.T_lock", "must not exceed acl.T_cap")
+    if cal.motoring.T_acl > cal.acl.T_cap:
+        raise CalibrationError("motoring.T_acl", "must not exceed acl.T_cap")
+    if cal.launch.pedal_off > cal.launch.pedal_on:
+        raise CalibrationError("launch.pedal_off", "must not exceed launch.pedal_on")
+    if cal.launch.rpm_target_min > cal.launch.rpm_target_max:
+        raise CalibrationError("launch.rpm_target_min", "must not exceed launch.rpm_target_max")
+    if cal.sync.dw_rpm > cal.sleeve.engage_dw_max_rpm:
+        raise CalibrationError("sync.dw_rpm", "must not exceed sleeve.engage_dw_max_rpm")
+    if cal.engine.T_min >= cal.engine.T_max:
+        raise CalibrationError("engine.T_min", "must be below engine.T_max")
+
+
+def load_calibration(path: str | Path | None = None,
+                     overrides: Mapping[str, Any] | None = None) -> Calibration:
+    """Load, override and validate a calibration file (None = tcu/data/calibration.toml)."""
+    p = Path(path) if path is not None else DEFAULT_PATH
+    try:
+        with open(p, "rb") as f:
+            raw = tomllib.load(f)
+    except tomllib.TOMLDecodeError as e:
+        raise CalibrationError("<file>", f"{p.name} is not valid TOML: {e}") from e
+    except OSError as e:
+        raise CalibrationError("<file>", f"cannot read {p}: {e.strerror}") from e
+    return validate(_apply_overrides(raw, overrides), source=str(p))
+
+
+def with_strategy(cal: Calibration, strategy: str) -> Calibration:
+    """The same calibration with another strategy ("acl", "amt", "mt")."""
+    _check("strategy", SCHEMA[""]["strategy"], strategy)
+    return replace(cal, strategy=strategy)

@@ -1,0 +1,997 @@
+"""The TCU core: one pure, fixed-step function per 10 ms cycle.
+
+    outputs, state = step(inputs, state, cal)
+
+No I/O, no clock, no globals that change: the cycle time is ``cal.cycle_time``, all
+memory is in ``TcuState`` (scalars only) and every tunable comes from ``cal``. A
+cycle runs, in this order:
+
+1. ``_derive``: measured gear, speed differences (eq. 1-4), primary acceleration.
+2. ``supervision.evaluate``: message statuses, plausibility, actuator and engine
+   following -> active and latched fault masks.
+3. The transition table ``TRANSITIONS`` (data: source phase, destination, guard,
+   action): the first row of the current phase whose guard holds fires (at most one
+   per cycle), its action runs and the entry action of the new phase.
+4. The output function of the (new) phase: ``_OUTPUT[phase]``.
+5. ``invariants.enforce``: the last line of defence (never two gears, no engagement
+   above the speed limit, torque and ACL requests inside their limits, no tie-up).
+
+Phases and numbers are the DBC's ShiftPhase table. The ACL upshift is HANDOVER
+(eq. 9) -> DISENGAGE -> SYNC (eq. 24-26) -> ENGAGE -> RELEASE; the conventional
+AMT / MT shift is TORQUE_CUT -> CLUTCH_OPEN -> DISENGAGE -> SYNCHRONISER ->
+CLUTCH_CLOSE -> TORQUE_RESUME.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Callable
+
+from tcu import invariants, schedule, supervision
+from tcu.supervision import bit
+from tcu.types import (ClutchState, EngineState, FaultCode as F, Gear, MsgStatus, ShiftKind as K,
+                       ShiftPhase as P, SleeveTarget as S, Strategy, TcuInputs, TcuOutputs,
+                       TcuState, TqReqPath, TqReqType as Q)
+
+RPM = math.pi / 30.0   # rad/s per rpm
+MM = 1.0e-3            # m per mm
+
+
+# --------------------------------------------------------------------------- helpers
+def clamp(x: float, lo: float, hi: float) -> float:
+    return lo if x < lo else hi if x > hi else x
+
+
+def ramp(prev: float, target: float, rate: float, dt: float) -> float:
+    """Move prev toward target by at most rate*dt; lands exactly on target."""
+    d = rate * dt
+    if target > prev + d:
+        return prev + d
+    if target < prev - d:
+        return prev - d
+    return target
+
+
+def rail_of(gear: int) -> int:
+    """12 for gears 1, 2; 34 for gears 3, 4; 0 otherwise."""
+    return 12 if gear in (1, 2) else 34 if gear in (3, 4) else 0
+
+
+def side_of(gear: int) -> int:
+    return S.LOW if gear in (1, 3) else S.HIGH if gear in (2, 4) else S.NEUTRAL
+
+
+def rails_for(gear: int) -> tuple[int, int]:
+    """(sleeve_target_12, sleeve_target_34) that engage gear (5 and 0: both neutral)."""
+    if gear in (1, 2):
+        return side_of(gear), S.NEUTRAL
+    if gear in (3, 4):
+        return S.NEUTRAL, side_of(gear)
+    return S.NEUTRAL, S.NEUTRAL
+
+
+def gear_of(rail: int, target: int) -> int:
+    if target == S.NEUTRAL:
+        return 0
+    return (1 if target == S.LOW else 2) if rail == 12 else (3 if target == S.LOW else 4)
+
+
+@dataclass
+class Sig:
+    """Quantities derived from the inputs once per cycle."""
+    gear_meas: int        # gear engaged by sleeve position (5 = ACL locked, both neutral), 15 undefined
+    neutral12: bool
+    neutral34: bool
+    tau_cur: float
+    wdot_p: float         # rad/s^2 primary acceleration in the current gear (from a_x)
+    clutch_open: bool
+    slip_cl: float        # rad/s omega_e - omega_p
+    T_lo: float           # Nm torque request floor
+    T_hi: float           # Nm torque request ceiling
+    engine_running: bool
+
+
+class Ctx:
+    """Everything a guard, action or output function sees in one cycle."""
+    __slots__ = ("inp", "s", "cal", "sig", "need_limp", "abort_req", "stalled")
+
+    def __init__(self, inp: TcuInputs, s: TcuState, cal, sig: Sig):
+        self.inp, self.s, self.cal, self.sig = inp, s, cal, sig
+        self.need_limp = False
+        self.abort_req = False
+        self.stalled = False
+
+    # small vocabulary used by guards and outputs -----------------------------------
+    def x(self, gear: int) -> float:
+        """Sleeve position [mm] of the rail carrying gear, signed toward it (+ = toward)."""
+        r = rail_of(gear)
+        if r == 0:
+            return 0.0
+        x = (self.inp.x_12 if r == 12 else self.inp.x_34) / MM
+        return -x if side_of(gear) == S.LOW else x
+
+    def engaged(self, gear: int) -> bool:
+        if gear == 5:
+            return self.sig.gear_meas == 5
+        return 1 <= gear <= 4 and self.x(gear) >= self.cal.sleeve.engaged_mm
+
+    def dw(self, gear: int) -> float:
+        """omega_p - omega_s tau_gear [rad/s]: what synchronisation must remove."""
+        return self.inp.omega_p - self.inp.omega_s * self.cal.tau(gear)
+
+    def dw_rpm(self, gear: int) -> float:
+        return abs(self.dw(gear)) / RPM
+
+    def strategy(self) -> int:
+        if self.s.acl_inhibit and self.cal.strategy_id == Strategy.ACL_AMT:
+            return Strategy.AMT
+        return self.cal.strategy_id
+
+    def conv(self):
+        """Timings of the conventional sequence in effect (MT driver or AMT)."""
+        return self.cal.mt if self.strategy() == Strategy.MT else self.cal.amt
+
+    def T_drv(self) -> float:
+        return clamp(self.inp.T_driver, self.sig.T_lo, self.sig.T_hi)
+
+
+def torque_limits(inp: TcuInputs, cal) -> tuple[float, float]:
+    """(floor, ceiling) of a torque request: the calibration's engine limits, narrowed
+    by the ECU's own (ECU_Engine2) when those are valid and consistent."""
+    lo, hi = cal.engine.T_min, cal.engine.T_max
+    if inp.st_ecu_engine2 == MsgStatus.OK:
+        lo2, hi2 = max(lo, inp.T_e_min), min(hi, inp.T_e_max)
+        if lo2 <= hi2:
+            lo, hi = lo2, hi2
+    return lo, hi
+
+
+def _derive(inp: TcuInputs, s: TcuState, cal) -> Sig:
+    sl = cal.sleeve
+    x12, x34 = inp.x_12 / MM, inp.x_34 / MM
+    n12, n34 = abs(x12) <= sl.neutral_band_mm, abs(x34) <= sl.neutral_band_mm
+    e12 = 1 if x12 <= -sl.engaged_mm else 2 if x12 >= sl.engaged_mm else 0
+    e34 = 3 if x34 <= -sl.engaged_mm else 4 if x34 >= sl.engaged_mm else 0
+    if e12 and e34:
+        g = Gear.UNDEFINED
+    elif e12 or e34:
+        g = e12 or e34
+    elif (n12 and n34 and inp.acl_state == ClutchState.LOCKED
+          and abs(inp.omega_p - inp.omega_s * cal.tau(5)) <= cal.acl.lock_slip_rpm * RPM):
+        g = 5
+    else:
+        g = 0
+    tau_cur = cal.tau(s.current_gear)
+    v = cal.vehicle
+    wdot = inp.a_x / v.wheel_radius * v.final_ratio * tau_cur
+    lo, hi = torque_limits(inp, cal)
+    return Sig(
+        gear_meas=int(g), neutral12=n12, neutral34=n34, tau_cur=tau_cur, wdot_p=wdot,
+        clutch_open=inp.T_CL_cap <= cal.clutch.open_threshold,
+        slip_cl=inp.omega_e - inp.omega_p, T_lo=lo, T_hi=hi,
+        engine_running=inp.engine_state in (EngineState.RUNNING, EngineState.IDLE_CONTROL,
+                                            EngineState.REV_LIMIT))
+
+
+# ------------------------------------------------------------------- the transitions
+@dataclass(frozen=True)
+class Transition:
+    src: int
+    dst: int
+    name: str
+    guard: Callable[[Ctx], bool]
+    action: Callable[[Ctx], None] | None = None
+    fault: int = F.NONE          # fault latched when the row fires (documentation + action)
+
+    @property
+    def id(self) -> str:
+        return f"{P(self.src).name}->{P(self.dst).name}:{self.name}"
+
+
+def _latch(c: Ctx, code: int) -> None:
+    c.s.faults_latched |= bit(code)
+
+
+# guards ------------------------------------------------------------------------------
+def _timeout(key: str) -> Callable[[Ctx], bool]:
+    def g(c: Ctx) -> bool:
+        return c.s.phase_time >= getattr(c.cal.supervision, key)
+    g.__name__ = f"timeout_{key}"
+    return g
+
+
+def _want(kind_set) -> Callable[[Ctx], bool]:
+    def g(c: Ctx) -> bool:
+        tgt, kind = _schedule(c)
+        return kind in kind_set
+    return g
+
+
+def _schedule(c: Ctx) -> tuple[int, int]:
+    s, inp, cal = c.s, c.inp, c.cal
+    if (c.abort_req or s.time_since_shift < cal.schedule.min_interval
+            or inp.v_veh < cal.launch.creep_speed_max or not c.sig.engine_running
+            or s.current_gear != c.sig.gear_meas):
+        return s.current_gear, K.NONE
+    acl_ok = c.strategy() == Strategy.ACL_AMT
+    return schedule.desired_shift(inp, s.current_gear, s.kickdown, acl_ok, cal)
+
+
+def _start_shift(c: Ctx) -> None:
+    s = c.s
+    tgt, kind = _schedule(c)
+    s.from_gear, s.target_gear, s.kind = s.current_gear, tgt, kind
+    s.shift_time = 0.0
+    s.kickdown = False
+    lo, hi = c.sig.T_lo, c.sig.T_hi
+    s.prev_tq_limit = clamp(min(c.inp.T_driver, c.inp.T_e) if c.inp.T_e > lo else c.inp.T_driver, lo, hi)
+    if kind in (K.ACL_UP, K.ACL_DOWN):
+        _plan_acl_shift(c)
+
+
+def _plan_acl_shift(c: Ctx) -> None:
+    """ACL plateau from eq. 24 (the map of Fig. 7): for the target synchronisation time
+    dt the engine and ACL torques differ by dT = J*/dt * omega_s (tau_next - tau_i);
+    with the engine at the driver's torque the ACL takes T_drv - dT, clamped."""
+    s, cal, inp = c.s, c.cal, c.inp
+    sec = cal.upshift if s.kind == K.ACL_UP else cal.downshift
+    dT = cal.J_star / sec.sync_time * inp.omega_s * (cal.tau(s.target_gear) - cal.tau(s.from_gear))
+    T_drv = clamp(inp.T_driver, 0.0, c.sig.T_hi)
+    T_acl = T_drv - dT
+    if dT > 0.0:                                 # downshift: the engine must reach T_acl + dT
+        T_acl = min(T_acl, c.sig.T_hi - dT)
+    s.T_acl_plateau = clamp(T_acl, sec.T_acl_min, sec.T_acl_max)
+
+
+def g_need_limp(c: Ctx) -> bool:
+    return c.need_limp
+
+
+def g_abort(c: Ctx) -> bool:
+    return c.abort_req
+
+
+def g_stalled(c: Ctx) -> bool:
+    return c.stalled
+
+
+def g_engine_off(c: Ctx) -> bool:
+    return not c.sig.engine_running
+
+
+def g_drive_low_speed(c: Ctx) -> bool:
+    return c.inp.omega_e < c.cal.launch.open_rpm * RPM
+
+
+def g_gear_lost(c: Ctx) -> bool:
+    g = c.s.current_gear
+    if g == 5:
+        return c.inp.acl_state == ClutchState.OPEN and c.sig.gear_meas != 5
+    return c.x(g) < c.cal.sleeve.blocker_mm
+
+
+def g_tip_out(c: Ctx) -> bool:
+    m, inp = c.cal.motoring, c.inp
+    return (m.enable and c.strategy() == Strategy.ACL_AMT and not c.abort_req
+            and m.gear_min <= c.s.current_gear <= 4 and inp.pedal <= m.pedal_max
+            and inp.T_driver <= 0.0 and inp.v_veh >= m.speed_min and inp.brake_switch == 0
+            and c.s.current_gear == c.sig.gear_meas)
+
+
+def _unloaded_torque(c: Ctx) -> float:
+    """Torque left on the engaged gear, eq. 5 / 9: T_g = T_e - T_ACL - J* omega_dot_p."""
+    return c.inp.T_e - c.inp.T_ACL_act - c.cal.J_star * c.sig.wdot_p
+
+
+def g_handover_done(c: Ctx) -> bool:
+    s, tol = c.s, c.cal.upshift.handover_tol
+    if s.from_gear == 5:
+        return s.prev_T_ACL_req <= s.T_acl_plateau
+    return (abs(_unloaded_torque(c)) <= tol and abs(c.inp.T_ACL_act - s.T_acl_ho) <= tol
+            and s.prev_T_ACL_req == s.T_acl_ho)
+
+
+def g_neutral_reached(c: Ctx) -> bool:
+    ok = c.sig.neutral12 and c.sig.neutral34
+    if c.s.from_gear == 5 and c.s.kind in (K.CONV_UP, K.CONV_DOWN):
+        ok = ok and c.inp.T_ACL_act <= c.cal.acl.release_threshold and c.s.prev_T_ACL_req == 0.0
+    return ok
+
+
+def g_neutral_acl(c: Ctx) -> bool:
+    return c.s.kind in (K.ACL_UP, K.ACL_DOWN) and g_neutral_reached(c)
+
+
+def g_neutral_conv(c: Ctx) -> bool:
+    return c.s.kind not in (K.ACL_UP, K.ACL_DOWN) and g_neutral_reached(c)
+
+
+def g_sleeve_stuck(c: Ctx) -> bool:
+    """The sleeve has not left the engaged position within t_sleeve_move."""
+    g = c.s.from_gear
+    return (1 <= g <= 4 and c.s.phase_time >= c.cal.supervision.t_sleeve_move
+            and c.x(g) >= c.cal.sleeve.engaged_mm)
+
+
+def g_synchronous(c: Ctx) -> bool:
+    return c.s.sync_count >= c.cal.sync.cycles
+
+
+def g_engaged_target(c: Ctx) -> bool:
+    t = c.s.target_gear
+    if t == 5:
+        return (c.s.prev_T_ACL_req >= c.cal.acl.T_lock
+                and c.dw_rpm(5) <= c.cal.acl.lock_slip_rpm)
+    return c.engaged(t)
+
+
+def g_lost_sync(c: Ctx) -> bool:
+    t = c.s.target_gear
+    return (1 <= t <= 4 and c.dw_rpm(t) > c.cal.sleeve.engage_dw_max_rpm
+            and c.x(t) < c.cal.sleeve.blocker_mm)
+
+
+def g_released(c: Ctx) -> bool:
+    s = c.s
+    acl_ok = (s.target_gear == 5) or (s.prev_T_ACL_req == 0.0
+                                      and c.inp.T_ACL_act <= c.cal.acl.release_threshold)
+    return acl_ok and s.prev_tq_type == Q.NONE
+
+
+def g_torque_cut(c: Ctx) -> bool:
+    return c.inp.T_e <= c.conv().cut_threshold
+
+
+def g_clutch_opened(c: Ctx) -> bool:
+    return c.sig.clutch_open and c.s.prev_T_CL_req == 0.0
+
+
+def g_engaged_low_speed(c: Ctx) -> bool:
+    t = c.s.target_gear
+    return g_engaged_target(c) and c.inp.omega_s * c.cal.tau(t) < c.cal.launch.open_rpm * RPM
+
+
+def g_clutch_locked(c: Ctx) -> bool:
+    return c.s.lock_count >= c.cal.clutch.lock_cycles
+
+
+def g_primary_low(c: Ctx) -> bool:
+    return c.inp.omega_p < c.cal.launch.open_rpm * RPM
+
+
+def g_resumed(c: Ctx) -> bool:
+    return c.s.prev_tq_type == Q.NONE
+
+
+def g_motoring_done(c: Ctx) -> bool:
+    return (c.s.exiting and c.s.prev_T_ACL_req == 0.0
+            and c.inp.T_ACL_act <= c.cal.acl.release_threshold)
+
+
+def g_motoring_stuck(c: Ctx) -> bool:
+    return c.s.exiting and c.s.shift_time >= c.cal.supervision.t_motoring_exit
+
+
+def g_launch_locked(c: Ctx) -> bool:
+    return c.s.lock_count >= c.cal.clutch.lock_cycles and c.engaged(1)
+
+
+def g_launch_given_up(c: Ctx) -> bool:
+    return ((c.inp.pedal <= c.cal.launch.pedal_off and c.inp.v_veh <= c.cal.launch.creep_speed_max)
+            or not c.engaged(1))
+
+
+def g_creep_launch(c: Ctx) -> bool:
+    return (c.engaged(1) and c.sig.engine_running
+            and (c.inp.pedal >= c.cal.launch.pedal_on or c.inp.omega_p >= c.inp.omega_e))
+
+
+def g_gear_select_timeout(c: Ctx) -> bool:
+    return c.s.phase_time >= c.cal.supervision.t_gear_select and not c.engaged(1)
+
+
+def g_neutral_gear1(c: Ctx) -> bool:
+    return c.engaged(1) and c.inp.v_veh <= c.cal.launch.creep_speed_max
+
+
+def _rolling(c: Ctx) -> bool:
+    return c.inp.v_veh > c.cal.launch.creep_speed_max and c.sig.engine_running
+
+
+def g_rolling_in_gear_locked(c: Ctx) -> bool:
+    return (_rolling(c) and 1 <= c.sig.gear_meas <= 4
+            and abs(c.sig.slip_cl) <= c.cal.clutch.lock_slip_rpm * RPM and not c.sig.clutch_open)
+
+
+def g_rolling_in_gear_open(c: Ctx) -> bool:
+    return _rolling(c) and 1 <= c.sig.gear_meas <= 4 and not g_rolling_in_gear_locked(c)
+
+
+def g_rolling_no_gear(c: Ctx) -> bool:
+    return _rolling(c) and c.sig.gear_meas == 0 and not c.need_limp
+
+
+def g_neutral_select_timeout(c: Ctx) -> bool:
+    return (c.s.phase_time >= c.cal.supervision.t_gear_select and c.sig.engine_running
+            and c.inp.v_veh <= c.cal.launch.creep_speed_max and not c.engaged(1))
+
+
+def g_abort_limp(c: Ctx) -> bool:
+    return (c.need_limp or c.s.phase_time >= c.cal.supervision.t_abort
+            or c.s.consecutive_aborts > c.cal.supervision.max_aborts)
+
+
+def g_abort_settled_in_gear(c: Ctx) -> bool:
+    g = c.sig.gear_meas
+    return (1 <= g <= 4 and c.s.prev_T_ACL_req == 0.0
+            and c.inp.T_ACL_act <= c.cal.acl.release_threshold
+            and abs(c.sig.slip_cl) <= c.cal.clutch.lock_slip_rpm * RPM and not c.sig.clutch_open
+            and c.s.prev_tq_type == Q.NONE and c.inp.omega_e >= c.cal.launch.open_rpm * RPM)
+
+
+def g_abort_settled_neutral(c: Ctx) -> bool:
+    low = c.inp.omega_e < c.cal.launch.open_rpm * RPM or not c.sig.engine_running
+    return ((c.sig.gear_meas in (0, 5) or low) and c.s.prev_T_ACL_req == 0.0
+            and c.inp.T_ACL_act <= c.cal.acl.release_threshold and c.sig.clutch_open)
+
+
+def g_limp_recovered(c: Ctx) -> bool:
+    return (c.s.faults_active == 0 and c.inp.v_veh <= c.cal.launch.standstill_speed
+            and c.inp.st_veh_dynamics == MsgStatus.OK)
+
+
+# actions -----------------------------------------------------------------------------
+def a_shift_done(c: Ctx) -> None:
+    s = c.s
+    s.current_gear = s.target_gear
+    s.kind = K.NONE
+    s.shift_counter = (s.shift_counter + 1) % 256
+    s.time_since_shift = 0.0
+    s.consecutive_aborts = 0
+    s.faults_latched &= ~supervision.SHIFT_EVENT_MASK
+
+
+def a_adopt_gear(c: Ctx) -> None:
+    c.s.current_gear = c.s.target_gear = c.sig.gear_meas
+
+
+def a_reengage(c: Ctx) -> None:
+    s = c.s
+    s.from_gear = 0
+    s.target_gear = schedule.gear_for_speed(c.inp, c.cal)
+    s.kind = K.REENGAGE
+    s.shift_time = 0.0
+    s.prev_tq_limit = clamp(c.inp.T_driver, c.sig.T_lo, c.sig.T_hi)
+
+
+def a_reengage_in_gear(c: Ctx) -> None:
+    a_reengage(c)
+    c.s.target_gear = c.sig.gear_meas
+
+
+def a_gear1(c: Ctx) -> None:
+    c.s.current_gear = c.s.target_gear = 1
+    c.s.kind = K.NONE
+
+
+def a_launch_done(c: Ctx) -> None:
+    c.s.current_gear = c.s.target_gear = 1
+    c.s.time_since_shift = 0.0
+
+
+def a_limp_clear(c: Ctx) -> None:
+    s = c.s
+    s.faults_latched = 0
+    s.acl_inhibit = False
+    s.consecutive_aborts = 0
+    s.kind = K.NONE
+    s.current_gear = s.target_gear = 0
+
+
+def _latcher(code: int, extra: Callable[[Ctx], None] | None = None) -> Callable[[Ctx], None]:
+    def a(c: Ctx) -> None:
+        _latch(c, code)
+        if extra is not None:
+            extra(c)
+    return a
+
+
+def a_engage_fault(c: Ctx) -> None:
+    """ENGAGE / SYNCHRONISER timeout: which fault the sleeve position tells."""
+    t = c.s.target_gear
+    if t == 5:
+        _latch(c, F.ACL_NOT_FOLLOWING)
+        return
+    x = c.x(t)
+    if x < c.cal.sleeve.moved_mm:
+        _latch(c, F.SLEEVE_NOT_MOVING)
+    elif x < c.cal.sleeve.blocker_mm + c.cal.sleeve.neutral_band_mm and c.dw_rpm(t) > c.cal.sync.dw_rpm:
+        _latch(c, F.SYNC_TIMEOUT)
+    else:
+        _latch(c, F.SLEEVE_NOT_ENGAGED)
+
+
+def a_disengage_fault(c: Ctx) -> None:
+    if c.s.from_gear == 5:
+        _latch(c, F.ACL_NOT_FOLLOWING)
+    else:
+        _latch(c, F.SLEEVE_NOT_NEUTRAL)
+
+
+def a_drive_low_speed(c: Ctx) -> None:
+    c.s.kind = K.NONE
+
+
+# The table. Per source phase, rows are tried top to bottom: faults first, then
+# timeouts, then progress. One row per (src, dst, reason); tests/tcu walk it.
+T = Transition
+SHIFT_PHASES = (P.HANDOVER, P.DISENGAGE, P.SYNC, P.ENGAGE, P.RELEASE, P.TORQUE_CUT,
+                P.CLUTCH_OPEN, P.SYNCHRONISER, P.CLUTCH_CLOSE, P.TORQUE_RESUME,
+                P.MOTORING_ASSIST)
+
+TRANSITIONS: tuple[Transition, ...] = (
+    # DRIVE
+    T(P.DRIVE, P.LIMP, "limp fault", g_need_limp),
+    T(P.DRIVE, P.NEUTRAL, "engine stalled", g_stalled, a_adopt_gear),
+    T(P.DRIVE, P.ABORT, "gear lost", g_gear_lost, _latcher(F.SLEEVE_NOT_ENGAGED), F.SLEEVE_NOT_ENGAGED),
+    T(P.DRIVE, P.CREEP, "engine speed low", g_drive_low_speed, a_drive_low_speed),
+    T(P.DRIVE, P.HANDOVER, "upshift (ACL)", _want({K.ACL_UP}), _start_shift),
+    T(P.DRIVE, P.HANDOVER, "power downshift (ACL)", _want({K.ACL_DOWN}), _start_shift),
+    T(P.DRIVE, P.TORQUE_CUT, "upshift (conventional)", _want({K.CONV_UP}), _start_shift),
+    T(P.DRIVE, P.TORQUE_CUT, "downshift (conventional or braking)", _want({K.CONV_DOWN}), _start_shift),
+    T(P.DRIVE, P.MOTORING_ASSIST, "tip-out", g_tip_out),
+    # ACL shift
+    T(P.HANDOVER, P.ABORT, "fault", g_abort),
+    T(P.HANDOVER, P.ABORT, "timeout", _timeout("t_handover"), _latcher(F.HANDOVER_TIMEOUT), F.HANDOVER_TIMEOUT),
+    T(P.HANDOVER, P.DISENGAGE, "gear unloaded (eq. 9)", g_handover_done),
+    T(P.DISENGAGE, P.ABORT, "fault", g_abort),
+    T(P.DISENGAGE, P.ABORT, "sleeve not moving", g_sleeve_stuck, _latcher(F.SLEEVE_NOT_MOVING), F.SLEEVE_NOT_MOVING),
+    T(P.DISENGAGE, P.ABORT, "timeout", _timeout("t_disengage"), a_disengage_fault, F.SLEEVE_NOT_NEUTRAL),
+    T(P.DISENGAGE, P.SYNC, "neutral (ACL shift)", g_neutral_acl),
+    T(P.DISENGAGE, P.SYNCHRONISER, "neutral (conventional shift)", g_neutral_conv),
+    T(P.SYNC, P.ABORT, "fault", g_abort),
+    T(P.SYNC, P.ABORT, "timeout", _timeout("t_sync"), _latcher(F.SYNC_TIMEOUT), F.SYNC_TIMEOUT),
+    T(P.SYNC, P.ENGAGE, "synchronous for N cycles", g_synchronous),
+    T(P.ENGAGE, P.ABORT, "fault", g_abort),
+    T(P.ENGAGE, P.ABORT, "timeout", _timeout("t_engage"), a_engage_fault, F.SLEEVE_NOT_ENGAGED),
+    T(P.ENGAGE, P.SYNC, "synchronism lost before the blocker", g_lost_sync),
+    T(P.ENGAGE, P.RELEASE, "target engaged", g_engaged_target),
+    T(P.RELEASE, P.ABORT, "fault", g_abort),
+    T(P.RELEASE, P.ABORT, "timeout", _timeout("t_release"), _latcher(F.RELEASE_TIMEOUT), F.RELEASE_TIMEOUT),
+    T(P.RELEASE, P.DRIVE, "ACL released, torque restored", g_released, a_shift_done),
+    # conventional shift (AMT, MT, braking downshift)
+    T(P.TORQUE_CUT, P.ABORT, "fault", g_abort),
+    T(P.TORQUE_CUT, P.ABORT, "timeout", _timeout("t_torque_cut"),
+      _latcher(F.TORQUE_INTERVENTION_IGNORED), F.TORQUE_INTERVENTION_IGNORED),
+    T(P.TORQUE_CUT, P.CLUTCH_OPEN, "torque cut", g_torque_cut),
+    T(P.CLUTCH_OPEN, P.ABORT, "fault", g_abort),
+    T(P.CLUTCH_OPEN, P.ABORT, "timeout", _timeout("t_clutch_open"),
+      _latcher(F.CLUTCH_NOT_FOLLOWING), F.CLUTCH_NOT_FOLLOWING),
+    T(P.CLUTCH_OPEN, P.DISENGAGE, "clutch open", g_clutch_opened),
+    T(P.SYNCHRONISER, P.ABORT, "fault", g_abort),
+    T(P.SYNCHRONISER, P.ABORT, "timeout", _timeout("t_synchroniser"), a_engage_fault, F.SYNC_TIMEOUT),
+    T(P.SYNCHRONISER, P.CREEP, "engaged at low speed", g_engaged_low_speed, a_gear1),
+    T(P.SYNCHRONISER, P.CLUTCH_CLOSE, "target engaged", g_engaged_target),
+    T(P.CLUTCH_CLOSE, P.ABORT, "fault", g_abort),
+    T(P.CLUTCH_CLOSE, P.ABORT, "timeout", _timeout("t_clutch_close"),
+      _latcher(F.CLUTCH_NOT_FOLLOWING), F.CLUTCH_NOT_FOLLOWING),
+    T(P.CLUTCH_CLOSE, P.CREEP, "primary speed low", g_primary_low, a_gear1),
+    T(P.CLUTCH_CLOSE, P.TORQUE_RESUME, "clutch locked", g_clutch_locked),
+    T(P.TORQUE_RESUME, P.ABORT, "fault", g_abort),
+    T(P.TORQUE_RESUME, P.ABORT, "timeout", _timeout("t_torque_resume"),
+      _latcher(F.TORQUE_INTERVENTION_IGNORED), F.TORQUE_INTERVENTION_IGNORED),
+    T(P.TORQUE_RESUME, P.DRIVE, "torque restored", g_resumed, a_shift_done),
+    # tip-out
+    T(P.MOTORING_ASSIST, P.ABORT, "fault", g_abort),
+    T(P.MOTORING_ASSIST, P.ABORT, "ACL not released", g_motoring_stuck,
+      _latcher(F.ACL_NOT_FOLLOWING), F.ACL_NOT_FOLLOWING),
+    T(P.MOTORING_ASSIST, P.DRIVE, "assist ended", g_motoring_done),
+    # standstill, launch, creep, neutral
+    T(P.LAUNCH, P.LIMP, "limp fault", g_need_limp),
+    T(P.LAUNCH, P.NEUTRAL, "engine stalled", g_stalled),
+    T(P.LAUNCH, P.CREEP, "timeout", _timeout("t_launch"),
+      _latcher(F.CLUTCH_NOT_FOLLOWING), F.CLUTCH_NOT_FOLLOWING),
+    T(P.LAUNCH, P.CREEP, "pedal released", g_launch_given_up),
+    T(P.LAUNCH, P.DRIVE, "clutch locked", g_launch_locked, a_launch_done),
+    T(P.CREEP, P.LIMP, "limp fault", g_need_limp),
+    T(P.CREEP, P.NEUTRAL, "engine not running", g_engine_off),
+    T(P.CREEP, P.ABORT, "1st gear not engaged", g_gear_select_timeout,
+      _latcher(F.SLEEVE_NOT_ENGAGED), F.SLEEVE_NOT_ENGAGED),
+    T(P.CREEP, P.LAUNCH, "pedal pressed or rolling", g_creep_launch, a_gear1),
+    T(P.NEUTRAL, P.LIMP, "limp fault", g_need_limp),
+    T(P.NEUTRAL, P.LIMP, "1st gear not engaged", g_neutral_select_timeout,
+      _latcher(F.SLEEVE_NOT_ENGAGED), F.SLEEVE_NOT_ENGAGED),
+    T(P.NEUTRAL, P.CREEP, "1st gear engaged at standstill", g_neutral_gear1, a_gear1),
+    T(P.NEUTRAL, P.DRIVE, "rolling in gear, clutch locked", g_rolling_in_gear_locked, a_adopt_gear),
+    T(P.NEUTRAL, P.CLUTCH_CLOSE, "rolling in gear, clutch open", g_rolling_in_gear_open, a_reengage_in_gear),
+    T(P.NEUTRAL, P.SYNCHRONISER, "rolling in neutral", g_rolling_no_gear, a_reengage),
+    # abort and limp
+    T(P.ABORT, P.LIMP, "limp fault, timeout or repeated aborts", g_abort_limp),
+    T(P.ABORT, P.DRIVE, "settled in gear", g_abort_settled_in_gear, a_adopt_gear),
+    T(P.ABORT, P.NEUTRAL, "settled in neutral", g_abort_settled_neutral),
+    T(P.LIMP, P.NEUTRAL, "faults cleared at standstill", g_limp_recovered, a_limp_clear),
+)
+del T
+
+_ROWS_FROM: dict[int, tuple[int, ...]] = {
+    int(p): tuple(i for i, t in enumerate(TRANSITIONS) if t.src == p) for p in P}
+
+
+# -------------------------------------------------------------------- phase entry
+def _enter(c: Ctx, phase: int) -> None:
+    s = c.s
+    if phase == P.SYNC:
+        s.dw0 = c.dw(s.target_gear)
+        s.sync_time = 0.0
+        s.sync_count = 0
+        s.pid_i = 0.0
+        s.pid_e_prev = 0.0
+        s.pid_d = 0.0
+    elif phase == P.ABORT:
+        s.consecutive_aborts += 1
+    elif phase == P.MOTORING_ASSIST:
+        s.exiting = False
+        s.shift_time = 0.0
+    elif phase in (P.LAUNCH, P.CLUTCH_CLOSE):
+        s.lock_count = 0
+        if phase == P.CLUTCH_CLOSE:
+            s.prev_T_CL_req = max(s.prev_T_CL_req, c.conv().cl_close_start)
+    elif phase == P.DRIVE:
+        s.kind = K.NONE
+
+
+# ------------------------------------------------------------------ phase outputs
+class Out:
+    """Mutable output record filled by a phase function."""
+    __slots__ = ("tq_type", "tq_path", "tq_value", "T_ACL", "T_CL", "t12", "t34", "F")
+
+    def __init__(self):
+        self.tq_type, self.tq_path, self.tq_value = Q.NONE, TqReqPath.SLOW, 0.0
+        self.T_ACL, self.T_CL = 0.0, 0.0
+        self.t12, self.t34, self.F = S.NEUTRAL, S.NEUTRAL, 0.0
+
+    def rails(self, pair: tuple[int, int], force: float) -> None:
+        self.t12, self.t34 = pair
+        self.F = force
+
+
+def _rails_select(c: Ctx, gear: int) -> tuple[int, int]:
+    """Rails toward gear, passing the other rail through neutral first."""
+    r = rail_of(gear)
+    if r == 12 and not c.sig.neutral34:
+        return S.NEUTRAL, S.NEUTRAL
+    if r == 34 and not c.sig.neutral12:
+        return S.NEUTRAL, S.NEUTRAL
+    return rails_for(gear)
+
+
+def _hold_gear(c: Ctx, o: Out, gear: int) -> None:
+    o.rails(rails_for(gear), c.cal.sleeve.F_hold)
+    if gear == 5:
+        o.T_ACL = c.cal.acl.T_lock
+
+
+def _tq(o: Out, kind: int, value: float, path: int = TqReqPath.FAST) -> None:
+    o.tq_type, o.tq_value, o.tq_path = kind, value, path
+
+
+def _tq_ramp_to_driver(c: Ctx, o: Out, rate: float, kind: int = Q.EXACT) -> None:
+    """Torque request ramping from the last one to the driver's demand; NONE on arrival."""
+    s = c.s
+    start = s.prev_tq_value if s.prev_tq_type != Q.NONE else c.T_drv()
+    v = ramp(start, c.T_drv(), rate, c.cal.cycle_time)
+    if v == c.T_drv() or (kind == Q.LIMIT_DOWN and v >= c.T_drv()):
+        _tq(o, Q.NONE, 0.0, TqReqPath.SLOW)
+    else:
+        _tq(o, kind, v)
+
+
+def o_drive(c: Ctx, o: Out) -> None:
+    _hold_gear(c, o, c.s.current_gear)
+    o.T_CL = c.cal.clutch.T_full
+
+
+def o_handover(c: Ctx, o: Out) -> None:
+    s, cal, sec = c.s, c.cal, c.cal.upshift
+    dt = cal.cycle_time
+    o.rails(rails_for(s.from_gear), cal.sleeve.F_hold)
+    o.T_CL = cal.clutch.T_full
+    if s.from_gear == 5:                      # the locked ACL is the gear: slip it to the plateau
+        o.T_ACL = ramp(s.prev_T_ACL_req, s.T_acl_plateau, sec.acl_ramp_down, dt)
+        return
+    # eq. 9: the gear is unloaded when T_ACL = T_e - J* omega_dot
+    T_unload = c.T_drv() - cal.J_star * c.sig.wdot_p
+    s.T_acl_ho = clamp(T_unload, 0.0, s.T_acl_plateau)
+    o.T_ACL = ramp(s.prev_T_ACL_req, s.T_acl_ho, sec.acl_ramp_up, dt)
+    T_eng = clamp(s.T_acl_ho + cal.J_star * c.sig.wdot_p, c.sig.T_lo, c.sig.T_hi)
+    start = s.prev_tq_value if s.prev_tq_type != Q.NONE else s.prev_tq_limit
+    _tq(o, Q.EXACT, ramp(start, T_eng, sec.tq_ramp_down, dt))
+
+
+def o_disengage(c: Ctx, o: Out) -> None:
+    s, cal = c.s, c.cal
+    o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_disengage)
+    if s.kind in (K.ACL_UP, K.ACL_DOWN):
+        o.T_CL = cal.clutch.T_full
+        o.T_ACL = s.prev_T_ACL_req                       # hold: keeps the gear unloaded
+        _tq(o, Q.EXACT, c.inp.T_ACL_act + cal.J_star * c.sig.wdot_p)
+    else:
+        o.T_CL = 0.0
+        if s.from_gear == 5:
+            o.T_ACL = ramp(s.prev_T_ACL_req, 0.0, cal.upshift.acl_ramp_down, cal.cycle_time)
+        _tq_cut(c, o)
+
+
+def _sync_torque(c: Ctx) -> float:
+    """Engine torque request during synchronisation, eq. 26 with the eq. 24 feed-forward:
+    T_req = T_ACL + J* d(omega_ref)/dt + PID(e), e = omega_ref - omega_p (eq. 25), where
+    omega_ref runs from the start speed to (omega_p)_next in the target sync time
+    (sync.reference_ramp) or is (omega_p)_next itself."""
+    s, cal, inp = c.s, c.cal, c.inp
+    dt, k = cal.cycle_time, cal.sync
+    T_sync = (cal.upshift if s.kind == K.ACL_UP else cal.downshift).sync_time
+    w_next = inp.omega_s * cal.tau(s.target_gear)
+    v = cal.vehicle
+    wdot_next = inp.a_x / v.wheel_radius * v.final_ratio * cal.tau(s.target_gear)
+    frac = clamp(1.0 - s.sync_time / T_sync, 0.0, 1.0)
+    w_ref = w_next + (s.dw0 * frac if k.reference_ramp else 0.0)
+    rate = wdot_next - (s.dw0 / T_sync if s.sync_time + k.ff_lead < T_sync else 0.0)
+    base = inp.T_ACL_act + cal.J_star * rate
+    e = w_ref - inp.omega_p
+    # PID with a filtered derivative, output clamp and conditional-integration anti-windup
+    a = dt / (k.d_filter + dt)
+    s.pid_d += a * (k.kd * (e - s.pid_e_prev) / dt - s.pid_d)
+    i_new = clamp(s.pid_i + k.ki * e * dt, -k.i_limit, k.i_limit)
+    u = clamp(k.kp * e + i_new + s.pid_d, -k.out_limit, k.out_limit)
+    T = base + u
+    if (T > c.sig.T_hi and e > 0.0) or (T < c.sig.T_lo and e < 0.0):
+        i_new = s.pid_i                          # saturated: do not wind up
+        u = clamp(k.kp * e + i_new + s.pid_d, -k.out_limit, k.out_limit)
+        T = base + u
+    s.pid_i, s.pid_e_prev = i_new, e
+    s.sync_time += dt
+    return clamp(T, c.sig.T_lo, c.sig.T_hi)
+
+
+def o_sync(c: Ctx, o: Out) -> None:
+    s, cal = c.s, c.cal
+    o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_hold)
+    o.T_CL = cal.clutch.T_full
+    rate = cal.upshift.acl_ramp_up
+    o.T_ACL = ramp(s.prev_T_ACL_req, s.T_acl_plateau, rate, cal.cycle_time)   # trapezoid: flat top
+    _tq(o, Q.EXACT, _sync_torque(c))
+    s.sync_count = s.sync_count + 1 if c.dw_rpm(s.target_gear) <= cal.sync.dw_rpm else 0
+
+
+def o_engage(c: Ctx, o: Out) -> None:
+    s, cal = c.s, c.cal
+    o.T_CL = cal.clutch.T_full
+    if s.target_gear == 5:
+        o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_hold)
+        o.T_ACL = ramp(s.prev_T_ACL_req, cal.acl.T_lock, cal.upshift.acl_ramp_up, cal.cycle_time)
+    else:
+        o.rails(rails_for(s.target_gear), cal.sleeve.F_engage)
+        o.T_ACL = s.prev_T_ACL_req
+    _tq(o, Q.EXACT, _sync_torque(c))
+
+
+def o_release(c: Ctx, o: Out) -> None:
+    s, cal = c.s, c.cal
+    o.T_CL = cal.clutch.T_full
+    _hold_gear(c, o, s.target_gear)
+    if s.target_gear != 5:
+        o.T_ACL = ramp(s.prev_T_ACL_req, 0.0, cal.upshift.acl_ramp_down, cal.cycle_time)
+    _tq_ramp_to_driver(c, o, cal.upshift.tq_ramp_up)
+
+
+def _tq_cut(c: Ctx, o: Out) -> None:
+    p, s = c.conv(), c.s
+    target = clamp(p.cut_torque, c.sig.T_lo, c.sig.T_hi)
+    start = s.prev_tq_value if s.prev_tq_type != Q.NONE else s.prev_tq_limit
+    _tq(o, Q.LIMIT_DOWN, ramp(start, target, p.cut_ramp, c.cal.cycle_time))
+
+
+def o_torque_cut(c: Ctx, o: Out) -> None:
+    _hold_gear(c, o, c.s.from_gear)
+    o.T_CL = c.cal.clutch.T_full
+    _tq_cut(c, o)
+
+
+def o_clutch_open(c: Ctx, o: Out) -> None:
+    _hold_gear(c, o, c.s.from_gear)
+    o.T_CL = ramp(c.s.prev_T_CL_req, 0.0, c.conv().cl_open_ramp, c.cal.cycle_time)
+    _tq_cut(c, o)
+
+
+def _speed_match(c: Ctx, o: Out, w_target: float) -> None:
+    p = c.conv()
+    if p.speed_match:
+        _tq(o, Q.EXACT, clamp(p.kp_match * (w_target - c.inp.omega_e), c.sig.T_lo, c.sig.T_hi))
+    else:
+        _tq_cut(c, o)
+
+
+def o_synchroniser(c: Ctx, o: Out) -> None:
+    s, cal, p = c.s, c.cal, c.conv()
+    o.T_CL = 0.0
+    t = s.target_gear
+    if t == 5:
+        o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_hold)
+        o.T_ACL = ramp(s.prev_T_ACL_req, cal.acl.T_lock, cal.upshift.acl_ramp_up, cal.cycle_time)
+    elif c.sig.clutch_open:
+        o.rails(_rails_select(c, t), p.F_synchroniser)
+    else:
+        o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_hold)
+    _speed_match(c, o, c.inp.omega_s * cal.tau(t))
+
+
+def o_clutch_close(c: Ctx, o: Out) -> None:
+    s, cal, p = c.s, c.cal, c.conv()
+    _hold_gear(c, o, s.target_gear)
+    o.T_CL = ramp(s.prev_T_CL_req, cal.clutch.T_full, p.cl_close_ramp, cal.cycle_time)
+    _speed_match(c, o, c.inp.omega_p)
+    s.lock_count = s.lock_count + 1 if abs(c.sig.slip_cl) <= cal.clutch.lock_slip_rpm * RPM else 0
+
+
+def o_torque_resume(c: Ctx, o: Out) -> None:
+    _hold_gear(c, o, c.s.target_gear)
+    o.T_CL = c.cal.clutch.T_full
+    _tq_ramp_to_driver(c, o, c.conv().resume_ramp, Q.LIMIT_DOWN)
+
+
+def o_motoring(c: Ctx, o: Out) -> None:
+    s, cal, m = c.s, c.cal, c.cal.motoring
+    _hold_gear(c, o, s.current_gear)
+    o.T_CL = cal.clutch.T_full
+    if not s.exiting:
+        inp = c.inp
+        if (inp.pedal > m.pedal_max or inp.T_driver > 0.0 or inp.v_veh < m.speed_min
+                or inp.brake_switch == 1 or s.current_gear < m.gear_min
+                or _schedule(c)[1] != K.NONE):
+            s.exiting = True
+            s.shift_time = 0.0
+    else:
+        s.shift_time += cal.cycle_time
+    target = 0.0 if s.exiting else m.T_acl
+    o.T_ACL = ramp(s.prev_T_ACL_req, target, m.ramp, cal.cycle_time)
+
+
+def o_launch(c: Ctx, o: Out) -> None:
+    s, cal, L = c.s, c.cal, c.cal.launch
+    inp = c.inp
+    _hold_gear(c, o, 1)
+    frac = clamp((inp.pedal - L.pedal_on) / (1.0 - L.pedal_on), 0.0, 1.0)
+    w_tgt = max((L.rpm_target_min + frac * (L.rpm_target_max - L.rpm_target_min)) * RPM, inp.omega_p)
+    T_cl = clamp(inp.T_e + L.kp_speed * (inp.omega_e - w_tgt), 0.0, cal.clutch.T_full)
+    if s.lock_count >= cal.clutch.lock_cycles - 1 and abs(c.sig.slip_cl) <= cal.clutch.lock_slip_rpm * RPM:
+        T_cl = cal.clutch.T_full
+    o.T_CL = ramp(s.prev_T_CL_req, T_cl, L.cl_ramp, cal.cycle_time)
+    s.lock_count = s.lock_count + 1 if abs(c.sig.slip_cl) <= cal.clutch.lock_slip_rpm * RPM else 0
+
+
+def o_creep(c: Ctx, o: Out) -> None:
+    s, cal, L, inp = c.s, c.cal, c.cal.launch, c.inp
+    if c.engaged(1):
+        _hold_gear(c, o, 1)
+        hold = inp.brake_pressure >= L.hold_brake_bar and inp.v_veh <= L.standstill_speed
+        target = 0.0 if (hold or not c.sig.engine_running) else L.creep_torque
+        o.T_CL = ramp(s.prev_T_CL_req, target, L.creep_ramp, cal.cycle_time) if target > 0.0 else 0.0
+    else:
+        o.T_CL = 0.0
+        if c.sig.clutch_open:
+            o.rails(_rails_select(c, 1), cal.amt.F_synchroniser)
+        else:
+            o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_hold)
+
+
+def o_neutral(c: Ctx, o: Out) -> None:
+    cal, inp = c.cal, c.inp
+    o.T_CL = 0.0
+    select = (c.sig.engine_running and inp.v_veh <= cal.launch.creep_speed_max
+              and not c.need_limp and c.sig.clutch_open)
+    if select:
+        o.rails(_rails_select(c, 1), cal.amt.F_synchroniser)
+    else:
+        o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_hold)
+
+
+def o_abort(c: Ctx, o: Out) -> None:
+    """Safe reaction: release the ACL, hold (or return to) a gear whose speeds match,
+    else neutral with the clutch open; torque back to the driver only in gear."""
+    s, cal, inp = c.s, c.cal, c.inp
+    dt = cal.cycle_time
+    g = c.sig.gear_meas if 1 <= c.sig.gear_meas <= 4 else 0
+    if g == 0 and 1 <= s.from_gear <= 4 and c.dw_rpm(s.from_gear) <= cal.sleeve.engage_dw_max_rpm:
+        g = s.from_gear
+    o.T_ACL = ramp(s.prev_T_ACL_req, 0.0, cal.upshift.acl_ramp_down, dt)
+    keep = g != 0 and c.sig.engine_running and inp.omega_e >= cal.launch.open_rpm * RPM
+    if g != 0:
+        o.rails(_rails_select(c, g), cal.sleeve.F_engage)
+    else:
+        o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_disengage)
+    if keep and c.engaged(g):
+        o.T_CL = ramp(s.prev_T_CL_req, cal.clutch.T_full, cal.launch.cl_ramp, dt)
+        _tq_ramp_to_driver(c, o, cal.upshift.tq_ramp_up, Q.LIMIT_DOWN)
+    else:
+        o.T_CL = 0.0 if not keep else ramp(s.prev_T_CL_req, 0.0, cal.amt.cl_open_ramp, dt)
+        _tq(o, Q.LIMIT_DOWN, clamp(cal.amt.cut_torque, c.sig.T_lo, c.sig.T_hi))
+
+
+def o_limp(c: Ctx, o: Out) -> None:
+    """Limp: no ACL, no torque interventions, hold the engaged gear 1-4 with the clutch
+    closed while the engine is fast enough, else neutral with the clutch open."""
+    cal, inp = c.cal, c.inp
+    g = c.sig.gear_meas if 1 <= c.sig.gear_meas <= 4 else 0
+    w = inp.omega_e if inp.st_ecu_engine1 == MsgStatus.OK else inp.omega_p
+    o.rails(rails_for(g), cal.sleeve.F_hold)
+    if g and c.sig.engine_running and w >= cal.launch.open_rpm * RPM:
+        o.T_CL = cal.clutch.T_full
+    else:
+        o.T_CL = 0.0
+
+
+_OUTPUT: dict[int, Callable[[Ctx, Out], None]] = {
+    P.DRIVE: o_drive, P.HANDOVER: o_handover, P.DISENGAGE: o_disengage, P.SYNC: o_sync,
+    P.ENGAGE: o_engage, P.RELEASE: o_release, P.TORQUE_CUT: o_torque_cut,
+    P.CLUTCH_OPEN: o_clutch_open, P.SYNCHRONISER: o_synchroniser, P.CLUTCH_CLOSE: o_clutch_close,
+    P.TORQUE_RESUME: o_torque_resume, P.NEUTRAL: o_neutral, P.LAUNCH: o_launch, P.CREEP: o_creep,
+    P.MOTORING_ASSIST: o_motoring, P.ABORT: o_abort, P.LIMP: o_limp,
+}
+
+
+# ------------------------------------------------------------------------ interface
+def initial_state(cal) -> TcuState:
+    """Power-up: NEUTRAL, clutch open, no gear; the first cycles select 1st at standstill
+    or adopt the gear the gearbox is in when rolling."""
+    return TcuState(phase=P.NEUTRAL)
+
+
+def step(inputs: TcuInputs, state: TcuState, cal) -> tuple[TcuOutputs, TcuState]:
+    """One 10 ms cycle: (inputs, state, calibration) -> (outputs, new state). Pure."""
+    s = state.copy()
+    dt = cal.cycle_time
+    s.cycle += 1
+    s.phase_time += dt
+    s.time_since_shift = min(s.time_since_shift + dt, 1.0e9)
+    if s.kind != K.NONE:
+        s.shift_time += dt
+    sig = _derive(inputs, s, cal)
+    c = Ctx(inputs, s, cal, sig)
+    supervision.evaluate(c)
+    s.kickdown = schedule.update_kickdown(s.kickdown, inputs.pedal, s.pedal_prev,
+                                          inputs.v_veh >= cal.launch.creep_speed_max
+                                          and s.phase == P.DRIVE, cal)
+    s.last_transition = -1
+    for i in _ROWS_FROM[s.phase]:
+        row = TRANSITIONS[i]
+        if row.guard(c):
+            if row.action is not None:
+                row.action(c)
+            s.phase = row.dst
+            s.phase_time = 0.0
+            s.last_transition = i
+            _enter(c, row.dst)
+            break
+    o = Out()
+    _OUTPUT[s.phase](c, o)
+    out = TcuOutputs(
+        tq_req_type=int(o.tq_type), tq_req_path=int(o.tq_path), tq_req_value=float(o.tq_value),
+        T_ACL_req=float(o.T_ACL), T_CL_req=float(o.T_CL), sleeve_target_12=int(o.t12),
+        sleeve_target_34=int(o.t34), F_shift=float(o.F),
+        current_gear=int(sig.gear_meas), target_gear=int(s.target_gear if s.kind != K.NONE
+                                                          else s.current_gear),
+        phase=int(s.phase), fault_code=int(supervision.fault_code(s)),
+        shift_counter=int(s.shift_counter), strategy=int(c.strategy()),
+        limp=int(s.phase == P.LIMP))
+    out, corrected = invariants.enforce(out, inputs, s.prev_T_ACL_req, cal)
+    if corrected:
+        s.guard_count += 1
+    s.fault_code = out.fault_code
+    s.prev_T_ACL_req = out.T_ACL_req
+    s.prev_T_CL_req = out.T_CL_req
+    s.prev_tq_type = out.tq_req_type
+    s.prev_tq_value = out.tq_req_value
+    if out.tq_req_type != Q.NONE:
+        s.prev_tq_limit = out.tq_req_value
+    s.pedal_prev = inputs.pedal
+    return out, s

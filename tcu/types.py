@@ -1,0 +1,234 @@
+"""Enumerations and the three records of the TCU core: inputs, outputs, state.
+
+Numbering follows the value tables of ``dbc/aclamt.dbc`` (ShiftPhase, FaultCode,
+Strategy, Gear, TqReqType ...); ``tests/tcu/test_types.py`` checks them against the
+DBC so that the two cannot drift apart. Units are SI unless a name says otherwise.
+"""
+from __future__ import annotations
+
+import dataclasses
+from dataclasses import dataclass
+from enum import IntEnum
+
+
+class ShiftPhase(IntEnum):
+    DRIVE = 0
+    HANDOVER = 1
+    DISENGAGE = 2
+    SYNC = 3
+    ENGAGE = 4
+    RELEASE = 5
+    TORQUE_CUT = 6
+    CLUTCH_OPEN = 7
+    SYNCHRONISER = 8
+    CLUTCH_CLOSE = 9
+    TORQUE_RESUME = 10
+    NEUTRAL = 11
+    LAUNCH = 12
+    CREEP = 13
+    MOTORING_ASSIST = 14
+    ABORT = 15
+    LIMP = 16
+
+
+class FaultCode(IntEnum):
+    NONE = 0
+    TIMEOUT_ECU_ENGINE1 = 1
+    TIMEOUT_ECU_ENGINE2 = 2
+    TIMEOUT_GBX_SPEEDS = 3
+    TIMEOUT_GBX_ACTUATORS = 4
+    TIMEOUT_VEH_DYNAMICS = 5
+    E2E_ECU_ENGINE1 = 11
+    E2E_ECU_ENGINE2 = 12
+    E2E_GBX_SPEEDS = 13
+    E2E_GBX_ACTUATORS = 14
+    E2E_VEH_DYNAMICS = 15
+    SLEEVE_NOT_MOVING = 20
+    SLEEVE_NOT_NEUTRAL = 21
+    SLEEVE_NOT_ENGAGED = 22
+    SYNC_TIMEOUT = 23
+    HANDOVER_TIMEOUT = 24
+    RELEASE_TIMEOUT = 25
+    SPEED_IMPLAUSIBLE = 30
+    TORQUE_INTERVENTION_IGNORED = 31
+    ACL_NOT_FOLLOWING = 32
+    CLUTCH_NOT_FOLLOWING = 33
+    ENGINE_STALLED = 34
+
+
+class Strategy(IntEnum):
+    ACL_AMT = 0
+    AMT = 1
+    MT = 2
+
+
+STRATEGY_BY_NAME = {"acl": Strategy.ACL_AMT, "amt": Strategy.AMT, "mt": Strategy.MT}
+
+
+class Gear(IntEnum):
+    N = 0
+    G1 = 1
+    G2 = 2
+    G3 = 3
+    G4 = 4
+    G5 = 5
+    UNDEFINED = 15
+
+
+class TqReqType(IntEnum):
+    NONE = 0
+    LIMIT_DOWN = 1
+    RAISE = 2
+    EXACT = 3
+
+
+class TqReqPath(IntEnum):
+    SLOW = 0
+    FAST = 1
+
+
+class SleeveTarget(IntEnum):
+    """Per rail: NEUTRAL, LOW (gear 1 or 3, sleeve negative), HIGH (gear 2 or 4, positive)."""
+    NEUTRAL = 0
+    LOW = 1
+    HIGH = 2
+
+
+class ClutchState(IntEnum):
+    OPEN = 0
+    SLIPPING = 1
+    LOCKED = 2
+
+
+class EngineState(IntEnum):
+    OFF = 0
+    RUNNING = 1
+    IDLE_CONTROL = 2
+    REV_LIMIT = 3
+    STALLED = 4
+
+
+class MsgStatus(IntEnum):
+    """Status of one received message as the TCU core sees it."""
+    OK = 0
+    TIMEOUT = 1
+    E2E = 2
+
+
+class ShiftKind(IntEnum):
+    """Which manoeuvre the shift phases are running (internal, not on the bus)."""
+    NONE = 0
+    ACL_UP = 1          # torque-assisted upshift (sections 4-6)
+    ACL_DOWN = 2        # kick-down power downshift with the ACL (eq. 23, 24)
+    CONV_UP = 3         # conventional upshift (AMT / MT strategy)
+    CONV_DOWN = 4       # conventional downshift (AMT / MT, and braking downshift)
+    REENGAGE = 5        # re-engaging a gear from neutral while rolling
+
+
+RX_MESSAGES = ("ECU_Engine1", "ECU_Engine2", "GBX_Speeds", "GBX_Actuators", "VEH_Dynamics")
+
+
+@dataclass(frozen=True)
+class TcuInputs:
+    """One cycle of decoded DBC signals, SI units, plus one status per received message."""
+    omega_e: float = 0.0            # rad/s engine
+    omega_p: float = 0.0            # rad/s primary shaft
+    omega_s: float = 0.0            # rad/s secondary shaft
+    T_e: float = 0.0                # Nm actual engine torque
+    T_driver: float = 0.0           # Nm driver demand before interventions
+    T_e_max: float = 250.0          # Nm full-load torque at current speed
+    T_e_min: float = -30.0          # Nm motoring torque at current speed (negative)
+    pedal: float = 0.0              # 0..1
+    x_12: float = 0.0               # m sleeve 1/2 (negative toward 1st)
+    x_34: float = 0.0               # m sleeve 3/4 (negative toward 3rd)
+    T_ACL_act: float = 0.0          # Nm ACL torque capacity from its pressure
+    acl_state: int = 0              # ClutchState
+    cl_state: int = 0               # ClutchState of the main clutch
+    T_CL_cap: float = 0.0           # Nm main clutch capacity
+    v_veh: float = 0.0              # m/s
+    a_x: float = 0.0                # m/s^2
+    brake_pressure: float = 0.0     # bar
+    brake_switch: int = 0           # 0 released, 1 pressed
+    engine_state: int = 1           # EngineState
+    interv_state: int = 0           # TqReqType the ECU applies now
+    idle_speed_target: float = 0.0  # rad/s (ECU_Engine2 IdleSpeedTarget; 0 = unknown)
+    st_ecu_engine1: int = 0         # MsgStatus
+    st_ecu_engine2: int = 0
+    st_gbx_speeds: int = 0
+    st_gbx_actuators: int = 0
+    st_veh_dynamics: int = 0
+
+
+@dataclass(frozen=True)
+class TcuOutputs:
+    """The command and status signals of TCU_EngineTorqueReq, TCU_ActuatorReq, TCU_Status."""
+    tq_req_type: int = 0            # TqReqType
+    tq_req_path: int = 0            # TqReqPath
+    tq_req_value: float = 0.0       # Nm
+    T_ACL_req: float = 0.0          # Nm ACL capacity request
+    T_CL_req: float = 0.0           # Nm main clutch capacity request
+    sleeve_target_12: int = 0       # SleeveTarget
+    sleeve_target_34: int = 0       # SleeveTarget
+    F_shift: float = 0.0            # N
+    current_gear: int = 0           # Gear
+    target_gear: int = 0            # Gear
+    phase: int = 11                 # ShiftPhase
+    fault_code: int = 0             # FaultCode
+    shift_counter: int = 0          # completed shifts mod 256
+    strategy: int = 0               # Strategy in effect
+    limp: int = 0                   # 0 normal, 1 limp
+
+
+@dataclass
+class TcuState:
+    """Everything the controller remembers between cycles (a C struct: scalars only).
+
+    ``step`` never mutates the state it is given; it returns a new one.
+    """
+    cycle: int = 0                  # cycles since initial_state
+    phase: int = ShiftPhase.NEUTRAL
+    phase_time: float = 0.0         # s in the current phase
+    last_transition: int = -1       # index into core.TRANSITIONS fired this cycle (-1 none)
+    kind: int = ShiftKind.NONE
+    current_gear: int = 0
+    target_gear: int = 0
+    from_gear: int = 0
+    shift_time: float = 0.0         # s since the shift started
+    shift_counter: int = 0
+    time_since_shift: float = 1.0e9  # s since the last shift ended (anti-hunting)
+    consecutive_aborts: int = 0
+    # supervision
+    faults_active: int = 0          # bit mask over core fault indices (conditions now)
+    faults_latched: int = 0         # bit mask of event faults (timeouts) until cleared
+    fault_code: int = 0
+    acl_inhibit: bool = False       # ACL found faulty: conventional shifts only
+    plaus_count: int = 0            # cycles of implausible speeds
+    tq_dev_time: float = 0.0        # s the engine torque deviates from its request
+    T_e_expected: float = 0.0       # Nm first-order model of the engine's response
+    acl_dev_time: float = 0.0       # s the ACL deviates from its request
+    T_ACL_expected: float = 0.0     # Nm first-order model of the ACL response
+    cl_slip_time: float = 0.0       # s main clutch slipping while it should hold
+    # schedule
+    pedal_prev: float = 0.0
+    kickdown: bool = False
+    # shift computations
+    T_acl_plateau: float = 0.0      # Nm ACL torque of the trapezoid's flat part
+    T_acl_ho: float = 0.0           # Nm ACL target of the handover
+    dw0: float = 0.0                # rad/s omega_p - (omega_p)_next at sync start
+    sync_time: float = 0.0          # s since sync start
+    sync_count: int = 0             # consecutive cycles with |dw| under the threshold
+    lock_count: int = 0             # consecutive cycles with clutch slip under threshold
+    pid_i: float = 0.0              # Nm PID integrator
+    pid_e_prev: float = 0.0         # rad/s previous error
+    pid_d: float = 0.0              # Nm filtered derivative term
+    exiting: bool = False           # MOTORING_ASSIST: ramping the ACL back down
+    # memory of the previous outputs (ramps start from them)
+    prev_T_ACL_req: float = 0.0
+    prev_T_CL_req: float = 0.0
+    prev_tq_type: int = 0
+    prev_tq_value: float = 0.0
+    prev_tq_limit: float = 0.0      # Nm the value of the last ramp (for ramps across NONE)
+    guard_count: int = 0            # outputs the invariant guard had to correct (should stay 0)
+
+    def copy(self) -> "TcuState":
+        return dataclasses.replace(self)
