@@ -39,19 +39,18 @@ def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
     from plant.restbus import PlantNode, LockstepMaster, LockstepTimeout, TCU_FRAMES
     from tcu.node import TcuNode, LockstepFollower
 
+    plant = PlantNode(scenario, vehicle=vehicle)
+    tcu = TcuNode(calibration, strategy=strategy or scenario.strategy)
     channel = f"hil-inproc-{uuid.uuid4().hex[:8]}"
     pbus = can.Bus(interface="virtual", channel=channel)
     tbus = can.Bus(interface="virtual", channel=channel)
-    rbus = can.Bus(interface="virtual", channel=channel, receive_own_messages=False) \
-        if (out is not None and record) else None
+    rbus = can.Bus(interface="virtual", channel=channel) if (out is not None and record) else None
     out_dir = Path(out) if out is not None else None
     writer = None
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         if rbus is not None:
             writer = TraceWriter(out_dir / "trace.log", channel="virtual0")
-    plant = PlantNode(scenario, vehicle=vehicle)
-    tcu = TcuNode(calibration, strategy=strategy or scenario.strategy)
     master = LockstepMaster(plant, pbus)
     follower = LockstepFollower(tcu, tbus)
 

@@ -103,9 +103,10 @@ class Recorder(threading.Thread):
         d = msg.data
         fid = msg.arbitration_id
         if fid == 0x010 and len(d) >= 6:
-            self.k = int.from_bytes(d[2:6], "little")
             if (d[1] >> 6) & 0x3 == 2:
                 self.stop_seen = True
+            else:
+                self.k = int.from_bytes(d[2:6], "little")
         elif fid == 0x200 and len(d) >= 4:
             self.gear = d[2] & 0x0F
             self.phase = d[3]

@@ -43,8 +43,11 @@ class TcuNode:
     """Codec + adapter + controller. ``receive(msg, now)`` decodes one frame;
     ``step(now, sync_echo)`` runs one 10 ms cycle and returns the three frames."""
 
-    def __init__(self, calibration: Any = None, strategy: str | None = None, codec: Any = None):
-        from tcu import adapter, calibration as tcal, core
+    def __init__(self, calibration: Any = None, strategy: str | None = None, codec: Any = None,
+                 adapter: Any = None):
+        from tcu import calibration as tcal, core
+        if adapter is None:
+            from tcu import adapter
         if codec is None:
             from dbc.codec import Codec
             codec = Codec()
