@@ -27,6 +27,7 @@ import ipaddress
 import select
 import socket
 import time
+from pathlib import Path
 from typing import Any
 from urllib.parse import urlparse
 
@@ -120,7 +121,7 @@ def _open_socketcan(chan: Any, cfg: dict[str, Any]) -> can.BusABC:
         raise BusOpenError(f"socketcan {chan}: this Python has no AF_CAN; use "
                            "CAN_INTERFACE=remote with the hub, or virtual")
     try:
-        return can.Bus(interface="socketcan", channel=chan, ignore_config=True, **cfg)
+        bus = can.Bus(interface="socketcan", channel=chan, ignore_config=True, **cfg)
     except (OSError, can.CanError) as exc:
         code = getattr(exc, "errno", None) or getattr(exc.__cause__, "errno", None) \
             or getattr(exc.__context__, "errno", None)
@@ -137,6 +138,19 @@ def _open_socketcan(chan: Any, cfg: dict[str, Any]) -> can.BusABC:
             raise BusOpenError(f"socketcan: {chan} is down; `sudo ip link set up "
                                f"{chan}`") from None
         raise BusOpenError(f"socketcan {chan}: {exc}") from None
+    if not _link_up(str(chan)):
+        bus.shutdown()
+        raise BusOpenError(f"socketcan: {chan} is down; `sudo ip link set up {chan}`")
+    return bus
+
+
+def _link_up(chan: str) -> bool:
+    """IFF_UP of a network interface (True when it cannot be told)."""
+    try:
+        flags = int(Path(f"/sys/class/net/{chan}/flags").read_text().strip(), 16)
+    except (OSError, ValueError):
+        return True
+    return bool(flags & 0x1)
 
 
 def _open_hub(chan: Any, cfg: dict[str, Any], allow_non_loopback: bool) -> can.BusABC:

@@ -414,12 +414,14 @@ class Codec:
     # -- encoding --------------------------------------------------------------------
 
     def encode(self, name: str, values: Mapping[str, Any], *,
-               counter: int | None = None, timestamp: float = 0.0) -> can.Message:
+               counter: int | None = None, timestamp: float = 0.0,
+               saturate: bool = False) -> can.Message:
         """Frame of message ``name`` with ``values`` (physical units, or value-table
         labels); every payload signal must be given. The alive counter (this codec's,
         +1 per call, unless ``counter`` forces one) and the CRC are filled in.
-        Raises EncodeError for an unknown message or signal, a missing signal, or a
-        value outside the DBC range."""
+        Raises EncodeError for an unknown message or signal, a missing signal, a
+        value that is not a finite number, or one outside the DBC range, unless
+        ``saturate`` (a sensor that clips: out-of-range values become min / max)."""
         spec = self.messages.get(name)
         if spec is None:
             raise EncodeError(f"unknown message {name!r}")
@@ -433,6 +435,10 @@ class Codec:
                 raise EncodeError(f"{name}: missing signal(s) {', '.join(missing)}") from None
             r = sig.to_raw(value, where)
             if r < sig.raw_min or r > sig.raw_max:
+                if saturate:
+                    r = sig.raw_min if r < sig.raw_min else sig.raw_max
+                    raw[sig.name] = r
+                    continue
                 raise EncodeError(
                     f"{name}.{sig.name} = {value!r} {sig.unit} is out of range "
                     f"[{sig.minimum:.10g}, {sig.maximum:.10g}]")

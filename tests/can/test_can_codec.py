@@ -344,3 +344,20 @@ def test_failures_are_counted_per_message_and_reason(tx: Codec, rx: Codec) -> No
     assert rx.failures["ECU_Engine1"]["LENGTH"] == 2          # str enum: plain keys work
     assert rx.failure_count("ECU_Engine1") == 2
     assert rx.failure_count("GBX_Speeds", Reason.CRC) == 1
+
+
+def test_saturate_clips_instead_of_raising(tx: Codec, rx: Codec) -> None:
+    values = dict(TYPICAL["VEH_Dynamics"], LongAccel=-50.0, VehicleSpeed=1e6)
+    res = rx.decode(tx.encode("VEH_Dynamics", values, saturate=True), 0.0)
+    assert res.values["LongAccel"] == -32.0 and res.values["VehicleSpeed"] == 655.35
+    with pytest.raises(EncodeError, match="not a finite number"):
+        tx.encode("VEH_Dynamics", dict(values, LongAccel=math.nan), saturate=True)
+
+
+def test_forced_counter_for_fault_injection(tx: Codec, rx: Codec) -> None:
+    a = tx.encode("GBX_Speeds", TYPICAL["GBX_Speeds"], counter=7)
+    assert a.data[1] & 0x0F == 7
+    assert tx.spec("GBX_Speeds").tx_counter == 0          # own counter untouched
+    assert rx.decode(a, 0.0).ok
+    assert rx.decode(tx.encode("GBX_Speeds", TYPICAL["GBX_Speeds"], counter=7),
+                     0.01).reason is Reason.COUNTER
