@@ -64,6 +64,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "T_lock": ("float", 10.0, 400.0, "Nm, ACL capacity commanded as 5th gear (locked)"),
         "release_threshold": ("float", 0.0, 50.0, "Nm, ACL counts as released under this"),
         "lock_slip_rpm": ("float", 1.0, 500.0, "rpm, ACL slip under which it counts as locked"),
+        "release_end": ("float", 0.0, 200.0, "Nm, ACL torque under which a release phase may end"),
+        "lead_time": ("float", 0.0, 0.5, "s, lead added to ACL ramps (inverts the pressure lag)"),
     },
     "sleeve": {
         "neutral_band_mm": ("float", 0.1, 3.0, "mm, |x| under this is neutral"),

@@ -286,15 +286,15 @@ def _unloaded_torque(c: Ctx) -> float:
 def g_handover_done(c: Ctx) -> bool:
     s, tol = c.s, c.cal.upshift.handover_tol
     if s.from_gear == 5:
-        return s.prev_T_ACL_req <= s.T_acl_plateau
+        return s.acl_ramp <= s.T_acl_plateau
     return (abs(_unloaded_torque(c)) <= tol and abs(c.inp.T_ACL_act - s.T_acl_ho) <= tol
-            and s.prev_T_ACL_req == s.T_acl_ho)
+            and s.acl_ramp == s.T_acl_ho)
 
 
 def g_neutral_reached(c: Ctx) -> bool:
     ok = c.sig.neutral12 and c.sig.neutral34
     if c.s.from_gear == 5 and c.s.kind in (K.CONV_UP, K.CONV_DOWN):
-        ok = ok and c.inp.T_ACL_act <= c.cal.acl.release_threshold and c.s.prev_T_ACL_req == 0.0
+        ok = ok and c.inp.T_ACL_act <= c.cal.acl.release_end and c.s.acl_ramp == 0.0
     return ok
 
 
@@ -320,7 +320,7 @@ def g_synchronous(c: Ctx) -> bool:
 def g_engaged_target(c: Ctx) -> bool:
     t = c.s.target_gear
     if t == 5:
-        return (c.s.prev_T_ACL_req >= c.cal.acl.T_lock
+        return (c.s.acl_ramp >= c.cal.acl.T_lock
                 and c.dw_rpm(5) <= c.cal.acl.lock_slip_rpm)
     return c.engaged(t)
 
@@ -333,8 +333,8 @@ def g_lost_sync(c: Ctx) -> bool:
 
 def g_released(c: Ctx) -> bool:
     s = c.s
-    acl_ok = (s.target_gear == 5) or (s.prev_T_ACL_req == 0.0
-                                      and c.inp.T_ACL_act <= c.cal.acl.release_threshold)
+    acl_ok = (s.target_gear == 5) or (s.acl_ramp == 0.0
+                                      and c.inp.T_ACL_act <= c.cal.acl.release_end)
     return acl_ok and s.prev_tq_type == Q.NONE
 
 
@@ -364,8 +364,8 @@ def g_resumed(c: Ctx) -> bool:
 
 
 def g_motoring_done(c: Ctx) -> bool:
-    return (c.s.exiting and c.s.prev_T_ACL_req == 0.0
-            and c.inp.T_ACL_act <= c.cal.acl.release_threshold)
+    return (c.s.exiting and c.s.acl_ramp == 0.0
+            and c.inp.T_ACL_act <= c.cal.acl.release_end)
 
 
 def g_motoring_stuck(c: Ctx) -> bool:
@@ -423,7 +423,7 @@ def g_abort_limp(c: Ctx) -> bool:
 
 def g_abort_settled_in_gear(c: Ctx) -> bool:
     g = c.sig.gear_meas
-    return (1 <= g <= 4 and c.s.prev_T_ACL_req == 0.0
+    return (1 <= g <= 4 and c.s.acl_ramp == 0.0
             and c.inp.T_ACL_act <= c.cal.acl.release_threshold
             and abs(c.sig.slip_cl) <= c.cal.clutch.lock_slip_rpm * RPM and not c.sig.clutch_open
             and c.s.prev_tq_type == Q.NONE and c.inp.omega_e >= c.cal.launch.open_rpm * RPM)
@@ -431,7 +431,7 @@ def g_abort_settled_in_gear(c: Ctx) -> bool:
 
 def g_abort_settled_neutral(c: Ctx) -> bool:
     low = c.inp.omega_e < c.cal.launch.open_rpm * RPM or not c.sig.engine_running
-    return ((c.sig.gear_meas in (0, 5) or low) and c.s.prev_T_ACL_req == 0.0
+    return ((c.sig.gear_meas in (0, 5) or low) and c.s.acl_ramp == 0.0
             and c.inp.T_ACL_act <= c.cal.acl.release_threshold and c.sig.clutch_open)
 
 
@@ -476,7 +476,6 @@ def a_gear1(c: Ctx) -> None:
 
 def a_launch_done(c: Ctx) -> None:
     c.s.current_gear = c.s.target_gear = 1
-    c.s.time_since_shift = 0.0
 
 
 def a_limp_clear(c: Ctx) -> None:
@@ -643,11 +642,12 @@ def _enter(c: Ctx, phase: int) -> None:
 # ------------------------------------------------------------------ phase outputs
 class Out:
     """Mutable output record filled by a phase function."""
-    __slots__ = ("tq_type", "tq_path", "tq_value", "T_ACL", "T_CL", "t12", "t34", "F")
+    __slots__ = ("tq_type", "tq_path", "tq_value", "T_ACL", "T_CL", "t12", "t34", "F", "acl_ramped")
 
     def __init__(self):
         self.tq_type, self.tq_path, self.tq_value = Q.NONE, TqReqPath.SLOW, 0.0
         self.T_ACL, self.T_CL = 0.0, 0.0
+        self.acl_ramped = False
         self.t12, self.t34, self.F = S.NEUTRAL, S.NEUTRAL, 0.0
 
     def rails(self, pair: tuple[int, int], force: float) -> None:
@@ -663,6 +663,17 @@ def _rails_select(c: Ctx, gear: int) -> tuple[int, int]:
     if r == 34 and not c.sig.neutral12:
         return S.NEUTRAL, S.NEUTRAL
     return rails_for(gear)
+
+
+def _acl(c: Ctx, o: Out, target: float, rate: float) -> None:
+    """ACL request on a ramp (the trapezoid's edges) plus a lead of acl.lead_time that
+    cancels most of the pressure lag, so that the actual torque follows the ramp."""
+    s, cal = c.s, c.cal
+    dt = cal.cycle_time
+    new = ramp(s.acl_ramp, target, rate, dt)
+    o.T_ACL = clamp(new + cal.acl.lead_time * (new - s.acl_ramp) / dt, 0.0, cal.acl.T_cap)
+    s.acl_ramp = new
+    o.acl_ramped = True
 
 
 def _hold_gear(c: Ctx, o: Out, gear: int) -> None:
@@ -697,12 +708,12 @@ def o_handover(c: Ctx, o: Out) -> None:
     o.rails(rails_for(s.from_gear), cal.sleeve.F_hold)
     o.T_CL = cal.clutch.T_full
     if s.from_gear == 5:                      # the locked ACL is the gear: slip it to the plateau
-        o.T_ACL = ramp(s.prev_T_ACL_req, s.T_acl_plateau, sec.acl_ramp_down, dt)
+        _acl(c, o, s.T_acl_plateau, sec.acl_ramp_down)
         return
     # eq. 9: the gear is unloaded when T_ACL = T_e - J* omega_dot
     T_unload = c.T_drv() - cal.J_star * c.sig.wdot_p
     s.T_acl_ho = clamp(T_unload, 0.0, s.T_acl_plateau)
-    o.T_ACL = ramp(s.prev_T_ACL_req, s.T_acl_ho, sec.acl_ramp_up, dt)
+    _acl(c, o, s.T_acl_ho, sec.acl_ramp_up)
     T_eng = clamp(s.T_acl_ho + cal.J_star * c.sig.wdot_p, c.sig.T_lo, c.sig.T_hi)
     start = s.prev_tq_value if s.prev_tq_type != Q.NONE else s.prev_tq_limit
     _tq(o, Q.EXACT, ramp(start, T_eng, sec.tq_ramp_down, dt))
@@ -713,12 +724,12 @@ def o_disengage(c: Ctx, o: Out) -> None:
     o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_disengage)
     if s.kind in (K.ACL_UP, K.ACL_DOWN):
         o.T_CL = cal.clutch.T_full
-        o.T_ACL = s.prev_T_ACL_req                       # hold: keeps the gear unloaded
+        _acl(c, o, s.acl_ramp, cal.upshift.acl_ramp_up)   # hold: keeps the gear unloaded
         _tq(o, Q.EXACT, c.inp.T_ACL_act + cal.J_star * c.sig.wdot_p)
     else:
         o.T_CL = 0.0
         if s.from_gear == 5:
-            o.T_ACL = ramp(s.prev_T_ACL_req, 0.0, cal.upshift.acl_ramp_down, cal.cycle_time)
+            _acl(c, o, 0.0, cal.upshift.acl_ramp_down)
         _tq_cut(c, o)
 
 
@@ -758,7 +769,7 @@ def o_sync(c: Ctx, o: Out) -> None:
     o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_hold)
     o.T_CL = cal.clutch.T_full
     rate = cal.upshift.acl_ramp_up
-    o.T_ACL = ramp(s.prev_T_ACL_req, s.T_acl_plateau, rate, cal.cycle_time)   # trapezoid: flat top
+    _acl(c, o, s.T_acl_plateau, rate)   # trapezoid: flat top
     _tq(o, Q.EXACT, _sync_torque(c))
     s.sync_count = s.sync_count + 1 if c.dw_rpm(s.target_gear) <= cal.sync.dw_rpm else 0
 
@@ -768,10 +779,10 @@ def o_engage(c: Ctx, o: Out) -> None:
     o.T_CL = cal.clutch.T_full
     if s.target_gear == 5:
         o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_hold)
-        o.T_ACL = ramp(s.prev_T_ACL_req, cal.acl.T_lock, cal.upshift.acl_ramp_up, cal.cycle_time)
+        _acl(c, o, cal.acl.T_lock, cal.upshift.acl_ramp_up)
     else:
         o.rails(rails_for(s.target_gear), cal.sleeve.F_engage)
-        o.T_ACL = s.prev_T_ACL_req
+        _acl(c, o, s.acl_ramp, cal.upshift.acl_ramp_up)
     _tq(o, Q.EXACT, _sync_torque(c))
 
 
@@ -780,7 +791,7 @@ def o_release(c: Ctx, o: Out) -> None:
     o.T_CL = cal.clutch.T_full
     _hold_gear(c, o, s.target_gear)
     if s.target_gear != 5:
-        o.T_ACL = ramp(s.prev_T_ACL_req, 0.0, cal.upshift.acl_ramp_down, cal.cycle_time)
+        _acl(c, o, 0.0, cal.upshift.acl_ramp_down)
     _tq_ramp_to_driver(c, o, cal.upshift.tq_ramp_up)
 
 
@@ -817,7 +828,7 @@ def o_synchroniser(c: Ctx, o: Out) -> None:
     t = s.target_gear
     if t == 5:
         o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_hold)
-        o.T_ACL = ramp(s.prev_T_ACL_req, cal.acl.T_lock, cal.upshift.acl_ramp_up, cal.cycle_time)
+        _acl(c, o, cal.acl.T_lock, cal.upshift.acl_ramp_up)
     elif c.sig.clutch_open:
         o.rails(_rails_select(c, t), p.F_synchroniser)
     else:
@@ -853,7 +864,7 @@ def o_motoring(c: Ctx, o: Out) -> None:
     else:
         s.shift_time += cal.cycle_time
     target = 0.0 if s.exiting else m.T_acl
-    o.T_ACL = ramp(s.prev_T_ACL_req, target, m.ramp, cal.cycle_time)
+    _acl(c, o, target, m.ramp)
 
 
 def o_launch(c: Ctx, o: Out) -> None:
@@ -903,7 +914,7 @@ def o_abort(c: Ctx, o: Out) -> None:
     g = c.sig.gear_meas if 1 <= c.sig.gear_meas <= 4 else 0
     if g == 0 and 1 <= s.from_gear <= 4 and c.dw_rpm(s.from_gear) <= cal.sleeve.engage_dw_max_rpm:
         g = s.from_gear
-    o.T_ACL = ramp(s.prev_T_ACL_req, 0.0, cal.upshift.acl_ramp_down, dt)
+    _acl(c, o, 0.0, cal.upshift.acl_ramp_down)
     keep = g != 0 and c.sig.engine_running and inp.omega_e >= cal.launch.open_rpm * RPM
     if g != 0:
         o.rails(_rails_select(c, g), cal.sleeve.F_engage)
@@ -983,7 +994,11 @@ def step(inputs: TcuInputs, state: TcuState, cal) -> tuple[TcuOutputs, TcuState]
         phase=int(s.phase), fault_code=int(supervision.fault_code(s)),
         shift_counter=int(s.shift_counter), strategy=int(c.strategy()),
         limp=int(s.phase == P.LIMP))
+    if not o.acl_ramped:
+        s.acl_ramp = o.T_ACL
     out, corrected = invariants.enforce(out, inputs, s.prev_T_ACL_req, cal)
+    if out.T_ACL_req < s.acl_ramp:
+        s.acl_ramp = out.T_ACL_req
     if corrected:
         s.guard_count += 1
     s.fault_code = out.fault_code

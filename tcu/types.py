@@ -224,6 +224,7 @@ class TcuState:
     exiting: bool = False           # MOTORING_ASSIST: ramping the ACL back down
     # memory of the previous outputs (ramps start from them)
     prev_T_ACL_req: float = 0.0
+    acl_ramp: float = 0.0           # Nm ACL trapezoid value before the lead (ramps start here)
     prev_T_CL_req: float = 0.0
     prev_tq_type: int = 0
     prev_tq_value: float = 0.0
