@@ -65,7 +65,7 @@ def test_command_exit_code_comes_back(vm_ready, tmp_path):
 
 @pytest.mark.vm
 def test_hard_timeout_kills_the_vm(vm_ready, tmp_path):
-    res = vm.vm_run_result(["sleep", "600"], tmp_path, timeout_s=25, log=lambda m: None)
+    res = vm.vm_run_result(["sleep", "600"], tmp_path, timeout_s=15, log=lambda m: None)
     assert res.returncode == vm.RC_TIMEOUT and res.outcome == "timeout"
     assert res.wall_s < 60
     assert "hard timeout" in res.error
