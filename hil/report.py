@@ -306,10 +306,12 @@ def _faults(scenario: dict | None, trace: DecodedTrace, events: dict) -> list[di
 
 
 def check_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
-    """Issue 5, point 6, on the upshifts of this run."""
+    """Issue 5, point 6, on the complete upshifts into gears 1..4 of this run (Fig. 8:
+    upshifts 1 to 4; a shift cut by the end of the run, or one into 5th = the ACL
+    locked, is listed but not checked)."""
     checks = []
     for i, s in enumerate(report["shifts"]):
-        if s["kind"] != "upshift":
+        if s["kind"] != "upshift" or not s.get("complete", True) or s["to_gear"] > 4:
             continue
         name = f"{s['from_gear']}->{s['to_gear']}"
         strat = s.get("strategy", "acl")
@@ -323,9 +325,12 @@ def check_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
         else:
             checks.append(_check(name, f"{strat}: gearless accel falls to <= 0 m/s^2", a_min,
                                  a_min is not None and a_min <= TARGET_CONVENTIONAL_MAX_ACCEL_MPS2))
-        slip = s.get("engage_slip_rpm")
-        checks.append(_check(name, "engage slip <= 30 rpm", slip,
-                             slip is not None and slip <= TARGET_ENGAGE_SLIP_MAX_RPM))
+        if strat == "acl":
+            # the ACL and the engine synchronise, the synchroniser only finishes the job;
+            # an AMT/MT synchroniser removes the whole speed difference by design
+            slip = s.get("engage_slip_rpm")
+            checks.append(_check(name, "engage slip <= 30 rpm", slip,
+                                 slip is not None and slip <= TARGET_ENGAGE_SLIP_MAX_RPM))
         checks.append(_check(name, "no clash", s.get("clash"), not s.get("clash")))
     return checks
 
@@ -373,8 +378,11 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         "faults": _faults(scen, trace, events),
         "shifts": shifts,
     }
-    if report["wall_time_s"]:
-        report["speedup"] = round(report["sim_time_s"] / report["wall_time_s"], 2)
+    if meta.get("loop_wall_time_s"):
+        report["loop_wall_time_s"] = round(float(meta["loop_wall_time_s"]), 3)
+    base = report.get("loop_wall_time_s") or report["wall_time_s"]
+    if base:
+        report["speedup"] = round(report["sim_time_s"] / base, 2)
     if truth is not None:
         report["final_speed_kph"] = round(float(truth["v_kph"][-1]), 2)
         report["final_gear"] = int(truth["gear_engaged"][-1])

@@ -415,11 +415,23 @@ def _supervise(plant: Child, tcu: Child, recorder: Recorder, hub, sc: scn.Scenar
         progress.done()
 
 
+def _plant_loop_wall(children: list[Child]) -> float | None:
+    """Wall time of the plant's loop alone (its 'done:' line), without process start-up."""
+    import re
+    for c in children:
+        if c.name == "plant":
+            for line in c.lines:
+                m = re.search(r"done: [\d.]+ s simulated in ([\d.]+) s wall", line)
+                if m:
+                    return float(m.group(1))
+    return None
+
+
 def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | None, wall: float,
             code: int, children: list[Child], opts: RunOptions) -> dict | None:
     from hil import plot, report
     meta = {"scenario": sc.name, "scenario_def": sc.to_dict(), "transport": kind, "mode": mode,
-            "wall_time_s": wall, "strategy": strategy,
+            "wall_time_s": wall, "strategy": strategy, "loop_wall_time_s": _plant_loop_wall(children),
             "exit_codes": {c.name: c.proc.returncode for c in children},
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
     if not (out / "trace.log").is_file():

@@ -80,7 +80,9 @@ def main(argv: list[str] | None = None) -> int:
     t0 = time.monotonic()
     try:
         loop.run()
-        _say(f"plant sent STOP: {node.steps} steps in {time.monotonic() - t0:.2f} s wall")
+        extra = (f", {loop.overruns} overruns, max late {loop.max_late_s * 1e3:.1f} ms"
+                 if args.realtime else "")
+        _say(f"plant sent STOP: {node.steps} steps in {time.monotonic() - t0:.2f} s wall{extra}")
     except tnode.PeerLost as e:
         _say(f"stopped: {e}")
         code = EXIT_PEER
