@@ -105,6 +105,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "kickdown_release": ("float", 0.0, 1.0, "pedal under this ends kick-down"),
         "kickdown_rpm": ("float", 500.0, 8000.0, "rpm, kick-down downshifts while the lower gear stays under this"),
         "max_gear": ("int", 1, 5, "highest gear the schedule uses"),
+        "tipout_rate": ("float", 0.0, 100.0, "1/s, no upshift while the pedal falls faster (tip-out)"),
+        "pedal_rate_filter": ("float", 0.0, 1.0, "s, time constant of the pedal-rate filter"),
     },
     "upshift": {
         "T_acl_min": ("float", 0.0, 400.0, "Nm, ACL plateau lower bound"),

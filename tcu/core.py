@@ -214,7 +214,7 @@ def _schedule(c: Ctx) -> tuple[int, int]:
             or s.current_gear != c.sig.gear_meas):
         return s.current_gear, K.NONE
     acl_ok = c.strategy() == Strategy.ACL_AMT
-    return schedule.desired_shift(inp, s.current_gear, s.kickdown, acl_ok, cal)
+    return schedule.desired_shift(inp, s.current_gear, s.kickdown, acl_ok, cal, s.pedal_rate)
 
 
 def _start_shift(c: Ctx) -> None:
@@ -237,9 +237,15 @@ def _plan_acl_shift(c: Ctx) -> None:
     sec = cal.upshift if s.kind == K.ACL_UP else cal.downshift
     dT = cal.J_star / sec.sync_time * inp.omega_s * (cal.tau(s.target_gear) - cal.tau(s.from_gear))
     T_drv = clamp(inp.T_driver, 0.0, c.sig.T_hi)
-    T_acl = T_drv - dT
-    if dT > 0.0:                                 # downshift: the engine must reach T_acl + dT
-        T_acl = min(T_acl, c.sig.T_hi - dT)
+    if dT > 0.0:
+        # downshift: the engine (at the driver's torque) exceeds the ACL by dT (eq. 23)
+        T_acl = min(T_drv - dT, c.sig.T_hi - dT)
+    else:
+        # upshift: Fig. 7 would keep the engine at T_drv and put T_drv - dT on the ACL;
+        # but the engine rises only slowly (air path) while it falls fast (spark path),
+        # so the ACL stays at the driver's torque and the engine dips by |dT| instead:
+        # at the end of the synchronisation it only has to come back to T_drv.
+        T_acl = min(T_drv - dT, T_drv)
     s.T_acl_plateau = clamp(T_acl, sec.T_acl_min, sec.T_acl_max)
 
 
@@ -382,8 +388,7 @@ def g_launch_given_up(c: Ctx) -> bool:
 
 
 def g_creep_launch(c: Ctx) -> bool:
-    return (c.engaged(1) and c.sig.engine_running
-            and (c.inp.pedal >= c.cal.launch.pedal_on or c.inp.omega_p >= c.inp.omega_e))
+    return c.engaged(1) and c.sig.engine_running and c.inp.pedal >= c.cal.launch.pedal_on
 
 
 def g_gear_select_timeout(c: Ctx) -> bool:
@@ -596,7 +601,7 @@ TRANSITIONS: tuple[Transition, ...] = (
     T(P.CREEP, P.NEUTRAL, "engine not running", g_engine_off),
     T(P.CREEP, P.ABORT, "1st gear not engaged", g_gear_select_timeout,
       _latcher(F.SLEEVE_NOT_ENGAGED), F.SLEEVE_NOT_ENGAGED),
-    T(P.CREEP, P.LAUNCH, "pedal pressed or rolling", g_creep_launch, a_gear1),
+    T(P.CREEP, P.LAUNCH, "pedal pressed", g_creep_launch, a_gear1),
     T(P.NEUTRAL, P.LIMP, "limp fault", g_need_limp),
     T(P.NEUTRAL, P.LIMP, "1st gear not engaged", g_neutral_select_timeout,
       _latcher(F.SLEEVE_NOT_ENGAGED), F.SLEEVE_NOT_ENGAGED),
@@ -886,7 +891,9 @@ def o_creep(c: Ctx, o: Out) -> None:
         _hold_gear(c, o, 1)
         hold = inp.brake_pressure >= L.hold_brake_bar and inp.v_veh <= L.standstill_speed
         target = 0.0 if (hold or not c.sig.engine_running) else L.creep_torque
-        o.T_CL = ramp(s.prev_T_CL_req, target, L.creep_ramp, cal.cycle_time) if target > 0.0 else 0.0
+        # open at once (stall guard), close gently
+        o.T_CL = min(s.prev_T_CL_req, target) if s.prev_T_CL_req >= target else \
+            ramp(s.prev_T_CL_req, target, L.creep_ramp, cal.cycle_time)
     else:
         o.T_CL = 0.0
         if c.sig.clutch_open:
@@ -954,7 +961,7 @@ _OUTPUT: dict[int, Callable[[Ctx, Out], None]] = {
 def initial_state(cal) -> TcuState:
     """Power-up: NEUTRAL, clutch open, no gear; the first cycles select 1st at standstill
     or adopt the gear the gearbox is in when rolling."""
-    return TcuState(phase=P.NEUTRAL)
+    return TcuState(phase=P.NEUTRAL, time_since_shift=0.0)
 
 
 def step(inputs: TcuInputs, state: TcuState, cal) -> tuple[TcuOutputs, TcuState]:
@@ -972,6 +979,8 @@ def step(inputs: TcuInputs, state: TcuState, cal) -> tuple[TcuOutputs, TcuState]
     s.kickdown = schedule.update_kickdown(s.kickdown, inputs.pedal, s.pedal_prev,
                                           inputs.v_veh >= cal.launch.creep_speed_max
                                           and s.phase == P.DRIVE, cal)
+    k = dt / (cal.schedule.pedal_rate_filter + dt)
+    s.pedal_rate += k * ((inputs.pedal - s.pedal_prev) / dt - s.pedal_rate)
     s.last_transition = -1
     for i in _ROWS_FROM[s.phase]:
         row = TRANSITIONS[i]

@@ -49,7 +49,8 @@ def gear_rpm(omega_s: float, gear: int, cal) -> float:
     return omega_s * cal.tau(gear) / RPM
 
 
-def desired_shift(inp, gear: int, kickdown: bool, acl_ok: bool, cal) -> tuple[int, int]:
+def desired_shift(inp, gear: int, kickdown: bool, acl_ok: bool, cal,
+                  pedal_rate: float = 0.0) -> tuple[int, int]:
     """(target gear, ShiftKind) the schedule asks for from ``gear``; (gear, NONE) if none.
 
     acl_ok: the ACL strategy is in effect and the ACL usable. Braking and coasting
@@ -61,20 +62,21 @@ def desired_shift(inp, gear: int, kickdown: bool, acl_ok: bool, cal) -> tuple[in
     up, down = lines_rpm(inp.pedal, cal)
     n_cur = gear_rpm(inp.omega_s, gear, cal)
     braking = inp.brake_switch == 1 or inp.pedal <= cal.launch.pedal_off
-    # upshift (never while braking)
-    if gear < s.max_gear and not braking and n_cur >= up:
+    # upshift (never while braking, nor while the driver lifts off: tip-out)
+    if gear < s.max_gear and not braking and pedal_rate > -s.tipout_rate and n_cur >= up:
         if gear_rpm(inp.omega_s, gear + 1, cal) >= down + s.hysteresis_rpm:
             return gear + 1, (ShiftKind.ACL_UP if acl_ok else ShiftKind.CONV_UP)
     if gear <= 1:
         return gear, ShiftKind.NONE
     n_low = gear_rpm(inp.omega_s, gear - 1, cal)
-    if n_low > up - s.hysteresis_rpm:
-        return gear, ShiftKind.NONE           # the lower gear would be over its upshift line
     if braking:
+        # no upshift while braking or coasting, so only the lower gear's speed ceiling counts
         line = s.brake_downshift_rpm if inp.brake_switch == 1 else down
-        if n_cur <= line:
+        if n_cur <= line and n_low <= s.kickdown_rpm:
             return gear - 1, ShiftKind.CONV_DOWN
         return gear, ShiftKind.NONE
+    if n_low > up - s.hysteresis_rpm:
+        return gear, ShiftKind.NONE           # the lower gear would be over its upshift line
     if n_cur <= down or (kickdown and n_low <= s.kickdown_rpm):
         return gear - 1, (ShiftKind.ACL_DOWN if acl_ok else ShiftKind.CONV_DOWN)
     return gear, ShiftKind.NONE

@@ -210,6 +210,7 @@ class TcuState:
     cl_slip_time: float = 0.0       # s main clutch slipping while it should hold
     # schedule
     pedal_prev: float = 0.0
+    pedal_rate: float = 0.0         # 1/s filtered
     kickdown: bool = False
     # shift computations
     T_acl_plateau: float = 0.0      # Nm ACL torque of the trapezoid's flat part
