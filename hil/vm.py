@@ -68,7 +68,6 @@ DEFAULT_MODULES: tuple[str, ...] = (
     "virtio_pci", "9pnet_virtio", "9p",
     "can", "can-raw", "can-bcm", "can-dev", "vcan",
 )
-BOOT_MODULE_COUNT_HINT = 3  # first three targets: needed to mount the host root
 
 # Outcome codes when the command did not run to its end.
 RC_TIMEOUT = 124
@@ -625,8 +624,10 @@ def vm_run_result(command: Sequence[str] | str, out_dir: str | Path, timeout_s: 
                                    "/usr/bin", "/sbin", "/bin"]))
     path = ":".join(p for p in path.split(":") if p)
     pythonpath = ":".join(p for p in [str(workdir), os.environ.get("PYTHONPATH", "")] if p)
-    extra = "\n".join(f"export {k}={shlex.quote(str(v))}" for k, v in (env or {}).items()
-                      if re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", k))
+    bad = [k for k in (env or {}) if not re.fullmatch(r"[A-Za-z_][A-Za-z0-9_]*", k)]
+    if bad:
+        raise VmError(f"not an environment variable name: {bad[0]!r}")
+    extra = "\n".join(f"export {k}={shlex.quote(str(v))}" for k, v in (env or {}).items())
     script = (RUN_SCRIPT.replace("@MARK_FAIL@", MARK_FAIL).replace("@MARK@", MARK)
               .replace("@PATH@", shlex.quote(path))
               .replace("@HOME@", shlex.quote(os.path.expanduser("~")))
