@@ -120,10 +120,15 @@ class Hub:
             self._log_file = open(self.log_path, "w+b")
         else:
             self._log_file = tempfile.TemporaryFile()
-        self.process = subprocess.Popen(
-            hub_command(port, self.host, self.python), stdin=subprocess.DEVNULL,
-            stdout=self._log_file, stderr=subprocess.STDOUT, close_fds=True,
-            env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        try:
+            self.process = subprocess.Popen(
+                hub_command(port, self.host, self.python), stdin=subprocess.DEVNULL,
+                stdout=self._log_file, stderr=subprocess.STDOUT, close_fds=True,
+                env=dict(os.environ, PYTHONUNBUFFERED="1"))
+        except OSError as exc:
+            self._close_log()
+            raise HubError(f"cannot run the hub ({exc}): is python-can-remote "
+                           "installed?") from None
         deadline = time.monotonic() + self.start_timeout
         while time.monotonic() < deadline:
             if self.process.poll() is not None:
