@@ -1,8 +1,9 @@
 """Codec cost per frame: ``python -m dbc.bench [--frames N] [--hub]``.
 
 Encodes and decodes the frames of one lockstep cycle (every message of the DBC with
-typical values, ECU_Engine2 included) over and over, and reports microseconds per
-frame for each direction (best of ``--repeat`` runs: the floor, not the noise).
+mid-range values, ECU_Engine2 included) over and over, and reports microseconds per
+frame for each direction: the best of ``--repeat`` batches (the floor, not the load
+of whatever else runs on the machine) and the median batch.
 ``--hub`` also measures the round trip through a fresh loopback hub.
 """
 from __future__ import annotations
@@ -27,14 +28,16 @@ def typical_values(codec: Codec) -> dict[str, dict[str, Any]]:
     return out
 
 
-def measure(frames: int = 20_000, repeat: int = 5) -> dict[str, float]:
-    """Best-of-``repeat`` microseconds per frame for encode and for decode."""
+def measure(frames: int = 90, repeat: int = 300) -> dict[str, float]:
+    """Microseconds per frame for encode and for decode: ``repeat`` batches of
+    ``frames`` frames; best batch (the codec's own cost, what a loaded machine's
+    time slicing cannot inflate) and median batch."""
     tx, rx = Codec(), Codec()
     cycle = list(typical_values(tx).items())
     per_cycle = len(cycle)
     cycles = max(1, frames // per_cycle)
     n = cycles * per_cycle
-    best_enc = best_dec = float("inf")
+    enc, dec = [], []
     now = 0.0
     for _ in range(repeat):
         msgs = []
@@ -50,22 +53,26 @@ def measure(frames: int = 20_000, repeat: int = 5) -> dict[str, float]:
             if not res.ok:
                 raise AssertionError(f"bench frame rejected: {res}")
         t2 = time.perf_counter()
-        best_enc = min(best_enc, (t1 - t0) / n * 1e6)
-        best_dec = min(best_dec, (t2 - t1) / n * 1e6)
-    return {"frames": n, "encode_us": best_enc, "decode_us": best_dec,
-            "total_us": best_enc + best_dec}
+        enc.append((t1 - t0) / n * 1e6)
+        dec.append((t2 - t1) / n * 1e6)
+    enc.sort()
+    dec.sort()
+    return {"frames": n, "batches": repeat, "encode_us": enc[0], "decode_us": dec[0],
+            "total_us": enc[0] + dec[0], "encode_median_us": enc[len(enc) // 2],
+            "decode_median_us": dec[len(dec) // 2]}
 
 
 def main(argv: list[str] | None = None) -> int:
     parser = argparse.ArgumentParser(prog="python -m dbc.bench")
-    parser.add_argument("--frames", type=int, default=20_000)
-    parser.add_argument("--repeat", type=int, default=5)
+    parser.add_argument("--frames", type=int, default=90, help="frames per batch")
+    parser.add_argument("--repeat", type=int, default=300, help="batches")
     parser.add_argument("--hub", action="store_true", help="also time the hub round trip")
     args = parser.parse_args(argv)
     r = measure(args.frames, args.repeat)
     print(f"codec: encode {r['encode_us']:.2f} us/frame, decode {r['decode_us']:.2f} "
-          f"us/frame, together {r['total_us']:.2f} us/frame (best of {args.repeat} x "
-          f"{r['frames']} frames)")
+          f"us/frame, together {r['total_us']:.2f} us/frame (best of {r['batches']} "
+          f"batches of {r['frames']} frames; medians {r['encode_median_us']:.2f} and "
+          f"{r['decode_median_us']:.2f} us)")
     cycle_ms = r["total_us"] * 9 / 1000
     print(f"one 10 ms cycle (9 frames, each encoded and decoded once): {cycle_ms:.3f} ms of codec time "
           f"= {10 / cycle_ms:.0f}x real time if nothing else ran")

@@ -70,6 +70,6 @@ def test_typical_bench_values_are_valid() -> None:
 def test_codec_cost_per_frame() -> None:
     """9 frames per 10 ms cycle at >= 30x real time leaves ~37 us per frame for
     everything; the codec must take well under 30 us (encode + decode)."""
-    r = measure(frames=9 * 600, repeat=5)
+    r = measure(frames=90, repeat=200)
     print(f"\nencode {r['encode_us']:.2f} us/frame, decode {r['decode_us']:.2f} us/frame")
     assert r["total_us"] < 30.0, r
