@@ -13,8 +13,8 @@ Time is never read from a clock here: every ``now`` is seconds supplied by the c
 Speed: cantools does the bit packing with its compiled codecs (``scaling=False``,
 ``strict=False``: the range check and the scaling are done here, on raw integers, so
 they are exact), the CRC is a table lookup verified against cantools'
-``compute_profile2_crc`` (see :mod:`dbc.e2e`). About 5 us per frame each way on the
-development machine (``python -m tools.busload --bench``... see docs/can.md).
+``compute_profile2_crc`` (see :mod:`dbc.e2e`). About 6 us to encode and 4 us to
+decode a frame on an idle development machine (``python -m dbc.bench``).
 """
 from __future__ import annotations
 
