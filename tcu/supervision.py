@@ -105,8 +105,9 @@ def evaluate(c) -> None:
     starting = s.cycle * dt <= sv.t_startup
     for attr, to_code, e2e_code in MESSAGE_FAULTS:
         st = getattr(inp, attr)
-        if st == MsgStatus.TIMEOUT and not starting:
-            active |= bit(to_code)
+        if st == MsgStatus.TIMEOUT:
+            if not starting:
+                active |= bit(to_code)
         elif st != MsgStatus.OK:
             active |= bit(e2e_code)
     eng_ok = inp.st_ecu_engine1 == MsgStatus.OK
