@@ -349,9 +349,13 @@ def _signal_spec(sig: Any) -> SignalSpec:
     if integer:
         scale, offset = int(scale), int(offset)
     choices = {str(label): int(raw) for raw, label in (sig.choices or {}).items()}
+    def physical(raw: int) -> float:
+        if integer:
+            return int(raw * scale + offset)
+        return raw / inverse + offset if inverse is not None else raw * scale + offset
     return SignalSpec(
         name=sig.name, scale=scale, offset=offset, raw_min=lo, raw_max=hi,
-        minimum=lo * sig.scale + sig.offset, maximum=hi * sig.scale + sig.offset,
+        minimum=physical(lo), maximum=physical(hi),
         unit=sig.unit or "", inverse=inverse, integer=integer, choices=choices)
 
 

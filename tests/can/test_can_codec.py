@@ -83,7 +83,7 @@ def test_min_max_are_the_dbc_ranges(tx: Codec) -> None:
     assert eng.signal("EngineSpeed").minimum == 0
     assert eng.signal("EngineSpeed").maximum == 16383.75
     assert eng.signal("EngineTqActual").minimum == -1000
-    assert tx.spec("GBX_Actuators").signal("SleevePos12").minimum == pytest.approx(-12)
+    assert tx.spec("GBX_Actuators").signal("SleevePos12").minimum == -12.0
 
 
 def test_integer_signals_decode_as_int_and_values_are_exact(tx: Codec, rx: Codec) -> None:
