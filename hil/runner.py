@@ -248,6 +248,14 @@ def validate_inputs(opts: RunOptions) -> scn.Scenario:
         sc = scn.load(opts.scenario)
     except scn.ScenarioError as e:
         raise RunError(f"refused: {e}", EXIT_CONFIG) from None
+    try:
+        from plant.model import FAULTS as plant_faults
+    except ImportError:
+        plant_faults = None
+    for i, f in enumerate(sc.faults):
+        if f.kind == "plant" and plant_faults is not None and f.name not in plant_faults:
+            raise RunError(f"refused: scenario {sc.source}: key 'faults[{i}].name': {f.name!r} is not a "
+                           f"plant fault (known: {', '.join(sorted(plant_faults))})", EXIT_CONFIG)
     if opts.vehicle is not None:
         try:
             from plant import params
@@ -377,7 +385,7 @@ def run(opts: RunOptions) -> RunResult:
 def _supervise(plant: Child, tcu: Child, recorder: Recorder, hub, sc: scn.Scenario,
                opts: RunOptions) -> tuple[int, str]:
     progress = Progress(opts.quiet, sc.duration_s)
-    t_plant_end = None
+    t_plant_end = t_tcu_end = None
     try:
         while True:
             progress.update(max(recorder.k, 0) * 0.01, recorder.gear, recorder.phase,
@@ -400,8 +408,12 @@ def _supervise(plant: Child, tcu: Child, recorder: Recorder, hub, sc: scn.Scenar
                     return EXIT_CHILD, (f"tcu did not exit {END_GRACE_S:.0f} s after the plant's STOP "
                                         f"({tcu.how()}); stopped it")
             if rt == 0 and rp is None:
-                plant.stop()
-                return EXIT_CHILD, "tcu exited before the plant's STOP; stopped the plant"
+                # the TCU ends on the plant's STOP; the plant may still be writing its files
+                t_tcu_end = t_tcu_end or time.monotonic()
+                if time.monotonic() - t_tcu_end > END_GRACE_S:
+                    plant.stop()
+                    why = "after the plant's STOP" if recorder.stop_seen else "before the plant's STOP"
+                    return EXIT_CHILD, f"tcu exited {why} but the plant did not end; stopped the plant"
             if hub is not None and not hub.alive():
                 plant.stop()
                 tcu.stop()

@@ -66,6 +66,9 @@ def main(argv: list[str] | None = None) -> int:
     try:
         node = restbus.PlantNode(sc, vehicle=vehicle,
                                  runmode=restbus.RUNMODE_REALTIME if args.realtime else restbus.RUNMODE_LOCKSTEP)
+    except ValueError as e:
+        _say(f"refused: {e}")
+        return EXIT_CONFIG
     except Exception as e:
         _say(f"cannot build the plant: {type(e).__name__}: {e}")
         return EXIT_CONFIG

@@ -202,6 +202,11 @@ class PlantNode:
         self.E_ACL = 0.0
         self.E_CL = 0.0
         self.rx_failures: dict[str, dict[str, int]] = {}
+        known = getattr(plant_model, "FAULTS", None)
+        for i, f in enumerate(scenario.faults):
+            if f.kind == "plant" and known is not None and f.name not in known:
+                raise ValueError(f"scenario {scenario.source}: key 'faults[{i}].name': {f.name!r} is not "
+                                 f"a plant fault (known: {', '.join(sorted(known))})")
         self._apply_driver(0.0)
 
     # -- time

@@ -61,6 +61,7 @@ class TcuNode:
         self.state = core.initial_state(cal)
         self.outputs = None
         self.steps = 0
+        self.saturated = 0
 
     def reset(self) -> None:
         self.state = self.core.initial_state(self.cal)
@@ -81,7 +82,14 @@ class TcuNode:
                 continue
             values = dict(values)
             values["SyncEcho"] = sync_echo & 0xFFFF
-            frames.append(self.codec.encode(name, values))
+            try:
+                frames.append(self.codec.encode(name, values))
+            except ValueError as e:
+                # a command outside the DBC range: send it clipped, count it, say it once
+                if not self.saturated:
+                    print(f"tcu: output clipped to the DBC range ({e})", flush=True)
+                self.saturated += 1
+                frames.append(self.codec.encode(name, values, saturate=True))
         return frames
 
 

@@ -117,3 +117,52 @@ def test_hub_lockstep_is_deterministic_against_inproc(hub_run, tmp_path):
     assert r.returncode == 0
     inproc.run(scenario.load("full_acceleration"), out=tmp_path)
     assert signal_sequence(out / "trace.log") == signal_sequence(tmp_path / "trace.log")
+
+
+def test_bus_faults_reach_the_tcu(tmp_path):
+    """fault_speed_dropout: a dropped GBX_Speeds, a bad CRC on ECU_Engine1 and a frozen
+    counter on VEH_Dynamics show as the TCU's own fault codes on the bus."""
+    from hil import inproc, report, scenario
+    sc = scenario.load("fault_speed_dropout")
+    inproc.run(sc, out=tmp_path)
+    r = report.build_report(tmp_path, {"scenario_def": sc.to_dict()})
+    codes = {f["code"] for f in r["faults"] if f["source"] == "tcu"}
+    assert {"TIMEOUT_GBX_SPEEDS", "E2E_ECU_ENGINE1", "E2E_VEH_DYNAMICS"} <= codes, r["faults"]
+    injected = [(f["kind"], f["event"]) for f in r["faults"] if f["source"] == "plant" and "event" in f]
+    assert ("drop", "start") in injected and ("freeze_counter", "end") in injected
+
+
+def test_plant_fault_through_the_model_hook(tmp_path):
+    from hil import inproc, scenario
+    sc = scenario.from_dict({"name": "pf", "duration_s": 3.0,
+                             "driver": {"pedal_pct": [[0, 0], [0.2, 0], [0.4, 100]]},
+                             "faults": [{"kind": "plant", "name": "acl_no_pressure", "t_start_s": 1.0}]})
+    res = inproc.run(sc, out=tmp_path)
+    assert "acl_no_pressure" in res.plant.model.faults
+    ev = json.loads((tmp_path / "events.json").read_text())
+    assert ev["faults"][0]["name"] == "acl_no_pressure" and ev["faults"][0]["t_s"] == pytest.approx(1.0)
+
+
+def test_unknown_plant_fault_refused(tmp_path):
+    bad = tmp_path / "f.toml"
+    bad.write_text('name = "f"\nduration_s = 2\n[[faults]]\nkind = "plant"\nname = "gearbox_on_fire"\nt_start_s = 1\n')
+    r = subprocess.run([sys.executable, "-m", "hil", "run", "--scenario", str(bad), "--out", str(tmp_path / "o")],
+                       cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=60)
+    assert r.returncode == 1
+    assert "faults[0].name" in r.stdout and "gearbox_on_fire" in r.stdout
+
+
+def test_realtime_over_the_hub(tmp_path):
+    """--realtime: both processes on wall-clock deadlines; the plant's loop takes its
+    simulated time in wall time. What the TCU does with late frames on a loaded 2-core
+    machine is not deterministic, so only the pacing and the files are checked."""
+    r = subprocess.run([sys.executable, "-m", "hil", "run", "--scenario", "one_upshift", "--transport", "hub",
+                        "--realtime", "--out", str(tmp_path)], cwd=ROOT, env=_env(), capture_output=True,
+                       text=True, timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    rep = json.loads((tmp_path / "report.json").read_text())
+    assert rep["mode"] == "realtime"
+    assert rep["loop_wall_time_s"] == pytest.approx(rep["sim_time_s"], rel=0.05)
+    assert rep["frames"] > 2000
+    assert "overruns" in (tmp_path / "plant.log").read_text()
+    assert "overruns" in (tmp_path / "tcu.log").read_text()
