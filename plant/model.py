@@ -176,9 +176,10 @@ def _topology(J, a, b, rb, c, tf):
     return cE, cP, cS, kE, kP, kS, inv[0], inv[1], inv[2], inv[3]
 
 
-def _merge(J, topo, w):
+def _merge(J, topo, w, w_stuck=False, tie=False, e_stuck=False):
     """Momentum-conserving inelastic merge of the speeds w = [E, P, S, W] onto the
-    rigid clusters of ``topo``; returns the kinetic energy lost (>= 0)."""
+    rigid clusters of ``topo``; a cluster held to ground (wheels stuck, ACL tie-up,
+    stopped engine) comes to rest. Returns the kinetic energy lost (>= 0)."""
     J_E, J_P, J_S, J_W = J
     cE, cP, cS, kE, kP, kS = topo[:6]
     ke0 = 0.5 * (J_E * w[0] ** 2 + J_P * w[1] ** 2 + J_S * w[2] ** 2 + J_W * w[3] ** 2)
@@ -189,6 +190,12 @@ def _merge(J, topo, w):
         p[cb] += Jb * kb * wb
         jj[cb] += Jb * kb * kb
     ref = [p[i] / jj[i] if jj[i] > 0 else 0.0 for i in range(4)]
+    if w_stuck:
+        ref[3] = 0.0
+    if tie:
+        ref[cP] = 0.0
+    if e_stuck:
+        ref[cE] = 0.0
     w[0] = kE * ref[cE]
     w[1] = kP * ref[cP]
     w[2] = kS * ref[cS]
@@ -214,7 +221,7 @@ class Plant:
         "k", "t", "omega_e", "omega_p", "omega_s", "omega_w", "theta_ds",
         "T_air", "T_e", "I_isc", "stalled", "rev_cut",
         "T_CL_cap", "p_ACL", "cl_locked", "acl_locked", "w_stuck",
-        "_m_cl", "_m_acl", "_m_w",
+        "_m_cl", "_m_acl", "_m_w", "_e_stuck", "_m_e", "_tie",
         "x_12", "x_34", "_blk", "_d_prev", "_clash_armed", "g_mech", "T_oil",
         # outputs
         "T_e_driver", "T_e_max", "T_e_min", "T_ACL", "T_ACL_cap", "acl_state", "T_CL", "cl_state",
@@ -352,7 +359,9 @@ class Plant:
         else:
             self.T_CL_cap = 0.0
         self.w_stuck = self.omega_w == 0.0
-        self._m_cl = self._m_acl = self._m_w = 0.0
+        self._m_cl = self._m_acl = self._m_w = self._m_e = 0.0
+        self._e_stuck = False
+        self._tie = False
         self.stalled = False
         self.rev_cut = False
         self.T_oil = self.vehicle.thermal.T_oil_init_C
@@ -487,6 +496,7 @@ class Plant:
         w_rev, w_rev_lo, w_stall = self._w_rev, self._w_rev_lo, self._w_stall
         cl_static, acl_static, k_acl, p_kiss = self._cl_static, self._acl_static, self._k_acl, self._p_kiss
         acl_drag = self._acl_drag
+        cap_e = self.vehicle.engine.stalled_friction_Nm
         x_blk, x_eng, x_il, sync_tol, dog_k = self._x_blk, self._x_eng, self._x_il, self._sync_tol, self._dog_k
         C_oil, h_oil, T_amb, heat_share = self._th
         veh = self.vehicle.vehicle
@@ -554,6 +564,9 @@ class Plant:
         topo = _topology(J, cl_lk, g or acl_lk, rb, c_rigid, tf)
         cE, cP, cS, kE, kP, kS, i0, i1, i2, i3 = topo
         Tc = [0.0, 0.0, 0.0, 0.0]
+        A = [0.0, 0.0, 0.0, 0.0]
+        e_stuck, m_e = self._e_stuck, self._m_e
+        tie = self._tie
         ic = [i0, i1, i2, i3]
         rails_idle = (xr[0] == x_tgt[0] and not blk[0]) and (xr[1] == x_tgt[1] and not blk[1])
         T_max = T_min = T_drv = 0.0
@@ -579,8 +592,11 @@ class Plant:
                 T_drv = 0.0
                 interv = 0
                 T_air = 0.0
-                tgt = T_min if we > 10.0 else T_min * we * 0.1   # friction of a stopping engine
                 I_isc = 0.0
+                # a stalled engine is friction only: the motoring curve against the
+                # rotation, static friction of the same size at zero speed (below)
+                sgn_e = 1.0 if we > 0.0 else (-1.0 if we < 0.0 else m_e)
+                T_e = (T_min if T_min < -cap_e else -cap_e) * sgn_e
             else:
                 T_ped = T_min + pf * (T_max - T_min)            # pedal-to-torque map
                 e_isc = w_idle - we                             # idle speed control (PI)
@@ -641,9 +657,9 @@ class Plant:
                     tgt = T_max
                 elif tgt < T_min:
                     tgt = T_min
-            T_e += (tgt - T_e) * a_fast                          # fast (spark) path
-            if _settle:
-                T_e = tgt
+                T_e += (tgt - T_e) * a_fast                      # fast (spark) path
+                if _settle:
+                    T_e = tgt
 
             # ======== actuators
             if not cl_frozen:
@@ -652,8 +668,8 @@ class Plant:
                 p_acl += (p_tgt - p_acl) * a_acl                 # ACL pressure lag
             cap_a = k_acl * (p_acl - p_kiss) if p_acl > p_kiss else 0.0
             # ======== torques of the non-rigid elements and the rigid clusters
-            for _it in range(4):
-                TE = T_e
+            for _it in range(5):
+                TE = 0.0 if e_stuck else T_e
                 TP = 0.0
                 TS = 0.0
                 T_aero = k_aero * ww * (ww if ww > 0.0 else -ww)
@@ -664,7 +680,7 @@ class Plant:
                     T_cl = cap_cl * sg
                     TE -= T_cl
                     TP += T_cl
-                if not acl_lk:
+                if not acl_lk and not tie:
                     s = wp - tV * ws                            # ACL slip, eq. 4 (rad/s)
                     sg = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else m_acl)
                     T_a = cap_a * sg + acl_drag * s
@@ -687,8 +703,8 @@ class Plant:
                 else:
                     Tsyn1 = 0.0
                 if comp:
-                    rel = ws / tf - ww
-                    Tk = k_ds * th
+                    rel = ws / tf - ww                          # half-shaft twist rate
+                    Tk = k_ds * (th + 0.5 * rel * dt)           # spring at the predicted mid-step twist
                     Td = c_ds * rel
                     TS -= (Tk + Td) / tf
                     TW += Tk + Td
@@ -702,19 +718,56 @@ class Plant:
                 Tc[cS] += TS * kS
                 Tc[cP] += TP * kP
                 Tc[cE] += TE * kE
-                A3 = Tc[3] * i3
-                if w_stuck:
+                A[0] = Tc[0] * ic[0]
+                A[1] = Tc[1] * ic[1]
+                A[2] = Tc[2] * ic[2]
+                A[3] = Tc[3] * ic[3]
+                if tie:
+                    # tie-up: ACL pressed with a gear engaged and the shafts at rest
+                    # (its slip omega_s (tau_i - tau_V) is zero): it holds the cluster
+                    kt = kS * (rb - tV)
+                    cap_t = cap_a * acl_static * kt
+                    if cP == 3:
+                        cap_t = cap_t + cap_w if w_stuck else cap_t
+                    hold = Tc[cP]
+                    if hold > cap_t or hold < -cap_t or not g:
+                        tie = False
+                        m_acl = 1.0 if hold > 0.0 else -1.0
+                        if cP == 3:
+                            w_stuck = False
+                            m_w = m_acl
+                        continue
+                    A[cP] = 0.0
+                    if cP == 3:
+                        T_wf = -max(-cap_w, min(cap_w, hold))   # wheels hold first, the ACL the rest
+                        T_a = (hold + T_wf) / kt
+                    else:
+                        T_a = hold / kt
+                elif w_stuck:
                     hold = Tc[3]
                     if hold > cap_w or hold < -cap_w:
                         w_stuck = False                         # vehicle breaks away
                         m_w = 1.0 if hold > 0.0 else -1.0
                         continue
-                    A3 = 0.0
+                    A[3] = 0.0
                     T_wf = -hold
-                aE = kE * (Tc[cE] * ic[cE] if cE != 3 else A3)
-                aP = kP * (Tc[cP] * ic[cP] if cP != 3 else A3)
-                aS = kS * (Tc[cS] * ic[cS] if cS != 3 else A3)
-                aW = A3
+                if e_stuck:
+                    if cE == 3:
+                        e_stuck = False                         # held (or not) with the wheels
+                        m_e = 0.0
+                        continue
+                    hold = Tc[cE] / kE                          # torque at the crank to hold still
+                    if hold > cap_e or hold < -cap_e:
+                        e_stuck = False                         # a stopped engine is turned over
+                        m_e = 1.0 if hold > 0.0 else -1.0
+                        T_e = -cap_e * m_e
+                        continue
+                    A[cE] = 0.0
+                    T_e = TE = -hold
+                aE = kE * A[cE]
+                aP = kP * A[cP]
+                aS = kS * A[cS]
+                aW = A[3]
                 if cl_lk:
                     Tla = TE - J_E * aE                          # torque the locked CL carries
                     T_cl = Tla
@@ -804,7 +857,7 @@ class Plant:
                 E_brk += pw * share_brake
                 E_roll += pw * (1.0 - share_brake)
             if comp:
-                th += (ws_n / tf - ww_n) * dt
+                th += (mS / tf - mW) * dt                       # trapezoidal twist: energy-consistent
 
             # ---- zero crossings: lock-up, standstill, synchronisation
             if not cl_lk and cap_cl > 1e-3:
@@ -816,9 +869,28 @@ class Plant:
                     dirty = True
                     topo = _topology(J, True, g or acl_lk, rb, c_rigid, tf)
                     wv = [we_n, wp_n, ws_n, ww_n]
-                    E_cl += _merge(J, topo, wv)
+                    E_cl += _merge(J, topo, wv, w_stuck, tie, e_stuck)
                     we_n, wp_n, ws_n, ww_n = wv
                     events.append(Event((k + 1) * dt, "lock_up", "CL", cap_cl))
+            if g and not tie and cap_a > 1e-3:
+                s0 = wp - tV * ws
+                s1 = wp_n - tV * ws_n
+                if (s0 > 0.0 and s1 <= 0.0) or (s0 < 0.0 and s1 >= 0.0):
+                    # shafts come to rest with the ACL pressed in gear: tie-up sticks
+                    tie = True
+                    m_acl = 0.0
+                    lost = 0.5 * J_P * wp_n * wp_n + 0.5 * J_S * ws_n * ws_n
+                    wp_n = ws_n = 0.0
+                    if cE == cP:
+                        lost += 0.5 * J_E * we_n * we_n
+                        we_n = 0.0
+                    if cP == 3:
+                        lost += 0.5 * J_W * ww_n * ww_n
+                        ww_n = 0.0
+                        w_stuck = True
+                        m_w = 0.0
+                    E_acl += lost
+                    events.append(Event((k + 1) * dt, "lock_up", "ACL_tieup", cap_a))
             if not acl_lk and not g and cap_a > 1e-3:
                 s0 = wp - tV * ws
                 s1 = wp_n - tV * ws_n
@@ -829,7 +901,7 @@ class Plant:
                     dirty = True
                     topo = _topology(J, cl_lk, True, rb, c_rigid, tf)
                     wv = [we_n, wp_n, ws_n, ww_n]
-                    E_acl += _merge(J, topo, wv)
+                    E_acl += _merge(J, topo, wv, w_stuck, tie, e_stuck)
                     we_n, wp_n, ws_n, ww_n = wv
                     events.append(Event((k + 1) * dt, "lock_up", "ACL", cap_a))
             if not w_stuck and cap_w > 0.0 and ((ww > 0.0 and ww_n <= 0.0) or (ww < 0.0 and ww_n >= 0.0)):
@@ -865,19 +937,25 @@ class Plant:
                         dirty = True
                         topo = _topology(J, cl_lk, True, rb, c_rigid, tf)
                         wv = [we_n, wp_n, ws_n, ww_n]
-                        E_syn += _merge(J, topo, wv)
+                        E_syn += _merge(J, topo, wv, w_stuck, tie, e_stuck)
                         we_n, wp_n, ws_n, ww_n = wv
                         events.append(Event((k + 1) * dt, "engage", "rail12" if r == 0 else "rail34", jb))
                         rails_idle = False
                     else:
                         d_prev[r] = d1
-            # engine cannot turn backwards
-            if we_n < 0.0 and cE != 3 and cE != cS:
-                E_e -= 0.5 * J_E * we_n * we_n
-                if cE == cP:
-                    E_e -= 0.5 * J_P * wp_n * wp_n
-                    wp_n = 0.0
+            # a stalled engine coming to rest sticks (its friction holds it)
+            if stalled and not e_stuck and cE != 3 and ((we > 0.0 and we_n <= 0.0) or (we < 0.0 and we_n >= 0.0)):
+                e_stuck = True
+                m_e = 0.0
+                lost = 0.5 * J_E * we_n * we_n
                 we_n = 0.0
+                if cP == cE:
+                    lost += 0.5 * J_P * wp_n * wp_n
+                    wp_n = 0.0
+                if cS == cE:
+                    lost += 0.5 * J_S * ws_n * ws_n
+                    ws_n = 0.0
+                E_e -= lost                                     # absorbed by engine friction
             we, wp, ws, ww = we_n, wp_n, ws_n, ww_n
             k += 1
             if not stalled and we < w_stall:
@@ -946,7 +1024,7 @@ class Plant:
                                 dirty = True
                                 topo = _topology(J, cl_lk, True, rb, c_rigid, tf)
                                 wv = [we, wp, ws, ww]
-                                E_syn += _merge(J, topo, wv)
+                                E_syn += _merge(J, topo, wv, w_stuck, tie, e_stuck)
                                 we, wp, ws, ww = wv
                                 events.append(Event(k * dt, "engage", "rail12" if r == 0 else "rail34", jg))
                             else:
@@ -983,6 +1061,8 @@ class Plant:
         self.T_CL_cap, self.p_ACL = cap_cl, p_acl
         self.cl_locked, self.acl_locked, self.w_stuck = cl_lk, acl_lk, w_stuck
         self._m_cl, self._m_acl, self._m_w = m_cl, m_acl, m_w
+        self._e_stuck, self._m_e = e_stuck, m_e
+        self._tie = tie
         self.g_mech = g
         self.x_12, self.x_34 = xr
         self.T_oil = T_oil

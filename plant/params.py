@@ -83,6 +83,7 @@ SCHEMA: dict[str, dict[str, tuple[str, tuple[str | None, Callable[[Any], bool] |
         "rev_limit_rpm": ("float", _POS),
         "rev_limit_hyst_rpm": ("float", _NONNEG),
         "stall_rpm": ("float", _POS),
+        "stalled_friction_Nm": ("float", _NONNEG),
     },
     "clutch": {
         "T_max_Nm": ("float", _POS),

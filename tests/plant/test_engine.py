@@ -124,8 +124,8 @@ def test_stall_detection(veh):
     stalls = [e for e in p.events if e.kind == "stall"]
     assert len(stalls) == 1
     assert p.engine_state == ENG_STALLED
-    assert p.omega_e < 1.0 and p.v_veh == 0.0
-    assert p.T_e < 0.5                               # no combustion any more
+    assert p.omega_e == 0.0 and p.v_veh == 0.0       # the stopped engine sticks
+    assert abs(p.T_e) <= veh.engine.stalled_friction_Nm   # friction only, no combustion
 
 
 def test_engine_stall_fault(veh):
