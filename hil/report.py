@@ -389,8 +389,8 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         report["max_speed_kph"] = round(float(truth["v_kph"].max()), 2)
     if events.get("rx_failures"):
         report["plant_rx_failures"] = events["rx_failures"]
-    for k in ("exit_codes", "result", "tcu_rx_failures"):
-        if k in meta:
+    for k in ("exit_codes", "result", "tcu_rx_failures", "realtime"):
+        if meta.get(k) is not None:
             report[k] = meta[k]
     report["targets"] = check_targets(report)
     return report
@@ -419,6 +419,8 @@ def to_markdown(r: dict[str, Any]) -> str:
         L.append(f"| final speed / gear | {_fmt(r['final_speed_kph'], 1)} km/h / {r['final_gear']} |")
     if r.get("result"):
         L.append(f"| result | {r['result']} |")
+    for who, st in (r.get("realtime") or {}).items():
+        L.append(f"| {who} cycles late > 10 ms | {st['overruns']} (max {st['max_late_ms']:.1f} ms) |")
     L += ["", "## Shifts", ""]
     if not r["shifts"]:
         L.append("No shift in this run.")

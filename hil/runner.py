@@ -439,12 +439,25 @@ def _plant_loop_wall(children: list[Child]) -> float | None:
     return None
 
 
+def _realtime_stats(children: list[Child]) -> dict[str, dict[str, float]]:
+    """Overruns and the latest cycle of each child in real time (their last lines)."""
+    import re
+    out = {}
+    for c in children:
+        for line in c.lines:
+            m = re.search(r"(\d+) overruns, max late ([\d.]+) ms", line)
+            if m:
+                out[c.name] = {"overruns": int(m.group(1)), "max_late_ms": float(m.group(2))}
+    return out
+
+
 def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | None, wall: float,
             code: int, children: list[Child], opts: RunOptions) -> dict | None:
     from hil import plot, report
     meta = {"scenario": sc.name, "scenario_def": sc.to_dict(), "transport": kind, "mode": mode,
             "wall_time_s": wall, "strategy": strategy, "loop_wall_time_s": _plant_loop_wall(children),
             "exit_codes": {c.name: c.proc.returncode for c in children},
+            "realtime": _realtime_stats(children) if mode == "realtime" else None,
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
     if not (out / "trace.log").is_file():
         return None
@@ -515,7 +528,10 @@ def compare(out: str | Path | None = None, transport: str = "auto", quiet: bool 
     runs, reports, worst = {}, {}, EXIT_OK
     for strat, name in COMPARE_SCENARIOS:
         res = run(RunOptions(scenario=name, strategy=strat, transport=transport, out=str(out / strat),
-                             quiet=quiet, vehicle=vehicle, calibration=calibration))
+                             quiet=True, vehicle=vehicle, calibration=calibration))
+        if not quiet:
+            say(f"{strat}: {'done' if res.code == EXIT_OK else f'failed (code {res.code})'}, "
+                f"files in {out / strat}")
         if res.code == EXIT_INT:
             return EXIT_INT
         worst = worst or res.code
@@ -539,11 +555,13 @@ def compare(out: str | Path | None = None, transport: str = "auto", quiet: bool 
     (out / "compare.json").write_text(json.dumps(summary, indent=1) + "\n")
     plot.plot_compare(runs, out / "compare.png")
     if not quiet:
-        print(f"{'strategy':8} {'shift':6} {'a_min':>6} {'a_mean':>6} {'dur':>5}")
+        print("gearless acceleration [m/s^2] and duration [s] per upshift:")
+        print(f"{'strategy':8} {'shift':6} {'a_min':>6} {'a_mean':>6} {'dur':>5} {'jerk':>6}")
+        f = lambda v, nd=2: "-" if v is None else f"{v:.{nd}f}"  # noqa: E731
         for strat, s in summary.items():
             for u in (s or {}).get("upshifts", []):
-                f = lambda v: "-" if v is None else f"{v:.2f}"  # noqa: E731
                 print(f"{strat:8} {u['from_gear']}->{u['to_gear']:<3} {f(u['min_accel_gearless_mps2']):>6} "
-                      f"{f(u['mean_accel_gearless_mps2']):>6} {f(u['duration_s']):>5}")
+                      f"{f(u['mean_accel_gearless_mps2']):>6} {f(u['duration_s']):>5} "
+                      f"{f(u['peak_jerk_mps3'], 1):>6}")
         print(f"files: {out}/compare.png, compare.json")
     return worst

@@ -166,3 +166,17 @@ def test_realtime_over_the_hub(tmp_path):
     assert rep["frames"] > 2000
     assert "overruns" in (tmp_path / "plant.log").read_text()
     assert "overruns" in (tmp_path / "tcu.log").read_text()
+
+
+def test_compare_writes_one_figure_and_json(tmp_path):
+    """`hil compare` (here on the in-process bus for speed): ACL-AMT, AMT and MT in the
+    full-acceleration test; the ACL keeps driving in the gearless phase, the others do not."""
+    r = subprocess.run([sys.executable, "-m", "hil", "compare", "--transport", "virtual", "--out", str(tmp_path)],
+                       cwd=ROOT, env=_env(), capture_output=True, text=True, timeout=180)
+    assert r.returncode == 0, r.stdout + r.stderr
+    assert (tmp_path / "compare.png").stat().st_size > 20_000
+    c = json.loads((tmp_path / "compare.json").read_text())
+    assert set(c) == {"acl", "amt", "mt"}
+    mean = {k: min(u["mean_accel_gearless_mps2"] for u in v["upshifts"]
+                   if u["mean_accel_gearless_mps2"] is not None) for k, v in c.items()}
+    assert mean["acl"] > 0.7 > max(mean["amt"], mean["mt"])
