@@ -209,7 +209,7 @@ class Plant:
 
     __slots__ = (
         # configuration
-        "vehicle", "dt", "cmd", "driver", "energy", "events", "faults",
+        "vehicle", "dt", "cmd", "driver", "energy", "events", "faults", "fault_params",
         "_J", "_tau", "_tau_V", "_tau_f", "_R", "_comp", "_k_ds", "_c_ds",
         "_fl", "_ml", "_inv_dw", "_imax", "_ped_x", "_ped_y",
         "_a_air", "_a_fast", "_a_cl", "_a_acl", "_w_idle", "_w_idle_cold", "_cold_below",
@@ -245,6 +245,7 @@ class Plant:
         self.energy = Energy()
         self.events: list[Event] = []
         self.faults: set[str] = set()
+        self.fault_params: dict[str, dict] = {}
         self._configure(vehicle)
         self._initial_state(gear, float(v0), omega_e0, omega_p0)
 
@@ -441,18 +442,30 @@ class Plant:
         return T_min + pf * (T_max - T_min)
 
     # ------------------------------------------------------------------ API
-    def inject_fault(self, name: str) -> None:
-        """Activate a fault (see FAULTS); it acts from the next advance()."""
+    def inject_fault(self, name: str, **params) -> None:
+        """Activate a fault (see FAULTS); it acts from the next advance().
+
+        Parameters: ``synchro_worn_*`` takes ``factor`` (cone friction left, default the
+        vehicle file's ``synchroniser.worn_factor``); the others take none."""
         if name not in FAULTS:
             raise ValueError(f"unknown fault {name!r}; known: {', '.join(sorted(FAULTS))}")
+        allowed = {"factor"} if name.startswith("synchro_worn") else set()
+        bad = set(params) - allowed
+        if bad:
+            raise ValueError(f"fault {name!r} takes no parameter {', '.join(sorted(bad))}")
+        if "factor" in params and not 0.0 <= float(params["factor"]) <= 1.0:
+            raise ValueError(f"fault {name!r}: factor must be in [0, 1]")
         self.faults.add(name)
+        self.fault_params[name] = dict(params)
 
     def clear_fault(self, name: str | None = None) -> None:
         """Remove one fault, or all with None (a stalled engine stays stalled)."""
         if name is None:
             self.faults.clear()
+            self.fault_params.clear()
         else:
             self.faults.discard(name)
+            self.fault_params.pop(name, None)
 
     def settle_actuators(self) -> None:
         """Set every lagged actuator (air and spark torque, CL capacity, ACL pressure) to
@@ -533,8 +546,9 @@ class Plant:
         holds = [self._blk_holds_ratio >= 1.0, self._blk_holds_ratio >= 1.0]
         for r, name in ((0, "synchro_worn_12"), (1, "synchro_worn_34")):
             if name in faults:
-                cone_ok[r] = k_cone * self._worn
-                holds[r] = self._blk_holds_ratio * self._worn >= 1.0
+                wf = float(self.fault_params.get(name, {}).get("factor", self._worn))
+                cone_ok[r] = k_cone * wf
+                holds[r] = self._blk_holds_ratio * wf >= 1.0
         Fc = [F * cone_ok[0], F * cone_ok[1]]
         stuck_rail = ["sleeve_stuck_12" in faults, "sleeve_stuck_34" in faults]
         tg12, tg34 = int(cmd.sleeve_target_12), int(cmd.sleeve_target_34)
@@ -920,7 +934,7 @@ class Plant:
                     we_n = 0.0
                 E_brk += lost * share_brake
                 E_roll += lost * (1.0 - share_brake)
-            for r in (0, 1):
+            for r in ((0, 1) if (blk[0] or blk[1]) else ()):
                 jb = blk[r]
                 if jb:
                     tj = tau[jb - 1]

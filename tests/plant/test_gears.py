@@ -165,3 +165,19 @@ def test_four_configurations_with_acl_path(veh, cl_locked, gear):
         R, tf = veh.vehicle.wheel_radius_m, veh.driveline.tau_f
         T_L = an.road_load_force(veh, p.v_veh) * R / tf
         assert p.T_ACL * veh.tau_V == pytest.approx(T_L + veh.J_L * p.domega_s, rel=1e-3)
+
+
+def test_fault_parameters(veh):
+    p = neutral_plant(veh)
+    with pytest.raises(ValueError):
+        p.inject_fault("acl_no_pressure", factor=0.5)
+    with pytest.raises(ValueError):
+        p.inject_fault("synchro_worn_12", factor=2.0)
+    p.inject_fault("synchro_worn_12", factor=1.0)      # not worn at all: the blocker still blocks
+    p.cmd.T_CL_req = 0.0
+    p.advance(400)
+    p.cmd.sleeve_target_12, p.cmd.F_shift = 2, 800.0
+    p.advance(300)
+    assert not ev(p, "clash") and p.gear_engaged == 2
+    p.clear_fault("synchro_worn_12")
+    assert not p.faults and not p.fault_params
