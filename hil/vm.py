@@ -762,10 +762,13 @@ def _write_json(out: Path, result: VmResult) -> None:
 def read_candump_log(path: str | Path) -> list[tuple[float, str, int, bytes]]:
     """Parse a ``candump -L`` log: [(timestamp, channel, arbitration_id, data)].
 
-    Raises ValueError on a line that is not ``(ts) iface ID#DATA``.
+    Also reads python-can's canutils logs (a trailing T/R direction flag), such as the
+    HIL runner's trace.log. Raises ValueError on a line that is not ``(ts) iface ID#DATA``.
     """
     frames = []
-    pat = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{3}|[0-9A-Fa-f]{8})#([0-9A-Fa-f]*)$")
+    # "(ts) iface ID#DATA", optionally followed by python-can's direction flag (T/R)
+    pat = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{3}|[0-9A-Fa-f]{8})#([0-9A-Fa-f]*)"
+                     r"(?:\s+[TR])?$")
     for n, line in enumerate(Path(path).read_text().splitlines(), 1):
         if not line.strip():
             continue
