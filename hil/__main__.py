@@ -78,7 +78,9 @@ def _do_report(args) -> int:
     if old.is_file():
         try:
             o = json.loads(old.read_text())
-            meta = {k: o.get(k) for k in ("scenario", "transport", "mode", "wall_time_s", "strategy")}
+            meta = {k: o.get(k) for k in ("scenario", "transport", "mode", "wall_time_s", "strategy",
+                                          "loop_wall_time_s", "exit_codes", "result", "realtime")}
+            meta["targets"] = o.get("targets_checked", False)
         except ValueError:
             pass
     r = report.write_report(d, meta)

@@ -155,7 +155,9 @@ def find_shifts(trace: DecodedTrace) -> list[dict[str, Any]]:
             if not order or order[-1] != name:
                 order.append(name)
         aborted = 15 in phases
-        if aborted or to_gear == from_gear:
+        if i == 0:
+            kind = "startup"          # the TCU adopting the gear at power-up, not a shift
+        elif aborted or to_gear == from_gear:
             kind = "abort"
         elif to_gear == 0:
             kind = "to_neutral"
@@ -392,7 +394,14 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
     for k in ("exit_codes", "result", "tcu_rx_failures", "realtime"):
         if meta.get(k) is not None:
             report[k] = meta[k]
-    report["targets"] = check_targets(report)
+    st = trace.get("TCU_Status")
+    if st is not None and len(st):
+        ph, counts = np.unique(st["ShiftPhase"].astype(int), return_counts=True)
+        report["phase_time_s"] = {PHASE_NAMES.get(int(p), str(int(p))): round(float(c) * CYCLE_S, 2)
+                                  for p, c in zip(ph, counts)}
+    checked = bool((scen or {}).get("targets", meta.get("targets", False)))
+    report["targets_checked"] = checked
+    report["targets"] = check_targets(report) if checked else []
     return report
 
 

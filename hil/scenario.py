@@ -11,6 +11,7 @@ File format (all keys but ``name`` and ``duration_s`` optional)::
     description = "Fig. 8: full throttle from standstill, upshifts 1 to 4 at 3500 rpm"
     duration_s = 22.0
     strategy = "acl"              # TCU strategy override: acl | amt | mt
+    targets = true                # report checks the targets of the full-acceleration test
     [initial]
     speed_kph = 0.0
     gear = 1                      # 0 neutral, 1..5
@@ -56,7 +57,7 @@ GRADE_RANGE_PCT = (-40.0, 40.0)
 SPEED_RANGE_KPH = (0.0, 250.0)
 GEAR_RANGE = (0, 5)
 
-_TOP_KEYS = {"name", "description", "duration_s", "strategy", "initial", "driver", "faults"}
+_TOP_KEYS = {"name", "description", "duration_s", "strategy", "initial", "driver", "faults", "targets"}
 _INITIAL_KEYS = {"speed_kph", "gear"}
 _DRIVER_KEYS = {"pedal_pct", "brake_bar", "grade_pct"}
 _FAULT_KEYS = {"kind", "message", "name", "t_start_s", "duration_s", "params"}
@@ -134,6 +135,7 @@ class Scenario:
     grade_pct: Profile
     faults: tuple[Fault, ...]
     source: str = "<memory>"
+    targets: bool = False         # check the full-acceleration targets (issue 5, point 6)
 
     # -- driver inputs in the plant model's units ---------------------------------
     def pedal(self, t: float) -> float:
@@ -164,6 +166,7 @@ class Scenario:
                        "brake_bar": self.brake_bar.to_list(),
                        "grade_pct": self.grade_pct.to_list()},
             "faults": [f.to_dict() for f in self.faults],
+            "targets": self.targets,
             "source": self.source,
         }
 
@@ -255,6 +258,9 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
     if "duration_s" not in data:
         raise err("duration_s", "required")
     duration = number(data["duration_s"], "duration_s", 0.01, MAX_DURATION_S)
+    targets = data.get("targets", False)
+    if not isinstance(targets, bool):
+        raise err("targets", f"must be true or false, got {targets!r}")
     strategy = data.get("strategy")
     if strategy is not None and strategy not in STRATEGIES:
         raise err("strategy", f"{strategy!r} is not one of {', '.join(STRATEGIES)}")
@@ -318,4 +324,4 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
     return Scenario(name=name.strip(), description=description, duration_s=duration,
                     strategy=strategy, speed0_kph=speed0, gear0=gear0v,
                     pedal_pct=pedal, brake_bar=brake, grade_pct=grade,
-                    faults=tuple(faults), source=source)
+                    faults=tuple(faults), source=source, targets=targets)

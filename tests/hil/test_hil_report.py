@@ -75,7 +75,7 @@ def test_shift_found_with_phases_in_order(tmp_path):
 def test_report_fields_and_targets(tmp_path):
     _write_run(tmp_path)
     r = report.write_report(tmp_path, {"scenario": "synthetic", "transport": "hub", "mode": "lockstep",
-                                       "wall_time_s": 1.0})
+                                       "wall_time_s": 1.0, "targets": True})
     for key in ("scenario", "transport", "mode", "sim_time_s", "wall_time_s", "faults", "shifts"):
         assert key in r
     s = r["shifts"][0]
