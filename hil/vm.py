@@ -863,7 +863,7 @@ def main(argv: Sequence[str] | None = None) -> int:
         prog="python -m hil.vm",
         description="Run a command inside a QEMU micro-VM with a real SocketCAN vcan0, "
                     "captured by candump -L into OUT/candump.log.")
-    ap.add_argument("--out", default="vm-out", help="host folder for the results (default: vm-out)")
+    ap.add_argument("--out", default="hil-out/vm", help="host folder for the results (default: hil-out/vm)")
     ap.add_argument("--timeout", type=float, default=900.0,
                     help="hard timeout for the whole VM in seconds (default 900)")
     ap.add_argument("--scenario", help="run `python -m hil run --transport socketcan --scenario S`")
