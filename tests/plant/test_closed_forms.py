@@ -1,5 +1,4 @@
 """Simulated plant against the paper's closed forms (eq. 9, 16, 18, 19-21)."""
-import math
 
 import pytest
 

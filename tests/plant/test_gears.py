@@ -1,5 +1,4 @@
 """Sleeves, synchronisers, clash, interlock, dog-teeth release, the four configurations."""
-import math
 
 import pytest
 

@@ -1,6 +1,5 @@
 """Vehicle files: defaults, user files, refusal of unknown / missing / non-physical keys."""
 import re
-import tomllib
 
 import pytest
 
