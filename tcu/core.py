@@ -718,7 +718,15 @@ def o_handover(c: Ctx, o: Out) -> None:
     # eq. 9: the gear is unloaded when T_ACL = T_e - J* omega_dot
     T_unload = c.T_drv() - cal.J_star * c.sig.wdot_p
     s.T_acl_ho = clamp(T_unload, 0.0, s.T_acl_plateau)
-    _acl(c, o, s.T_acl_ho, sec.acl_ramp_up)
+    d = sec.shaper_delay[s.from_gear - 1]
+    if d > 0.0:
+        # zero-vibration shaper: half the ramp now, half delayed by half a shuffle period
+        t = s.phase_time + dt
+        shaped = 0.5 * min(sec.acl_ramp_up * t, s.T_acl_ho) + \
+            0.5 * min(sec.acl_ramp_up * max(t - d, 0.0), s.T_acl_ho)
+        _acl(c, o, shaped, sec.acl_ramp_up)
+    else:
+        _acl(c, o, s.T_acl_ho, sec.acl_ramp_up)
     T_eng = clamp(s.T_acl_ho + cal.J_star * c.sig.wdot_p, c.sig.T_lo, c.sig.T_hi)
     start = s.prev_tq_value if s.prev_tq_type != Q.NONE else s.prev_tq_limit
     _tq(o, Q.EXACT, ramp(start, T_eng, sec.tq_ramp_down, dt))

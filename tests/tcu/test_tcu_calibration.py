@@ -91,7 +91,7 @@ def test_every_schema_key_is_in_the_shipped_file():
 
 
 # numbers the controller may contain: indices, gear and rail numbers, unit conversions
-ALLOWED = {0, 1, 2, 3, 4, 5, 12, 15, 30, 34, 256, 0.0, 1.0, 30.0, 1.0e-3, 1.0e9, -1}
+ALLOWED = {0, 1, 2, 3, 4, 5, 12, 15, 30, 34, 256, 0.0, 0.5, 1.0, 30.0, 1.0e-3, 1.0e9, -1}   # 0.5: ZV shaper halves
 
 
 @pytest.mark.parametrize("module", ["core.py", "schedule.py", "supervision.py", "invariants.py"])

@@ -71,6 +71,18 @@ def shifts(log):
     return out
 
 
+def gap_minima(log):
+    """Lowest acceleration of every ACL upshift while no gear is engaged."""
+    out, cur = [], None
+    for _, o, inp in log:
+        if o.phase in (P.HANDOVER, P.DISENGAGE, P.SYNC, P.ENGAGE, P.RELEASE) and o.current_gear == 0:
+            cur = inp.a_x if cur is None else min(cur, inp.a_x)
+        elif o.phase == P.DRIVE and cur is not None:
+            out.append(cur)
+            cur = None
+    return out
+
+
 @pytest.fixture(scope="module")
 def full_acl():
     return run("acl", T=9.0)
@@ -80,7 +92,8 @@ def test_full_throttle_acl_upshifts_1_2_3_4(full_acl):
     log, s, p = full_acl
     sh = shifts(log)
     assert [x[0] for x in sh[:3]] == [2, 3, 4]
-    for tgt, t0, dur, a_gap, rpm, dw in sh[:3]:
+    for (tgt, t0, dur, a_gap, rpm, dw), a_min in zip(sh[:3], gap_minima(log)):
+        assert a_min >= 0.7, f"gearless acceleration down to {a_min:.2f} m/s^2 in the upshift to {tgt}"
         assert 3450 <= rpm <= 3600, f"upshift to {tgt} at {rpm:.0f} rpm"
         assert dur is not None and dur <= 0.6, f"upshift to {tgt} took {dur:.2f} s"
         assert a_gap >= 0.7, f"gearless acceleration {a_gap:.2f} m/s^2 in the upshift to {tgt}"
