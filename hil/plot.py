@@ -26,7 +26,7 @@ PHASE_COLOURS = {
     "HANDOVER": "#fde68a", "DISENGAGE": "#fca5a5", "SYNC": "#93c5fd", "ENGAGE": "#c4b5fd",
     "RELEASE": "#86efac", "TORQUE_CUT": "#fdba74", "CLUTCH_OPEN": "#fca5a5",
     "SYNCHRONISER": "#93c5fd", "CLUTCH_CLOSE": "#c4b5fd", "TORQUE_RESUME": "#86efac",
-    "NEUTRAL": "#e5e7eb", "ABORT": "#f87171", "LAUNCH": "#f5f5f4", "MOTORING_ASSIST": "#e0f2fe",
+    "NEUTRAL": "#e5e7eb", "ABORT": "#f87171", "LAUNCH": "#e7e5e4", "CREEP": "#f5f5f4", "MOTORING_ASSIST": "#e0f2fe",
 }
 STRATEGY_STYLE = {"acl": ("ACL-AMT", "tab:blue"), "amt": ("AMT", "tab:orange"), "mt": ("MT", "tab:red")}
 
@@ -84,22 +84,26 @@ def plot_run(out_dir: str | Path, trace: DecodedTrace | None = None, title: str 
         trace = decode_trace(out_dir / "trace.log") if (out_dir / "trace.log").is_file() else DecodedTrace()
     truth = load_truth(out_dir / "plant.csv")
     s = _signals(truth, trace)
-    fig, axes = plt.subplots(4, 1, figsize=(11, 10), sharex=True, constrained_layout=True)
+    fig, axes = plt.subplots(4, 1, figsize=(11, 10.5), sharex=True, layout="constrained")
     spans = _phase_spans(*s["phase"]) if "phase" in s else []
-    seen = set()
+    seen: list[str] = []
     for ax in axes:
         for t0, t1, name in spans:
-            ax.axvspan(t0, t1, color=PHASE_COLOURS[name], alpha=0.6, lw=0,
-                       label=name if (ax is axes[0] and name not in seen) else None)
-            if ax is axes[0]:
-                seen.add(name)
+            ax.axvspan(t0, t1, color=PHASE_COLOURS[name], alpha=0.6, lw=0)
+            if name not in seen:
+                seen.append(name)
+    if seen:
+        from matplotlib.patches import Patch
+        fig.legend(handles=[Patch(color=PHASE_COLOURS[n], alpha=0.6, label=n) for n in seen],
+                   loc="outside lower center", ncol=min(len(seen), 7), fontsize=8,
+                   title="TCU shift phase (TCU_Status.ShiftPhase)", title_fontsize=8)
     ax = axes[0]
     if "n_e" in s:
         ax.plot(*s["n_e"], color="tab:red", lw=1.2, label="engine speed n_e")
     if "n_p" in s:
         ax.plot(*s["n_p"], color="tab:blue", lw=1.0, ls="--", label="primary shaft n_p")
     ax.set_ylabel("speed [rpm]")
-    ax.legend(loc="upper left", fontsize=7, ncol=4)
+    ax.legend(loc="lower right", fontsize=8)
     ax = axes[1]
     if "T_e" in s:
         ax.plot(*s["T_e"], color="tab:red", lw=1.2, label="engine torque T_e")
@@ -112,10 +116,23 @@ def plot_run(out_dir: str | Path, trace: DecodedTrace | None = None, title: str 
         ax.step(*s["gear"], where="post", color="k", lw=1.4, label="actual gear (0 = none engaged)")
     if "target" in s:
         ax.step(*s["target"], where="post", color="tab:purple", lw=1.0, ls="--", label="target gear")
+    if "phase" in s and "target" in s:
+        from hil.report import SHIFT_PHASES
+        tp, ph = s["phase"]
+        tt, tg = s["target"]
+        prev_in = False
+        for i in range(len(tp)):
+            now_in = int(ph[i]) in SHIFT_PHASES
+            if now_in and not prev_in and i > 0:
+                g0 = int(s["gear"][1][min(np.searchsorted(s["gear"][0], tp[i]), len(s["gear"][1]) - 1)]) \
+                    if "gear" in s else None
+                ax.annotate(f"{g0}->{int(tg[i])}" if g0 is not None else f"->{int(tg[i])}",
+                            (tp[i], 4.9), fontsize=7, ha="left", va="top", color="0.25")
+            prev_in = now_in
     ax.set_ylabel("gear [-]")
     ax.set_yticks(range(0, 6))
     ax.set_ylim(-0.3, 5.3)
-    ax.legend(loc="upper left", fontsize=8)
+    ax.legend(loc="lower right", fontsize=8)
     ax = axes[3]
     if "a" in s:
         ax.plot(*s["a"], color="tab:blue", lw=1.0, label="acceleration")
