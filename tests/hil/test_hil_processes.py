@@ -170,3 +170,31 @@ def test_ctrl_c_stops_everything_cleanly(tmp_path):
     assert len(lines) > 2000 and lines[-1].endswith(("R", "T"))    # flushed, not cut
     for k in kids:
         assert not Path(f"/proc/{k}").exists() or "zombie" in Path(f"/proc/{k}/status").read_text().lower()
+
+
+@needs_loop
+def test_by_hand_in_terminals_over_the_hub(tmp_path):
+    """The README's by-hand use: `hil hub`, then `tcu` and `plant` configured by
+    CAN_INTERFACE / CAN_CHANNEL only (python-can's conventions); both exit 0."""
+    port = free_port()
+    hub = subprocess.Popen([PY, "-m", "hil", "hub", "--port", str(port)], cwd=ROOT, env=_env(),
+                           stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+    try:
+        line = hub.stdout.readline()
+        assert f"ws://127.0.0.1:{port}/" in line, line
+        env = dict(_env(), CAN_INTERFACE="remote", CAN_CHANNEL=f"ws://127.0.0.1:{port}/")
+        tcu = subprocess.Popen([PY, "-m", "tcu"], cwd=ROOT, env=env, stdout=subprocess.PIPE,
+                               stderr=subprocess.STDOUT, text=True)
+        assert tcu.stdout.readline().startswith("tcu: ready")
+        plant = subprocess.run([PY, "-m", "plant", "--scenario", "one_upshift", "--out", str(tmp_path)],
+                               cwd=ROOT, env=env, capture_output=True, text=True, timeout=120)
+        assert plant.returncode == 0, plant.stdout + plant.stderr
+        assert tcu.wait(30) == 0
+        assert "plant sent STOP" in tcu.stdout.read()
+        assert (tmp_path / "plant.csv").is_file()
+    finally:
+        hub.send_signal(signal.SIGINT)
+        try:
+            hub.wait(10)
+        except subprocess.TimeoutExpired:
+            hub.kill()
