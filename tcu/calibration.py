@@ -174,6 +174,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "t_gear_select": ("float", 0.05, 10.0, "s, gear selection in NEUTRAL / CREEP"),
         "t_motoring_exit": ("float", 0.01, 10.0, "s, ACL release after motoring assist"),
         "t_abort": ("float", 0.05, 10.0, "s, an abort not settled by then ends in LIMP"),
+        "t_heal": ("float", 0.01, 10.0, "s, all messages OK this long: a limp caused by them alone ends (rolling)"),
         "t_startup": ("float", 0.0, 5.0, "s, after power-up message timeouts do not count yet"),
         "max_aborts": ("int", 1, 100, "consecutive aborted shifts before LIMP"),
         "speed_tol_rpm": ("float", 10.0, 5000.0, "rpm, shaft speeds that disagree by more are implausible"),

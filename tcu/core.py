@@ -440,6 +440,19 @@ def g_abort_settled_neutral(c: Ctx) -> bool:
             and c.inp.T_ACL_act <= c.cal.acl.release_threshold and c.sig.clutch_open)
 
 
+def g_limp_healed(c: Ctx) -> bool:
+    return (c.s.limp_soft and c.s.heal_time >= c.cal.supervision.t_heal
+            and not c.s.faults_latched & supervision.LIMP_MASK
+            and 1 <= c.sig.gear_meas <= 4 and c.sig.engine_running and not c.sig.clutch_open
+            and abs(c.sig.slip_cl) <= c.cal.clutch.lock_slip_rpm * RPM)
+
+
+def a_limp_healed(c: Ctx) -> None:
+    a_adopt_gear(c)
+    c.s.consecutive_aborts = 0
+    c.s.kind = K.NONE
+
+
 def g_limp_recovered(c: Ctx) -> bool:
     return (c.s.faults_active == 0 and c.inp.v_veh <= c.cal.launch.standstill_speed
             and c.inp.st_veh_dynamics == MsgStatus.OK)
@@ -613,6 +626,7 @@ TRANSITIONS: tuple[Transition, ...] = (
     T(P.ABORT, P.LIMP, "limp fault, timeout or repeated aborts", g_abort_limp),
     T(P.ABORT, P.DRIVE, "settled in gear", g_abort_settled_in_gear, a_adopt_gear),
     T(P.ABORT, P.NEUTRAL, "settled in neutral", g_abort_settled_neutral),
+    T(P.LIMP, P.DRIVE, "message faults healed while rolling", g_limp_healed, a_limp_healed),
     T(P.LIMP, P.NEUTRAL, "faults cleared at standstill", g_limp_recovered, a_limp_clear),
 )
 del T
@@ -633,6 +647,10 @@ def _enter(c: Ctx, phase: int) -> None:
         s.pid_d = 0.0
     elif phase == P.ABORT:
         s.consecutive_aborts += 1
+    elif phase == P.LIMP:
+        s.limp_soft = (bool(s.faults_active & supervision.LIMP_MASK)
+                       and not s.faults_latched & supervision.LIMP_MASK
+                       and s.consecutive_aborts <= c.cal.supervision.max_aborts)
     elif phase == P.MOTORING_ASSIST:
         s.exiting = False
         s.shift_time = 0.0

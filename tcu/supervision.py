@@ -170,6 +170,7 @@ def evaluate(c) -> None:
     fresh = new & ~s.faults_latched
     s.faults_latched |= new
     s.faults_active = active
+    s.heal_time = s.heal_time + dt if active == 0 else 0.0
     if s.faults_latched & bit(F.ACL_NOT_FOLLOWING):
         s.acl_inhibit = True
     allf = active | s.faults_latched

@@ -202,6 +202,8 @@ class TcuState:
     faults_latched: int = 0         # bit mask of event faults (timeouts) until cleared
     fault_code: int = 0
     acl_inhibit: bool = False       # ACL found faulty: conventional shifts only
+    heal_time: float = 0.0          # s without any active (message) fault
+    limp_soft: bool = False         # LIMP entered for live message faults only (may heal rolling)
     plaus_count: int = 0            # cycles of implausible speeds
     tq_dev_time: float = 0.0        # s the engine torque deviates from its request
     T_e_expected: float = 0.0       # Nm first-order model of the engine's response

@@ -559,6 +559,30 @@ def test_limp_recovers_at_standstill(cal):
     assert out.fault_code == F.NONE and not s2.acl_inhibit and out.limp == 0
 
 
+@covers("LIMP->DRIVE:message faults healed while rolling")
+def test_limp_for_a_lost_message_heals_while_rolling(cal):
+    s = state(P.DRIVE, current_gear=3)
+    bad = driving(cal, 3, 2500, 0.5, st_gbx_speeds=MsgStatus.TIMEOUT)
+    out, s = step(bad, s, cal)
+    assert out.phase == P.LIMP and s.limp_soft
+    good = driving(cal, 3, 2500, 0.5)
+    n = round(cal.supervision.t_heal / cal.cycle_time)
+    for _ in range(n - 1):
+        out, s = step(good, s, cal)
+        assert out.phase == P.LIMP
+    out, s = go(good, s, cal, "LIMP->DRIVE:message faults healed while rolling")
+    assert out.limp == 0 and s.current_gear == 3 and out.fault_code == F.NONE
+
+
+def test_limp_for_a_latched_fault_does_not_heal(cal):
+    s = state(P.DRIVE, current_gear=3, faults_latched=1 << F.SPEED_IMPLAUSIBLE)
+    out, s = step(driving(cal, 3, 2500, 0.5), s, cal)
+    assert out.phase == P.LIMP and not s.limp_soft
+    for _ in range(200):
+        out, s = step(driving(cal, 3, 2500, 0.5), s, cal)
+    assert out.phase == P.LIMP
+
+
 def test_limp_holds_gear_and_drops_requests(cal):
     s = state(P.LIMP, current_gear=3)
     out, _ = step(driving(cal, 3, 2500, 0.8, st_ecu_engine1=MsgStatus.E2E), s, cal)
