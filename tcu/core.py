@@ -224,7 +224,7 @@ def _start_shift(c: Ctx) -> None:
     s.shift_time = 0.0
     s.kickdown = False
     lo, hi = c.sig.T_lo, c.sig.T_hi
-    s.prev_tq_limit = clamp(min(c.inp.T_driver, c.inp.T_e) if c.inp.T_e > lo else c.inp.T_driver, lo, hi)
+    s.prev_tq_limit = clamp(min(c.inp.T_driver, c.inp.T_e), lo, hi)   # ramps start at the engine
     if kind in (K.ACL_UP, K.ACL_DOWN):
         _plan_acl_shift(c)
 

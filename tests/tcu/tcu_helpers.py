@@ -5,8 +5,7 @@ import math
 from dataclasses import replace
 
 from tcu import core
-from tcu.types import (ClutchState as CS, EngineState, MsgStatus, ShiftKind as K,
-                       ShiftPhase as P, TcuInputs, TcuState)
+from tcu.types import ClutchState as CS, EngineState, MsgStatus, ShiftKind as K, TcuInputs, TcuState
 
 RPM = math.pi / 30.0
 MM = 1.0e-3

@@ -3,9 +3,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import pytest
-
-from tcu import core, schedule
+from tcu import schedule
 from tcu.types import ShiftKind as K, ShiftPhase as P
 from tcu_helpers import driving, state, step
 

@@ -1,14 +1,13 @@
 """Feed-forward (eq. 24, Fig. 7) and the synchronisation PID (eq. 25, 26)."""
 from __future__ import annotations
 
-import math
 from dataclasses import replace
 
 import pytest
 
 from tcu import core
 from tcu.types import ShiftKind as K, ShiftPhase as P, TqReqType as Q
-from tcu_helpers import RPM, driving, shifting, state, step
+from tcu_helpers import RPM, driving, shifting, step
 
 
 def plan(cal, kind, frm, to, rpm, T_driver):
