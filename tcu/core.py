@@ -396,7 +396,7 @@ def g_gear_select_timeout(c: Ctx) -> bool:
 
 
 def g_neutral_gear1(c: Ctx) -> bool:
-    return c.engaged(1) and c.inp.v_veh <= c.cal.launch.creep_speed_max
+    return c.engaged(1) and c.inp.v_veh <= c.cal.launch.creep_speed_max and c.sig.engine_running
 
 
 def _rolling(c: Ctx) -> bool:
@@ -647,6 +647,7 @@ def _enter(c: Ctx, phase: int) -> None:
         s.pid_d = 0.0
     elif phase == P.ABORT:
         s.consecutive_aborts += 1
+        s.time_since_shift = 0.0                 # a retry waits schedule.min_interval
     elif phase == P.LIMP:
         s.limp_soft = (bool(s.faults_active & supervision.LIMP_MASK)
                        and not s.faults_latched & supervision.LIMP_MASK

@@ -483,6 +483,26 @@ def test_power_up_selects_first_then_creeps(cal):
     assert out.current_gear == 1
 
 
+def test_neutral_with_first_engaged_waits_for_the_engine(cal):
+    s = state(P.NEUTRAL)
+    out, s = step(standstill(cal, gear=1, engine_state=EngineState.STALLED, omega_e=0.0), s, cal)
+    assert out.phase == P.NEUTRAL and out.T_CL_req == 0.0
+
+
+def test_abort_delays_the_retry(cal):
+    s = shifting(P.SYNC, phase_time=cal.supervision.t_sync, acl_ramp=0.0)
+    out, s = step(driving(cal, 1, 3600, 1.0), s, cal)
+    assert out.phase == P.ABORT and s.time_since_shift == 0.0
+    s = replace(s, prev_tq_type=Q.NONE)
+    out, s = step(driving(cal, 1, 3600, 1.0), s, cal)
+    assert out.phase == P.DRIVE
+    out, s = step(driving(cal, 1, 3600, 1.0), s, cal)
+    assert out.phase == P.DRIVE                                   # no immediate retry
+    s = replace(s, time_since_shift=cal.schedule.min_interval)
+    out, s = step(driving(cal, 1, 3600, 1.0), s, cal)
+    assert out.phase == P.HANDOVER
+
+
 def test_neutral_holds_with_engine_off(cal):
     s = core.initial_state(cal)
     for _ in range(50):
