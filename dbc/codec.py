@@ -313,6 +313,14 @@ class MessageSpec:
     signal_names: frozenset[str] = frozenset()
     tx_counter: int = 0
     rx: _RxState = field(default_factory=_RxState)
+    layout: tuple | None = field(default=None, repr=False)
+    """Integer packing of the payload signals, one (spec, name, offset, inverse, scale,
+    integer, raw_min, raw_max, start bit, mask, sign bit or 0) per signal in ``signals``
+    order, when every signal of the message is a plain
+    little-endian integer field (no multiplexing, no float, no big endian): then a
+    frame is one ``int.from_bytes`` / ``int.to_bytes`` and shifts, bit for bit what
+    cantools packs (tests/bench/test_codec_fastpath.py checks it on random values).
+    None: cantools packs and unpacks."""
 
     def signal(self, name: str) -> SignalSpec:
         for sig in self.signals:
@@ -357,6 +365,25 @@ def _signal_spec(sig: Any) -> SignalSpec:
         name=sig.name, scale=scale, offset=offset, raw_min=lo, raw_max=hi,
         minimum=physical(lo), maximum=physical(hi),
         unit=sig.unit or "", inverse=inverse, integer=integer, choices=choices)
+
+
+def _int_layout(m: Any, payload: list, specs: tuple) -> tuple | None:
+    """The integer packing of a message (see ``MessageSpec.layout``), or None."""
+    if m.is_multiplexed():
+        return None
+    used = 0
+    for s in m.signals:
+        if s.byte_order != "little_endian" or s.is_float or s.is_multiplexer \
+                or s.multiplexer_ids or s.start + s.length > 8 * m.length:
+            return None
+        bits = ((1 << s.length) - 1) << s.start
+        if used & bits:
+            return None                      # overlapping signals: leave it to cantools
+        used |= bits
+    return tuple((spec, spec.name, spec.offset, spec.inverse, spec.scale, spec.integer,
+                  spec.raw_min, spec.raw_max, s.start, (1 << s.length) - 1,
+                  (1 << (s.length - 1)) if s.is_signed else 0)
+                 for s, spec in zip(payload, specs))
 
 
 def load_database(dbc_path: str | Path | None = None) -> cantools.database.can.Database:
@@ -406,14 +433,15 @@ class Codec:
         if not m.cycle_time:
             raise CodecError(f"{where}: no GenMsgCycleTime")
         cycle = m.cycle_time / 1000.0
-        signals = tuple(_signal_spec(s) for s in m.signals
-                        if s.name not in (CRC_SIGNAL, COUNTER_SIGNAL))
+        payload = [s for s in m.signals if s.name not in (CRC_SIGNAL, COUNTER_SIGNAL)]
+        signals = tuple(_signal_spec(s) for s in payload)
         return MessageSpec(
             name=m.name, frame_id=m.frame_id, length=m.length,
             data_id=int(attrs[DATA_ID_ATTRIBUTE].value), cycle_time=cycle,
             timeout=self.timeout_cycles * cycle, senders=tuple(m.senders),
             signals=signals, db_message=m,
-            signal_names=frozenset(s.name for s in signals))
+            signal_names=frozenset(s.name for s in signals),
+            layout=_int_layout(m, payload, signals))
 
     # -- encoding --------------------------------------------------------------------
 
@@ -429,6 +457,8 @@ class Codec:
         spec = self.messages.get(name)
         if spec is None:
             raise EncodeError(f"unknown message {name!r}")
+        if spec.layout is not None:
+            return self._encode_int(spec, name, values, counter, timestamp, saturate)
         raw: dict[str, int] = {}
         where = name + "."
         for sig in spec.signals:
@@ -460,6 +490,52 @@ class Codec:
         raw[COUNTER_SIGNAL] = counter & e2e.COUNTER_MASK
         data = bytearray(spec.db_message.encode(raw, scaling=False, padding=False,
                                                 strict=False))
+        data[0] = e2e.crc_profile2(data, spec.data_id)
+        return can.Message(timestamp=timestamp, arbitration_id=spec.frame_id,
+                           is_extended_id=False, is_rx=False, dlc=spec.length, data=data,
+                           check=False)
+
+    def _encode_int(self, spec: MessageSpec, name: str, values: Mapping[str, Any],
+                    counter: int | None, timestamp: float, saturate: bool) -> can.Message:
+        """:meth:`encode` by integer packing (``spec.layout``): the same checks in the
+        same order, the same bytes as cantools."""
+        word = 0
+        where = name + "."
+        for sig, sname, offset, inverse, scale, _, lo, hi, start, mask, _ in spec.layout:
+            try:
+                value = values[sname]
+            except KeyError:
+                missing = sorted(spec.signal_names - set(values))
+                raise EncodeError(f"{name}: missing signal(s) {', '.join(missing)}") from None
+            if isinstance(value, str):
+                r = sig.to_raw(value, where)
+            else:
+                # SignalSpec.to_raw, inlined
+                try:
+                    if inverse is not None:
+                        r = int(round((value - offset) * inverse))
+                    else:
+                        r = int(round((value - offset) / scale))
+                except (TypeError, ValueError, OverflowError):
+                    raise EncodeError(f"{where}{sname}: {value!r} is not a finite number") from None
+            if r < lo or r > hi:
+                if not saturate:
+                    raise EncodeError(
+                        f"{name}.{sname} = {value!r} {sig.unit} is out of range "
+                        f"[{sig.minimum:.10g}, {sig.maximum:.10g}]")
+                r = lo if r < lo else hi
+            word |= (r & mask) << start
+        if len(values) != len(spec.signals):
+            extra = sorted(set(values) - spec.signal_names)
+            if extra:
+                hint = (" (the codec fills CRC and Counter itself)"
+                        if {CRC_SIGNAL, COUNTER_SIGNAL} & set(extra) else "")
+                raise EncodeError(f"{name}: unknown signal(s) {', '.join(extra)}{hint}")
+        if counter is None:
+            counter = spec.tx_counter
+            spec.tx_counter = (counter + 1) % e2e.COUNTER_MODULO
+        word |= (counter & e2e.COUNTER_MASK) << 8
+        data = bytearray(word.to_bytes(spec.length, "little"))
         data[0] = e2e.crc_profile2(data, spec.data_id)
         return can.Message(timestamp=timestamp, arbitration_id=spec.frame_id,
                            is_extended_id=False, is_rx=False, dlc=spec.length, data=data,
@@ -518,15 +594,34 @@ class Codec:
                 what = "repeated" if delta == 0 else f"jumped by {delta}"
                 return self._fail(spec, name, Reason.COUNTER,
                                   f"{name}: counter {previous} -> {counter} ({what})")
-        raw = spec.db_message.decode(data, decode_choices=False, scaling=False)
         values: dict[str, float | int] = {}
-        for sig in spec.signals:
-            r = raw[sig.name]
-            if r < sig.raw_min or r > sig.raw_max:
-                return self._fail(spec, name, Reason.RANGE,
-                                  f"{name}.{sig.name} = {sig.to_physical(r):.10g} {sig.unit} "
-                                  f"out of [{sig.minimum:.10g}, {sig.maximum:.10g}]")
-            values[sig.name] = sig.to_physical(r)
+        layout = spec.layout
+        if layout is not None:
+            word = int.from_bytes(data, "little")
+            for sig, sname, offset, inverse, scale, integer, lo, hi, start, mask, sign in layout:
+                r = (word >> start) & mask
+                if sign and r & sign:
+                    r -= mask + 1
+                if r < lo or r > hi:
+                    return self._fail(spec, name, Reason.RANGE,
+                                      f"{name}.{sname} = {sig.to_physical(r):.10g} {sig.unit} "
+                                      f"out of [{sig.minimum:.10g}, {sig.maximum:.10g}]")
+                # SignalSpec.to_physical, inlined
+                if integer:
+                    values[sname] = int(r * scale + offset)
+                elif inverse is not None:
+                    values[sname] = r / inverse + offset
+                else:
+                    values[sname] = r * scale + offset
+        else:
+            raw = spec.db_message.decode(data, decode_choices=False, scaling=False)
+            for sig in spec.signals:
+                r = raw[sig.name]
+                if r < sig.raw_min or r > sig.raw_max:
+                    return self._fail(spec, name, Reason.RANGE,
+                                      f"{name}.{sig.name} = {sig.to_physical(r):.10g} {sig.unit} "
+                                      f"out of [{sig.minimum:.10g}, {sig.maximum:.10g}]")
+                values[sig.name] = sig.to_physical(r)
         if rx.e2e_fail > 0:
             rx.e2e_fail -= 1
         rx.last_ok = now
