@@ -382,6 +382,16 @@ def run(opts: RunOptions) -> RunResult:
     return RunResult(code, out, report, message)
 
 
+def _let_end(*children: Child, grace_s: float = 3.0) -> None:
+    """The bus is gone: the children notice it themselves and write their files; stop
+    those that do not within grace_s."""
+    t0 = time.monotonic()
+    for c in children:
+        c.wait(max(0.0, grace_s - (time.monotonic() - t0)))
+    for c in children:
+        c.stop()
+
+
 def _supervise(plant: Child, tcu: Child, recorder: Recorder, hub, sc: scn.Scenario,
                opts: RunOptions) -> tuple[int, str]:
     progress = Progress(opts.quiet, sc.duration_s)
@@ -415,13 +425,11 @@ def _supervise(plant: Child, tcu: Child, recorder: Recorder, hub, sc: scn.Scenar
                     why = "after the plant's STOP" if recorder.stop_seen else "before the plant's STOP"
                     return EXIT_CHILD, f"tcu exited {why} but the plant did not end; stopped the plant"
             if hub is not None and not hub.alive():
-                plant.stop()
-                tcu.stop()
-                return EXIT_TRANSPORT, "the hub died; stopped plant and tcu"
+                _let_end(plant, tcu)
+                return EXIT_TRANSPORT, "the hub died; plant and tcu stopped"
             if recorder.error is not None:
-                plant.stop()
-                tcu.stop()
-                return EXIT_TRANSPORT, f"recording failed: {recorder.error}; stopped plant and tcu"
+                _let_end(plant, tcu)
+                return EXIT_TRANSPORT, f"recording failed: {recorder.error}; plant and tcu stopped"
             time.sleep(0.05)
     finally:
         progress.done()

@@ -122,7 +122,9 @@ def main(argv: list[str] | None = None) -> int:
         _say(f"bus failed at t={node.t:.2f} s: {e}")
         code = EXIT_BUS
     finally:
-        signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        # the truth files are written whole: a SIGTERM or Ctrl-C now waits for them
+        signal.signal(signal.SIGTERM, signal.SIG_IGN)
+        signal.signal(signal.SIGINT, signal.SIG_IGN)
         if args.out:
             try:
                 node.write_truth(Path(args.out))

@@ -198,3 +198,26 @@ def test_by_hand_in_terminals_over_the_hub(tmp_path):
             hub.wait(10)
         except subprocess.TimeoutExpired:
             hub.kill()
+
+
+@needs_loop
+def test_dead_hub_is_reported_and_files_are_whole(tmp_path):
+    out = tmp_path / "run"
+    proc = subprocess.Popen([PY, "-m", "hil", "run", "--transport", "hub", "--scenario", "brake_to_stop",
+                             "--out", str(out)], cwd=ROOT, env=_env(), stdout=subprocess.PIPE,
+                            stderr=subprocess.STDOUT, text=True)
+    try:
+        _wait_trace(out, 2000, proc)
+        hub = [p for p in _children(proc.pid) if "can_remote" in _cmdline(p)]
+        assert hub, "no hub child"
+        os.kill(hub[0], signal.SIGKILL)
+        text, _ = proc.communicate(timeout=60)
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+    assert proc.returncode == 3, text
+    assert "the hub died" in text and "Traceback" not in text
+    plant_log = (out / "plant.log").read_text()
+    assert "is gone" in plant_log and "Traceback" not in plant_log
+    rows = (out / "plant.csv").read_text().splitlines()
+    assert len(rows) > 100 and len(rows[-1].split(",")) == len(rows[0].split(","))   # written whole
