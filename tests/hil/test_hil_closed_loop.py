@@ -70,10 +70,6 @@ def _failed(rep, target):
 
 
 # Point 6 of issue 5, one test per target, read from report.json of the run over the hub.
-@pytest.mark.xfail(strict=False, reason=(
-    "TCU/plant, not the bench: in the 2->3 upshift the first gearless 10 ms sample (t=3.83 s) "
-    "is 0.33 m/s^2, the tail of a dip to 0.05 m/s^2 during DISENGAGE (half-shaft shuffle excited "
-    "by the handover); the rest of the gearless phase is 1.22-1.25 m/s^2. 1->2: 1.05, 3->4: 1.06."))
 def test_target_acl_gearless_accel_at_least_0_7(hub_run):
     rep, ups = _checked_upshifts(hub_run[0])
     assert not _failed(rep, "gearless accel min >= 0.7 m/s^2"), [s["min_accel_gearless_mps2"] for s in ups]
