@@ -90,3 +90,34 @@ def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
                 b.shutdown()
     return InprocResult(sim_time_s=plant.t, wall_time_s=wall, cycles=k + 1, plant=plant, tcu=tcu,
                         trace_path=(out_dir / "trace.log") if writer is not None else None)
+
+
+def main(argv: list[str] | None = None) -> int:
+    """``python -m hil.inproc [SCENARIO] [--repeat N] [--out DIR]``: run the closed loop
+    in one process and print simulated time over wall time (a benchmark of plant, codec
+    and TCU together, without any transport)."""
+    import argparse
+    from hil import scenario as scn
+    ap = argparse.ArgumentParser(prog="python -m hil.inproc", description=main.__doc__)
+    ap.add_argument("scenario", nargs="?", default=None)
+    ap.add_argument("--repeat", type=int, default=3)
+    ap.add_argument("--out", default=None, help="also write trace.log, plant.csv, events.json")
+    args = ap.parse_args(argv)
+    try:
+        sc = scn.load(args.scenario)
+    except scn.ScenarioError as e:
+        print(f"hil.inproc: refused: {e}")
+        return 1
+    walls = []
+    for i in range(max(1, args.repeat)):
+        res = run(sc, out=args.out if i == 0 else None)
+        walls.append(res.wall_time_s)
+    best = min(walls)
+    print(f"{sc.name}: {res.cycles} cycles, {res.sim_time_s:.2f} s simulated; wall best {best:.3f} s, "
+          f"median {sorted(walls)[len(walls) // 2]:.3f} s over {len(walls)} runs; "
+          f"{res.sim_time_s / best:.1f} x real time, {best / res.cycles * 1e3:.3f} ms per 10 ms cycle")
+    return 0
+
+
+if __name__ == "__main__":
+    raise SystemExit(main())

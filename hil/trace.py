@@ -105,6 +105,7 @@ class DecodedTrace:
     messages: dict[str, Series] = field(default_factory=dict)
     frames: int = 0
     undecodable: int = 0
+    repeats: int = 0
     sequence: list[tuple[str, tuple]] = field(default_factory=list)
     """(message, decoded signal values in DBC order) per frame, timestamps left out:
     what two lockstep runs must have identical."""
@@ -113,8 +114,13 @@ class DecodedTrace:
         return self.messages.get(name)
 
 
-def decode_trace(path: str | Path, db=None, keep_sequence: bool = False) -> DecodedTrace:
+def decode_trace(path: str | Path, db=None, keep_sequence: bool = False,
+                 drop_repeats: bool = True) -> DecodedTrace:
+    """Decode a trace. ``drop_repeats``: a frame byte-identical to the previous frame of
+    its identifier is a lockstep retransmission (genuine consecutive frames differ in the
+    alive counter) and is left out, so that a retry never changes a run's decoded view."""
     db = db or load_db()
+    last_data: dict[int, bytes] = {}
     rows: dict[str, list] = {}
     walls: dict[str, list] = {}
     times: dict[str, list] = {}
@@ -122,6 +128,11 @@ def decode_trace(path: str | Path, db=None, keep_sequence: bool = False) -> Deco
     k_last = -1
     for wall, fid, data in read_frames(path):
         out.frames += 1
+        if drop_repeats:
+            if last_data.get(fid) == data:
+                out.repeats += 1
+                continue
+            last_data[fid] = data
         try:
             msg = db.get_message_by_frame_id(fid)
             vals = msg.decode(data, decode_choices=False, scaling=True)

@@ -43,7 +43,7 @@ RUNMODE_LOCKSTEP, RUNMODE_REALTIME = 0, 1
 RUNSTATE_INIT, RUNSTATE_RUN, RUNSTATE_STOP = 0, 1, 2
 BRAKE_SWITCH_ON_BAR = 0.5       # brake light switch threshold
 ECHO_TIMEOUT_S = 5.0            # lockstep: wall time the plant waits for the TCU's echoes
-ECHO_RESEND_S = 0.5             # lockstep: re-send the same cycle's frames after this
+ECHO_RESEND_S = 1.0             # lockstep: re-send the same cycle's frames after this
 STARTUP_TIMEOUT_S = 60.0        # lockstep: wall time for the TCU to answer cycle 0
 RPM_PER_RAD_S = 30.0 / math.pi
 

@@ -129,3 +129,15 @@ def test_truncated_trace_still_decodes(tmp_path):
     (tmp_path / "trace.log").write_text(text[: len(text) // 2 + 7])   # cut mid-line, as a crash does
     seq = signal_sequence(tmp_path / "trace.log")
     assert len(seq) > 100
+
+
+def test_a_retransmitted_cycle_does_not_change_the_decoded_run(tmp_path):
+    _write_run(tmp_path)
+    lines = (tmp_path / "trace.log").read_text().splitlines(keepends=True)
+    seq = signal_sequence(tmp_path / "trace.log")
+    # the plant's retry of cycle 100 (GBX_Speeds, HIL_Sync) and the TCU's repeated answer
+    i = next(n for n, ln in enumerate(lines) if " 010#" in ln and ln.split("#")[1][4:12] == "64000000")
+    retry = lines[i - 1:i + 2]
+    (tmp_path / "trace.log").write_text("".join(lines[:i + 2] + retry + lines[i + 2:]))
+    assert signal_sequence(tmp_path / "trace.log") == seq
+    assert decode_trace(tmp_path / "trace.log").repeats == 3
