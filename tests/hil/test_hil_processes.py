@@ -221,3 +221,33 @@ def test_dead_hub_is_reported_and_files_are_whole(tmp_path):
     assert "is gone" in plant_log and "Traceback" not in plant_log
     rows = (out / "plant.csv").read_text().splitlines()
     assert len(rows) > 100 and len(rows[-1].split(",")) == len(rows[0].split(","))   # written whole
+
+
+def test_bad_calibration_refused(tmp_path):
+    bad = tmp_path / "cal.toml"
+    bad.write_text('strategy = "cvt"\n')
+    r = _run(["hil", "run", "--calibration", str(bad), "--out", str(tmp_path / "o")])
+    assert r.returncode == 1
+    assert "refused calibration" in r.stdout and "strategy" in r.stdout
+    assert "Traceback" not in r.stdout + r.stderr
+    r = _run(["tcu", "--calibration", str(bad)])
+    assert r.returncode == 1 and "strategy" in r.stdout
+
+
+@needs_loop
+def test_own_vehicle_and_calibration_by_path(tmp_path):
+    """Copies of the shipped files, one value changed each, given by path: the run uses them."""
+    veh = tmp_path / "heavy.toml"
+    veh.write_text((ROOT / "plant/data/reference_sedan.toml").read_text()
+                   .replace("mass_kg = 1400.0", "mass_kg = 1900.0"))
+    cal = tmp_path / "cal.toml"
+    cal.write_text((ROOT / "tcu/data/calibration.toml").read_text())
+    out = tmp_path / "o"
+    r = _run(["hil", "run", "--scenario", "one_upshift", "--transport", "virtual", "--vehicle", str(veh),
+              "--calibration", str(cal), "--out", str(out)], timeout=120)
+    assert r.returncode == 0, r.stdout + r.stderr
+    heavy = json.loads((out / "report.json").read_text())
+    r = _run(["hil", "run", "--scenario", "one_upshift", "--transport", "virtual", "--out", str(tmp_path / "ref")],
+             timeout=120)
+    ref = json.loads((tmp_path / "ref" / "report.json").read_text())
+    assert heavy["final_speed_kph"] < ref["final_speed_kph"]
