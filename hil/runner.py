@@ -256,6 +256,9 @@ def validate_inputs(opts: RunOptions) -> scn.Scenario:
         if f.kind == "plant" and plant_faults is not None and f.name not in plant_faults:
             raise RunError(f"refused: scenario {sc.source}: key 'faults[{i}].name': {f.name!r} is not a "
                            f"plant fault (known: {', '.join(sorted(plant_faults))})", EXIT_CONFIG)
+        if f.kind == "plant" and f.params:
+            raise RunError(f"refused: scenario {sc.source}: key 'faults[{i}].params': the plant model's "
+                           f"faults take no parameters", EXIT_CONFIG)
     if opts.vehicle is not None:
         try:
             from plant import params

@@ -26,10 +26,9 @@ File format (all keys but ``name`` and ``duration_s`` optional)::
     duration_s = 0.2
     [[faults]]
     kind = "plant"                # plant-model fault through the model's hook
-    name = "acl_pressure_loss"    # passed to the plant model as it is
+    name = "acl_no_pressure"      # one of plant.model.FAULTS
     t_start_s = 8.0
     duration_s = 1.0              # omit for "until the end"
-    params = { factor = 0.5 }
 """
 from __future__ import annotations
 

@@ -207,6 +207,9 @@ class PlantNode:
             if f.kind == "plant" and known is not None and f.name not in known:
                 raise ValueError(f"scenario {scenario.source}: key 'faults[{i}].name': {f.name!r} is not "
                                  f"a plant fault (known: {', '.join(sorted(known))})")
+            if f.kind == "plant" and f.params:
+                raise ValueError(f"scenario {scenario.source}: key 'faults[{i}].params': the plant "
+                                 f"model's faults take no parameters")
         self._apply_driver(0.0)
 
     # -- time
@@ -244,7 +247,7 @@ class PlantNode:
         or a ``faults`` mapping."""
         m = self.model
         if on and hasattr(m, "inject_fault"):
-            m.inject_fault(name, **params) if params else m.inject_fault(name)
+            m.inject_fault(name)
         elif not on and hasattr(m, "clear_fault"):
             m.clear_fault(name)
         elif hasattr(m, "faults") and isinstance(m.faults, dict):
