@@ -1,0 +1,984 @@
+"""Closed-loop benchmarks: ``python -m tools.bench [--quick] [--out DIR]``.
+
+Prints one table and writes DIR/bench.json (default DIR: hil-out/bench). What it runs,
+each on the project's own pieces (nothing here re-implements a node or a loop):
+
+  plant_only_rt        the plant model alone at its 1 ms step over the scripted 60 s
+                       drive (tools.bench_plant.bench_drive): simulated s per wall s
+  lockstep_inproc_rt   plant + TCU + codec in one process on python-can ``virtual``
+                       (hil.inproc.run, full_acceleration, no recording)
+  lockstep_hub_rt      the same in two processes over the loopback hub, as
+                       ``python -m hil run`` starts them: ``python -m tcu``, ``python -m
+                       plant``, the runner's Recorder as third client (hil.runner.Recorder);
+                       the plant's own "done: ... s wall" line is the loop time (no start-up)
+  round_trip           the lockstep protocol alone (the frames of one cycle, pre-encoded,
+                       no model, no controller) on each transport: the bus round trip per
+                       TCU cycle, and the real-time factor it allows at most
+  realtime             both nodes paced on the wall clock (plant.restbus.RealtimePlant,
+                       tcu.node.RealtimeTcu) over the hub for 60 s, with per-cycle
+                       wake-up times and per-frame send/receive times recorded around them:
+                       TCU period deviation from 10 ms (p50/p99/max), lateness, overruns,
+                       frames that arrived more than one period after they were sent
+  busload              the realtime run's trace (recorder, hub timestamps) against
+                       tools.busload's figure from the DBC (same bit model: worst-case
+                       stuffing), plus the exact stuffed length of the frames seen
+  rss                  RSS of a 10-minute (simulated) lockstep run in one process,
+                       sampled as it goes
+
+``--quick`` shortens the real-time and RSS runs and repeats less (about 2 minutes).
+Medians over repeats everywhere: the machine is shared and noisy. Not a test: the
+numbers are reported, never asserted (tests/bench checks the structure only).
+"""
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import platform
+import statistics
+import subprocess
+import sys
+import tempfile
+import threading
+import time
+from dataclasses import asdict, dataclass
+from pathlib import Path
+from typing import Any
+
+ROOT = Path(__file__).resolve().parent.parent
+CYCLE_S = 0.010
+GOALS = {"lockstep_hub_rt": 10.0, "lockstep_inproc_rt": 30.0, "plant_only_rt": 100.0,
+         "jitter_p99_ms": 1.0, "overruns": 0, "busload_diff_pct": 2.0, "busload_max_pct": 35.0,
+         "rss_growth_pct": 5.0}
+PLANT_FRAMES = ("ECU_Engine1", "ECU_Engine2", "GBX_Speeds", "GBX_Actuators", "VEH_Dynamics", "HIL_Sync")
+TCU_FRAMES = ("TCU_EngineTorqueReq", "TCU_ActuatorReq", "TCU_Status")
+STOP_BYTE = 0xFF            # round-trip probe: HIL_Sync with this last byte ends the echo child
+
+
+@dataclass
+class Budget:
+    plant_repeat: int = 5
+    plant_duration_s: float = 60.0
+    inproc_repeat: int = 7
+    inproc_scenario: str = "full_acceleration"
+    hub_repeat: int = 5
+    hub_scenario: str = "full_acceleration"
+    rtt_cycles: int = 2000
+    rtt_repeat: int = 3
+    realtime_s: float = 60.0
+    rss_sim_s: float = 600.0
+    rss_hub_sim_s: float = 600.0     # 0: skip the two-process RSS run
+    runner_check: bool = True        # one `hil run` through hil.runner, for comparison
+
+
+FULL = Budget()
+QUICK = Budget(plant_repeat=3, inproc_repeat=3, hub_repeat=3, rtt_cycles=800, rtt_repeat=2,
+               realtime_s=20.0, rss_sim_s=120.0, rss_hub_sim_s=0.0, runner_check=False)
+TINY = Budget(plant_repeat=1, plant_duration_s=3.0, inproc_repeat=1, inproc_scenario="one_upshift",
+              hub_repeat=1, hub_scenario="one_upshift", rtt_cycles=100, rtt_repeat=1,
+              realtime_s=3.0, rss_sim_s=20.0, rss_hub_sim_s=0.0, runner_check=False)
+
+
+# ----------------------------------------------------------------------- helpers
+def _pct(values: list[float], q: float) -> float:
+    """q-quantile (0..1) by nearest rank of a non-empty list."""
+    s = sorted(values)
+    return s[min(len(s) - 1, max(0, int(round(q * (len(s) - 1)))))]
+
+
+def _stats_ms(values_s: list[float]) -> dict[str, float]:
+    if not values_s:
+        return {"n": 0, "p50_ms": None, "p99_ms": None, "max_ms": None}
+    return {"n": len(values_s), "p50_ms": _pct(values_s, 0.5) * 1e3,
+            "p99_ms": _pct(values_s, 0.99) * 1e3, "max_ms": max(values_s) * 1e3}
+
+
+def _median_block(values: list[float]) -> dict[str, Any]:
+    return {"median": statistics.median(values), "min": min(values), "max": max(values),
+            "runs": [round(v, 3) for v in values]}
+
+
+def rss_mb(pid: int | str = "self") -> float | None:
+    try:
+        for line in open(f"/proc/{pid}/status"):
+            if line.startswith("VmRSS:"):
+                return int(line.split()[1]) / 1024.0
+    except OSError:
+        return None
+    return None
+
+
+def cpu_s(pid: int) -> float | None:
+    """User + system CPU seconds of a process (Linux /proc)."""
+    try:
+        with open(f"/proc/{pid}/stat") as f:
+            fields = f.read().rsplit(")", 1)[1].split()
+        return (int(fields[11]) + int(fields[12])) / os.sysconf("SC_CLK_TCK")
+    except (OSError, ValueError, IndexError):
+        return None
+
+
+def load_avg() -> list[float] | None:
+    try:
+        return [round(x, 2) for x in os.getloadavg()]
+    except OSError:
+        return None
+
+
+class CpuWatch(threading.Thread):
+    """Samples the CPU time of some processes every 50 ms (the last sample before a
+    process ends stands for its total)."""
+
+    def __init__(self, pids: dict[str, int]):
+        super().__init__(daemon=True)
+        self.pids = dict(pids)
+        self.first: dict[str, float] = {}
+        self.last: dict[str, float] = {}
+        self.stop_event = threading.Event()
+        self._sample()
+
+    def add(self, name: str, pid: int) -> None:
+        self.pids[name] = pid
+
+    def _sample(self) -> None:
+        for name, pid in list(self.pids.items()):
+            c = cpu_s(pid)
+            if c is not None:
+                self.first.setdefault(name, c)
+                self.last[name] = c
+
+    def run(self) -> None:
+        while not self.stop_event.wait(0.05):
+            self._sample()
+
+    def stop(self) -> dict[str, float]:
+        self._sample()
+        self.stop_event.set()
+        self.join(1.0)
+        return {n: self.last[n] - self.first[n] for n in self.last}
+
+
+def _child_env() -> dict[str, str]:
+    env = dict(os.environ)
+    env["PYTHONUNBUFFERED"] = "1"
+    env["PYTHONPATH"] = str(ROOT) + (os.pathsep + env["PYTHONPATH"] if env.get("PYTHONPATH") else "")
+    return env
+
+
+class Proc:
+    """A child process whose output goes to a file; ``wait_line`` polls that file."""
+
+    def __init__(self, argv: list[str], log: Path):
+        self.log = log
+        self._f = open(log, "w")
+        self.p = subprocess.Popen(argv, stdout=self._f, stderr=subprocess.STDOUT,
+                                  stdin=subprocess.DEVNULL, env=_child_env(), cwd=str(ROOT))
+
+    @property
+    def pid(self) -> int:
+        return self.p.pid
+
+    def text(self) -> str:
+        try:
+            return self.log.read_text(errors="replace")
+        except OSError:
+            return ""
+
+    def wait_line(self, prefix: str, timeout: float) -> str:
+        end = time.monotonic() + timeout
+        while time.monotonic() < end:
+            for line in self.text().splitlines():
+                if line.startswith(prefix):
+                    return line
+            if self.p.poll() is not None:
+                break
+            time.sleep(0.02)
+        raise RuntimeError(f"{' '.join(self.p.args[:4])}: no '{prefix}' line "
+                           f"(exit {self.p.poll()}): {self.text()[-400:]}")
+
+    def wait(self, timeout: float) -> int:
+        try:
+            return self.p.wait(timeout)
+        except subprocess.TimeoutExpired:
+            self.kill()
+            raise RuntimeError(f"{' '.join(self.p.args[:4])} did not end within {timeout:.0f} s: "
+                               f"{self.text()[-400:]}")
+
+    def kill(self) -> None:
+        if self.p.poll() is None:
+            self.p.terminate()
+            try:
+                self.p.wait(5)
+            except subprocess.TimeoutExpired:
+                self.p.kill()
+                self.p.wait()
+        self._f.close()
+
+
+def drive_scenario_toml(duration_s: float, period_s: float = 30.0) -> str:
+    """A drive for the long runs: launch, full throttle 14 s (ACL upshifts), lift, brake
+    to a stop (braking downshifts), repeated every ``period_s``."""
+    pedal, brake = [], []
+    t = 0.0
+    while t < duration_s:
+        pedal += [[t, 0.0], [t + 0.5, 0.0], [t + 0.8, 100.0], [t + 14.0, 100.0], [t + 14.3, 0.0]]
+        brake += [[t, 0.0], [t + 15.0, 0.0], [t + 15.5, 30.0], [t + period_s - 1.0, 30.0],
+                  [t + period_s - 0.7, 0.0]]
+        t += period_s
+    pts = lambda p: "[" + ", ".join(f"[{a:g}, {b:g}]" for a, b in p) + "]"  # noqa: E731
+    return (f'name = "bench_drive"\n'
+            f'description = "tools.bench: launch, full throttle, brake to a stop, every {period_s:g} s"\n'
+            f'duration_s = {duration_s:g}\nstrategy = "acl"\n\n[initial]\nspeed_kph = 0.0\ngear = 1\n\n'
+            f'[driver]\npedal_pct = {pts(pedal)}\nbrake_bar = {pts(brake)}\ngrade_pct = 0.0\n')
+
+
+def write_drive_scenario(out: Path, duration_s: float) -> Path:
+    path = out / f"bench_drive_{duration_s:g}s.toml"
+    path.write_text(drive_scenario_toml(duration_s))
+    return path
+
+
+# ---------------------------------------------------------------- 1. plant alone
+def bench_plant_only(b: Budget) -> dict[str, Any]:
+    from plant.params import load_vehicle
+    from tools.bench_plant import bench_drive
+    vehicle = load_vehicle(None)
+    rts = [b.plant_duration_s / bench_drive(vehicle, b.plant_duration_s) for _ in range(b.plant_repeat)]
+    return {"duration_s": b.plant_duration_s, "step_s": 0.001, **_median_block(rts)}
+
+
+# -------------------------------------------------------- 2. one process, virtual
+def bench_inproc(b: Budget) -> dict[str, Any]:
+    from hil import inproc, scenario
+    sc = scenario.load(b.inproc_scenario)
+    rts, per_cycle = [], []
+    for _ in range(b.inproc_repeat):
+        r = inproc.run(sc, record=False)
+        rts.append(r.sim_time_s / r.wall_time_s)
+        per_cycle.append(r.wall_time_s / r.cycles)
+    return {"scenario": sc.name, "sim_time_s": sc.duration_s, **_median_block(rts),
+            "wall_per_cycle_ms": statistics.median(per_cycle) * 1e3}
+
+
+# ----------------------------------------------------- 3. two processes, the hub
+def _hub_lockstep_once(scenario: str, out: Path, record: bool) -> dict[str, Any]:
+    """``python -m tcu`` and ``python -m plant`` over a fresh hub, as ``hil run`` starts
+    them (TCU first, its ready line, then the plant), the runner's Recorder as the third
+    client when ``record``. Loop time = the plant's "done: X s simulated in Y s wall"."""
+    import re
+
+    from dbc.hub import Hub
+    from hil import scenario as scn
+    from hil.runner import Recorder
+    from hil.trace import TraceWriter
+    from hil.transport import open_bus
+    from tcu.__main__ import READY_LINE
+    out.mkdir(parents=True, exist_ok=True)
+    procs: list[Proc] = []
+    recorder = None
+    with Hub(log_path=out / "hub.log") as hub:
+        watch = CpuWatch({"hub": hub.process.pid, "bench": os.getpid()})
+        try:
+            if record:
+                recorder = Recorder(open_bus("remote", hub.url), TraceWriter(out / "trace.log", channel="hub0"))
+                recorder.start()
+            bus_args = ["--interface", "remote", "--channel", hub.url]
+            tcu = Proc([sys.executable, "-m", "tcu", *bus_args], out / "tcu.log")
+            procs.append(tcu)
+            watch.add("tcu", tcu.pid)
+            tcu.wait_line(READY_LINE, 60)
+            plant = Proc([sys.executable, "-m", "plant", *bus_args, "--scenario", str(scn.resolve(scenario)),
+                          "--out", str(out), "--quiet"], out / "plant.log")
+            procs.append(plant)
+            watch.add("plant", plant.pid)
+            watch.start()
+            line = plant.wait_line("plant: done:", 600)
+            rc_p = plant.wait(60)
+            rc_t = tcu.wait(30)
+            cpu = watch.stop()
+        finally:
+            for p in procs:
+                p.kill()
+            if recorder is not None:
+                recorder.stop(0.3)
+                recorder.bus.shutdown()
+    m = re.search(r"done: ([\d.]+) s simulated in ([\d.]+) s wall", line)
+    sim, wall = float(m.group(1)), float(m.group(2))
+    cycles = int(round(sim / CYCLE_S)) + 1
+    res = {"sim_time_s": sim, "loop_wall_s": wall, "rt": sim / wall, "exit_codes": [rc_p, rc_t],
+           "cpu_ms_per_cycle": {k: v / cycles * 1e3 for k, v in cpu.items()}}
+    if recorder is not None:
+        res["frames_recorded"] = recorder.frames
+    return res
+
+
+def bench_hub(b: Budget, out: Path) -> dict[str, Any]:
+    res: dict[str, Any] = {"scenario": b.hub_scenario}
+    for record in (True, False):
+        runs = [_hub_lockstep_once(b.hub_scenario, out / f"hub_{'rec' if record else 'norec'}_{i}", record)
+                for i in range(b.hub_repeat)]
+        key = "with_recorder" if record else "without_recorder"
+        cpu = {k: statistics.median(r["cpu_ms_per_cycle"].get(k, 0.0) for r in runs)
+               for k in runs[0]["cpu_ms_per_cycle"]}
+        res[key] = {**_median_block([r["rt"] for r in runs]),
+                    "wall_per_cycle_ms": statistics.median(r["loop_wall_s"] / (r["sim_time_s"] / CYCLE_S + 1)
+                                                           for r in runs) * 1e3,
+                    "cpu_ms_per_cycle": cpu, "exit_codes": [r["exit_codes"] for r in runs]}
+    return res
+
+
+def bench_runner_check(b: Budget, out: Path) -> dict[str, Any]:
+    """One `python -m hil run --transport hub` through hil.runner, for comparison."""
+    from hil import runner
+    r = runner.run(runner.RunOptions(scenario=b.hub_scenario, transport="hub", quiet=True,
+                                     out=str(out / "runner")))
+    rep = r.report or {}
+    loop = rep.get("loop_wall_time_s")
+    return {"code": r.code, "sim_time_s": rep.get("sim_time_s"), "loop_wall_time_s": loop,
+            "wall_time_s": rep.get("wall_time_s"),
+            "rt": (rep["sim_time_s"] / loop) if loop else None}
+
+
+# ----------------------------------------------- 4. the lockstep protocol's cost
+def _probe_frames():
+    """One cycle's frames with mid-range values: plant's (ECU_Engine2 every 2nd cycle)
+    and the TCU's three answers."""
+    from dbc.bench import typical_values
+    from dbc.codec import Codec
+    c = Codec()
+    tv = typical_values(c)
+    plant = [c.encode(n, tv[n]) for n in PLANT_FRAMES]
+    tcu = [c.encode(n, tv[n]) for n in TCU_FRAMES]
+    return plant, tcu
+
+
+def _cycle_frames(plant, k: int):
+    return plant if k % 2 == 0 else [plant[0]] + plant[2:]
+
+
+def rtt_virtual(cycles: int, recorder: bool) -> dict[str, Any]:
+    """The protocol on python-can ``virtual`` in one thread (as hil.inproc pumps it)."""
+    import can
+    import uuid
+    plant_frames, tcu_frames = _probe_frames()
+    ch = f"bench-rtt-{uuid.uuid4().hex[:8]}"
+    a, b = can.Bus(interface="virtual", channel=ch), can.Bus(interface="virtual", channel=ch)
+    r = can.Bus(interface="virtual", channel=ch) if recorder else None
+    times = []
+    try:
+        for k in range(cycles):
+            t0 = time.perf_counter()
+            for f in _cycle_frames(plant_frames, k):
+                a.send(f)
+            m = b.recv(0)
+            while m is not None:
+                if m.arbitration_id == 0x010:
+                    for f in tcu_frames:
+                        b.send(f)
+                m = b.recv(0)
+            got = 0
+            while got < 3:
+                if a.recv(1.0) is None:
+                    raise RuntimeError("virtual bus lost a frame")
+                got += 1
+            if r is not None:
+                while r.recv(0) is not None:
+                    pass
+            times.append(time.perf_counter() - t0)
+    finally:
+        for x in (a, b, r):
+            if x is not None:
+                x.shutdown()
+    return {"frames_per_cycle": 5.5 + 1 + 3, **_stats_ms(times),
+            "limit_rt": CYCLE_S / statistics.median(times)}
+
+
+def rtt_hub(cycles: int, recorder: bool, out: Path) -> dict[str, Any]:
+    """The protocol over a fresh hub: this process plays the plant (sends one cycle's
+    frames, waits for three answers), a child the TCU (answers each HIL_Sync with three
+    frames), a second child the recorder (receives everything) when ``recorder``."""
+    import can
+
+    from dbc.bus import open_bus
+    from dbc.hub import Hub
+    plant_frames, _ = _probe_frames()
+    out.mkdir(parents=True, exist_ok=True)
+    procs: list[Proc] = []
+    with Hub(log_path=out / "hub.log") as hub:
+        try:
+            echo = Proc([sys.executable, "-m", "tools.bench", "--child", "echo", "--channel", hub.url],
+                        out / "echo.log")
+            procs.append(echo)
+            echo.wait_line("ready", 60)
+            if recorder:
+                sink = Proc([sys.executable, "-m", "tools.bench", "--child", "sink", "--channel", hub.url],
+                            out / "sink.log")
+                procs.append(sink)
+                sink.wait_line("ready", 60)
+            bus = open_bus("remote", hub.url)
+            for k in range(20):                       # warm-up, not timed
+                _rtt_cycle(bus, plant_frames, k)
+            pids = {"hub": hub.process.pid, "plant_probe": os.getpid(), "tcu_echo": echo.pid}
+            if recorder:
+                pids["recorder_sink"] = procs[1].pid
+            c0 = {n: cpu_s(p) for n, p in pids.items()}
+            times = []
+            t_start = time.perf_counter()
+            for k in range(cycles):
+                t0 = time.perf_counter()
+                _rtt_cycle(bus, plant_frames, k)
+                times.append(time.perf_counter() - t0)
+            wall = time.perf_counter() - t_start
+            c1 = {n: cpu_s(p) for n, p in pids.items()}
+            bus.send(can.Message(arbitration_id=0x010, is_extended_id=False,
+                                 data=bytes(7) + bytes([STOP_BYTE])))
+            for p in procs:
+                p.wait(20)
+            bus.shutdown()
+        finally:
+            for p in procs:
+                p.kill()
+    cpu = {n: (c1[n] - c0[n]) / cycles * 1e3 for n in pids if c0[n] is not None and c1[n] is not None}
+    fpc = 5.5 + 1 + 3
+    relayed = fpc * (2 if recorder else 1)
+    return {"frames_per_cycle": fpc, "frames_relayed_per_cycle": relayed, **_stats_ms(times),
+            "wall_per_cycle_ms": wall / cycles * 1e3, "limit_rt": CYCLE_S / statistics.median(times),
+            "cpu_ms_per_cycle": cpu,
+            "hub_cpu_us_per_frame_in": cpu.get("hub", 0.0) * 1e3 / fpc,
+            "hub_busy_pct": 100.0 * cpu.get("hub", 0.0) * cycles / 1e3 / wall}
+
+
+def _rtt_cycle(bus, plant_frames, k: int) -> None:
+    for f in _cycle_frames(plant_frames, k):
+        bus.send(f)
+    got = 0
+    while got < 3:
+        m = bus.recv(2.0)
+        if m is None:
+            raise RuntimeError("round-trip probe: the echo did not answer within 2 s")
+        if m.arbitration_id in (0x0A0, 0x0A8, 0x200):
+            got += 1
+
+
+def bench_round_trip(b: Budget, out: Path) -> dict[str, Any]:
+    res: dict[str, Any] = {}
+    for name, fn in (("virtual", lambda rec, i: rtt_virtual(b.rtt_cycles, rec)),
+                     ("hub", lambda rec, i: rtt_hub(b.rtt_cycles, rec, out / f"rtt_{'rec' if rec else 'norec'}_{i}"))):
+        for rec in (False, True):
+            runs = [fn(rec, i) for i in range(b.rtt_repeat)]
+            best = sorted(runs, key=lambda r: r["p50_ms"])[len(runs) // 2]    # the median run
+            best["runs_p50_ms"] = [round(r["p50_ms"], 4) for r in runs]
+            res[f"{name}_{'with' if rec else 'without'}_recorder"] = best
+    return res
+
+
+# --------------------------------------------------- 5. real time over the hub
+def _child_rt_tcu(channel: str, timing_out: str) -> int:
+    from hil.transport import open_bus
+    from tcu.node import RealtimeTcu, TcuNode
+    node = TcuNode(None)
+    bus = open_bus("remote", channel)
+    clock = time.monotonic
+    steps: list[float] = []
+    rx: list[tuple] = []
+    tx: list[tuple] = []
+    step, receive, send = node.step, node.receive, bus.send
+
+    def timed_step(now, k):
+        steps.append(now)
+        return step(now, k)
+
+    def timed_receive(msg, now):
+        rx.append((now, msg.arbitration_id))
+        return receive(msg, now)
+
+    def timed_send(msg, timeout=None):
+        tx.append((clock(), msg.arbitration_id))
+        return send(msg, timeout)
+
+    node.step, node.receive, bus.send = timed_step, timed_receive, timed_send
+    loop = RealtimeTcu(node, bus)
+    print("ready", flush=True)
+    try:
+        loop.run()
+    finally:
+        bus.shutdown()
+    Path(timing_out).write_text(json.dumps({
+        "steps": steps, "rx": rx, "tx": tx, "overruns": loop.overruns, "max_late_s": loop.max_late_s,
+        "failures": {n: {str(r): c for r, c in d.items()} for n, d in node.codec.failures.items()}}))
+    print(f"done: {len(steps)} steps, {loop.overruns} overruns", flush=True)
+    return 0
+
+
+def _child_rt_plant(channel: str, scenario: str, timing_out: str) -> int:
+    from hil import scenario as scn
+    from hil.transport import open_bus
+    from plant import restbus
+    node = restbus.PlantNode(scn.load(scenario), runmode=restbus.RUNMODE_REALTIME)
+    bus = open_bus("remote", channel)
+    clock = time.monotonic
+    cycles: list[float] = []
+    rx: list[tuple] = []
+    tx: list[tuple] = []
+    frames, receive, send = node.frames, node.receive, bus.send
+
+    def timed_frames(k):
+        cycles.append(clock())
+        return frames(k)
+
+    def timed_receive(msg, now):
+        rx.append((now, msg.arbitration_id))
+        return receive(msg, now)
+
+    def timed_send(msg, timeout=None):
+        tx.append((clock(), msg.arbitration_id))
+        return send(msg, timeout)
+
+    node.frames, node.receive, bus.send = timed_frames, timed_receive, timed_send
+    loop = restbus.RealtimePlant(node, bus)
+    print("ready", flush=True)
+    try:
+        loop.run()
+    finally:
+        bus.shutdown()
+    Path(timing_out).write_text(json.dumps({
+        "cycles": cycles, "rx": rx, "tx": tx, "overruns": loop.overruns, "max_late_s": loop.max_late_s,
+        "failures": {n: {str(r): c for r, c in d.items()} for n, d in node.codec.failures.items()}}))
+    print(f"done: {len(cycles)} cycles, {loop.overruns} overruns", flush=True)
+    return 0
+
+
+def _late_frames(tx: list, rx: list, cycle_of: dict[int, float]) -> dict[str, Any]:
+    """Match the n-th frame of each identifier sent to the n-th received (the hub keeps
+    each sender's order) and count those that arrived more than one period of their
+    message after they were sent (by then the next one is due: data a cycle old)."""
+    sent: dict[int, list[float]] = {}
+    got: dict[int, list[float]] = {}
+    for t, fid in tx:
+        sent.setdefault(fid, []).append(t)
+    for t, fid in rx:
+        got.setdefault(fid, []).append(t)
+    lat, late, lost = [], 0, 0
+    for fid, ts in sent.items():
+        if fid not in cycle_of:
+            continue
+        rs = got.get(fid, [])
+        lost += max(0, len(ts) - len(rs))
+        for a, b in zip(ts, rs):
+            d = b - a
+            lat.append(d)
+            if d > cycle_of[fid]:
+                late += 1
+    return {"frames": len(lat), "late": late, "not_received": lost, "latency": _stats_ms(lat)}
+
+
+def bench_realtime(b: Budget, out: Path) -> dict[str, Any]:
+    from dbc.codec import Codec
+    from dbc.hub import Hub
+    from hil.runner import Recorder
+    from hil.trace import TraceWriter
+    from hil.transport import open_bus
+    out.mkdir(parents=True, exist_ok=True)
+    sc_path = write_drive_scenario(out, b.realtime_s)
+    procs: list[Proc] = []
+    t_tcu, t_plant = out / "timing_tcu.json", out / "timing_plant.json"
+    with Hub(log_path=out / "hub.log") as hub:
+        recorder = Recorder(open_bus("remote", hub.url), TraceWriter(out / "trace.log", channel="hub0"))
+        recorder.start()
+        try:
+            tcu = Proc([sys.executable, "-m", "tools.bench", "--child", "rt-tcu", "--channel", hub.url,
+                        "--timing-out", str(t_tcu)], out / "tcu.log")
+            procs.append(tcu)
+            tcu.wait_line("ready", 60)
+            plant = Proc([sys.executable, "-m", "tools.bench", "--child", "rt-plant", "--channel", hub.url,
+                          "--scenario", str(sc_path), "--timing-out", str(t_plant)], out / "plant.log")
+            procs.append(plant)
+            plant.wait_line("ready", 60)
+            rc_p = plant.wait(b.realtime_s + 120)
+            rc_t = tcu.wait(30)
+        finally:
+            for p in procs:
+                p.kill()
+            recorder.stop(0.3)
+            recorder.bus.shutdown()
+    T = json.loads(t_tcu.read_text())
+    P = json.loads(t_plant.read_text())
+    steps = T["steps"]
+    periods = [b_ - a for a, b_ in zip(steps, steps[1:])]
+    dev = [abs(p - CYCLE_S) for p in periods]
+    late = [s - (steps[0] + i * CYCLE_S) for i, s in enumerate(steps)]
+    pc = P["cycles"]
+    p_late = [s - (pc[0] + i * CYCLE_S) for i, s in enumerate(pc)]
+    codec = Codec()
+    cycle_of = {codec.frame_id(n): codec.cycle_time(n) for n in codec.messages}
+    return {
+        "duration_s": b.realtime_s, "exit_codes": [rc_p, rc_t], "tcu_cycles": len(steps),
+        "tcu_period_dev": _stats_ms(dev),
+        "tcu_period_ms": {"min": min(periods) * 1e3, "max": max(periods) * 1e3,
+                          "mean": statistics.fmean(periods) * 1e3},
+        "tcu_lateness": _stats_ms(late), "tcu_overruns": T["overruns"],
+        "tcu_max_late_ms": T["max_late_s"] * 1e3,
+        "plant_lateness": _stats_ms(p_late), "plant_overruns": P["overruns"],
+        "plant_max_late_ms": P["max_late_s"] * 1e3,
+        "frames_plant_to_tcu": _late_frames(P["tx"], T["rx"], cycle_of),
+        "frames_tcu_to_plant": _late_frames(T["tx"], P["rx"], cycle_of),
+        "codec_failures": {"tcu": T["failures"], "plant": P["failures"]},
+        "trace": str(out / "trace.log"), "frames_recorded": recorder.frames,
+    }
+
+
+# ------------------------------------------------------------------- 6. bus load
+def _crc15(bits: list[int]) -> int:
+    crc = 0
+    for b in bits:
+        nxt = b ^ ((crc >> 14) & 1)
+        crc = (crc << 1) & 0x7FFF
+        if nxt:
+            crc ^= 0x4599
+    return crc
+
+
+def exact_frame_bits(arbitration_id: int, data: bytes) -> int:
+    """Bits on the wire of a classic CAN base frame with these bytes, stuff bits
+    counted exactly (SOF to CRC), plus CRC delimiter, ACK, EOF and 3-bit interframe."""
+    bits = [0]                                                   # SOF
+    bits += [(arbitration_id >> (10 - i)) & 1 for i in range(11)]
+    bits += [0, 0, 0]                                            # RTR, IDE, r0
+    dlc = len(data)
+    bits += [(dlc >> (3 - i)) & 1 for i in range(4)]
+    for byte in data:
+        bits += [(byte >> (7 - i)) & 1 for i in range(8)]
+    crc = _crc15(bits)
+    bits += [(crc >> (14 - i)) & 1 for i in range(15)]
+    stuffed, run, last = 0, 0, None
+    for b in bits:
+        if b == last:
+            run += 1
+        else:
+            run, last = 1, b
+        if run == 5:
+            stuffed += 1
+            run, last = 1, 1 - b                                 # the stuff bit starts a run
+    return len(bits) + stuffed + 13
+
+
+def busload_from_trace(trace: str | Path, bitrate: int = 500_000) -> dict[str, Any]:
+    """Measured load of a real-time trace: the frames between the first and the last
+    HIL_Sync of the run, over that span (hub timestamps)."""
+    from hil.trace import read_frames
+    from tools.busload import bus_load, frame_bits
+    frames = list(read_frames(trace))
+    syncs = [i for i, (_, fid, d) in enumerate(frames) if fid == 0x010 and len(d) > 1 and (d[1] >> 6) & 3 != 2]
+    rows, computed = bus_load(None, bitrate)
+    if len(syncs) < 3:
+        return {"computed_pct": computed, "measured_pct": None, "frames": len(frames)}
+    i0, i1 = syncs[0], syncs[-1]
+    # whole cycles: the frames after the first HIL_Sync up to and including the last one
+    window = frames[i0 + 1:i1 + 1]
+    span = frames[i1][0] - frames[i0][0]
+    worst = sum(frame_bits(len(d)) for _, _, d in window)
+    exact = sum(exact_frame_bits(fid, d) for _, fid, d in window)
+    counts: dict[int, int] = {}
+    for _, fid, _ in window:
+        counts[fid] = counts.get(fid, 0) + 1
+    per_msg = {r.name: {"dbc_per_s": 1000.0 / r.cycle_ms, "measured_per_s": counts.get(r.frame_id, 0) / span}
+               for r in rows}
+    measured = 100.0 * worst / span / bitrate
+    return {"computed_pct": computed, "measured_pct": measured,
+            "measured_exact_stuffing_pct": 100.0 * exact / span / bitrate,
+            "diff_pct_points": measured - computed, "span_s": span, "frames": len(window),
+            "frames_per_s": len(window) / span, "per_message": per_msg, "bitrate": bitrate,
+            "bit_model": "worst-case stuffing (tools.busload.frame_bits) for measured_pct and "
+                         "computed_pct; measured_exact_stuffing_pct counts the stuff bits of the "
+                         "frames actually seen"}
+
+
+# ------------------------------------------------------------------------- 7. RSS
+def bench_rss(b: Budget, out: Path) -> dict[str, Any]:
+    """A long lockstep run in this process (both nodes, the codec, the virtual bus):
+    RSS sampled every 10 simulated seconds."""
+    import gc
+
+    from hil import inproc, scenario
+    sc = scenario.load(write_drive_scenario(out, b.rss_sim_s))
+    samples: list[tuple[float, float]] = []
+
+    def progress(k, plant):
+        if k % 1000 == 0:
+            samples.append((plant.t, rss_mb()))
+
+    gc.collect()
+    r = inproc.run(sc, record=False, progress=progress)
+    samples.append((r.sim_time_s, rss_mb()))
+    start = next((m for t, m in samples if t >= 10.0), samples[0][1])     # after 10 s warm-up
+    end = samples[-1][1]
+    truth = getattr(r.plant, "truth", None)
+    return {"sim_time_s": r.sim_time_s, "wall_s": r.wall_time_s, "rt": r.sim_time_s / r.wall_time_s,
+            "rss_mb_at_0s": samples[0][1], "rss_mb_start": start, "rss_mb_end": end,
+            "growth_pct": 100.0 * (end - start) / start,
+            "growth_kb_per_sim_min": (end - start) * 1024.0 / max(1e-9, (r.sim_time_s - 10.0) / 60.0),
+            "truth_rows_in_memory": len(truth) if truth is not None else None,
+            "samples": [(round(t, 1), round(m, 2)) for t, m in samples]}
+
+
+def bench_rss_hub(b: Budget, out: Path) -> dict[str, Any]:
+    """The same over the hub, two processes (no recorder): RSS of plant and TCU."""
+    from dbc.hub import Hub
+    from tcu.__main__ import READY_LINE
+    out.mkdir(parents=True, exist_ok=True)
+    sc_path = write_drive_scenario(out, b.rss_hub_sim_s)
+    samples: dict[str, list[tuple[float, float]]] = {"plant": [], "tcu": []}
+    procs: list[Proc] = []
+    with Hub(log_path=out / "hub.log") as hub:
+        try:
+            bus_args = ["--interface", "remote", "--channel", hub.url]
+            tcu = Proc([sys.executable, "-m", "tcu", *bus_args], out / "tcu.log")
+            procs.append(tcu)
+            tcu.wait_line(READY_LINE, 60)
+            plant = Proc([sys.executable, "-m", "plant", *bus_args, "--scenario", str(sc_path), "--quiet"],
+                         out / "plant.log")
+            procs.append(plant)
+            t0 = time.monotonic()
+            while plant.p.poll() is None:
+                for name, p in (("plant", plant), ("tcu", tcu)):
+                    m = rss_mb(p.pid)
+                    if m is not None:
+                        samples[name].append((time.monotonic() - t0, m))
+                time.sleep(1.0)
+            plant.wait(60)
+            tcu.wait(30)
+        finally:
+            for p in procs:
+                p.kill()
+    res = {"sim_time_s": b.rss_hub_sim_s, "wall_s": time.monotonic() - t0}
+    for name, s in samples.items():
+        if len(s) >= 3:
+            start = next((m for t, m in s if t >= 3.0), s[0][1])
+            res[name] = {"rss_mb_start": start, "rss_mb_end": s[-1][1],
+                         "growth_pct": 100.0 * (s[-1][1] - start) / start}
+    return res
+
+
+# ------------------------------------------------------------------------ driver
+def machine() -> dict[str, Any]:
+    info = {"nproc": os.cpu_count(), "python": sys.version.split()[0], "platform": platform.platform(),
+            "load_avg_start": load_avg()}
+    try:
+        for line in open("/proc/cpuinfo"):
+            if line.startswith("model name"):
+                info["cpu"] = line.split(":", 1)[1].strip()
+                break
+    except OSError:
+        pass
+    try:
+        import can
+        import can_remote
+        info["python_can"] = can.__version__
+        info["python_can_remote"] = getattr(can_remote, "__version__", None)
+    except ImportError:
+        pass
+    return info
+
+
+def run_bench(budget: Budget, out: Path, only: set[str] | None = None,
+              say=print) -> dict[str, Any]:
+    out.mkdir(parents=True, exist_ok=True)
+    work = Path(tempfile.mkdtemp(prefix="bench-", dir=str(out)))
+    res: dict[str, Any] = {"machine": machine(), "budget": asdict(budget), "goals": GOALS}
+    t_all = time.monotonic()
+    steps = [
+        ("plant_only", lambda: bench_plant_only(budget)),
+        ("lockstep_inproc", lambda: bench_inproc(budget)),
+        ("lockstep_hub", lambda: bench_hub(budget, work)),
+        ("round_trip", lambda: bench_round_trip(budget, work)),
+        ("realtime", lambda: bench_realtime(budget, work / "realtime")),
+        ("rss", lambda: bench_rss(budget, work)),
+    ]
+    if budget.rss_hub_sim_s > 0:
+        steps.append(("rss_hub", lambda: bench_rss_hub(budget, work / "rss_hub")))
+    if budget.runner_check:
+        steps.append(("runner_check", lambda: bench_runner_check(budget, work)))
+    for name, fn in steps:
+        if only and name not in only:
+            continue
+        t0 = time.monotonic()
+        la = load_avg()
+        say(f"bench: {name} ...")
+        res[name] = fn()
+        res[name]["bench_wall_s"] = round(time.monotonic() - t0, 2)
+        res[name]["load_avg_before"] = la
+    if "realtime" in res:
+        res["busload"] = busload_from_trace(res["realtime"]["trace"])
+    res["machine"]["load_avg_end"] = load_avg()
+    res["bench_wall_s"] = round(time.monotonic() - t_all, 1)
+    res["summary"] = summary(res)
+    res["work_dir"] = str(work)
+    (out / "bench.json").write_text(json.dumps(res, indent=1) + "\n")
+    return res
+
+
+def summary(res: dict[str, Any]) -> dict[str, Any]:
+    """The issue's named values, flat."""
+    s: dict[str, Any] = {}
+    if "plant_only" in res:
+        s["plant_only_rt"] = res["plant_only"]["median"]
+    if "lockstep_inproc" in res:
+        s["lockstep_inproc_rt"] = res["lockstep_inproc"]["median"]
+    if "lockstep_hub" in res:
+        s["lockstep_hub_rt"] = res["lockstep_hub"]["with_recorder"]["median"]
+        s["lockstep_hub_norec_rt"] = res["lockstep_hub"]["without_recorder"]["median"]
+    if "round_trip" in res:
+        rt = {k: v for k, v in res["round_trip"].items() if isinstance(v, dict) and "limit_rt" in v}
+        s["round_trip_ms"] = {k: v["p50_ms"] for k, v in rt.items()}
+        s["round_trip_limit_rt"] = {k: v["limit_rt"] for k, v in rt.items()}
+        if "lockstep_hub" in res:
+            s["lockstep_hub_fraction_of_limit"] = (s["lockstep_hub_rt"] /
+                                                   rt["hub_with_recorder"]["limit_rt"])
+            s["lockstep_hub_norec_fraction_of_limit"] = (s["lockstep_hub_norec_rt"] /
+                                                         rt["hub_without_recorder"]["limit_rt"])
+        if "lockstep_inproc" in res:
+            s["lockstep_inproc_fraction_of_limit"] = (s["lockstep_inproc_rt"] /
+                                                      rt["virtual_without_recorder"]["limit_rt"])
+    if "realtime" in res:
+        r = res["realtime"]
+        s["realtime_jitter_ms"] = {"p50": r["tcu_period_dev"]["p50_ms"], "p99": r["tcu_period_dev"]["p99_ms"],
+                                   "max": r["tcu_period_dev"]["max_ms"], "overruns": r["tcu_overruns"],
+                                   "late_frames": (r["frames_plant_to_tcu"]["late"] +
+                                                   r["frames_tcu_to_plant"]["late"]),
+                                   "duration_s": r["duration_s"]}
+    if "busload" in res:
+        bl = res["busload"]
+        s["busload_pct"] = {"measured": bl["measured_pct"], "computed": bl["computed_pct"],
+                            "measured_exact_stuffing": bl.get("measured_exact_stuffing_pct")}
+    if "rss" in res:
+        s["rss_mb_start"] = res["rss"]["rss_mb_start"]
+        s["rss_mb_end"] = res["rss"]["rss_mb_end"]
+        s["rss_growth_pct"] = res["rss"]["growth_pct"]
+        s["rss_sim_s"] = res["rss"]["sim_time_s"]
+    return s
+
+
+def goal_checks(s: dict[str, Any]) -> list[tuple[str, str, str, bool | None]]:
+    """(name, measured, goal, met) for the table."""
+    rows = []
+
+    def add(name, value, goal, met):
+        rows.append((name, value, goal, met))
+    f = lambda v, nd=1: "-" if v is None else f"{v:.{nd}f}"  # noqa: E731
+    if "plant_only_rt" in s:
+        add("plant_only_rt", f(s["plant_only_rt"]) + "x", ">= 100x", s["plant_only_rt"] >= 100)
+    if "lockstep_inproc_rt" in s:
+        add("lockstep_inproc_rt", f(s["lockstep_inproc_rt"]) + "x", ">= 30x", s["lockstep_inproc_rt"] >= 30)
+    if "lockstep_hub_rt" in s:
+        add("lockstep_hub_rt (runner's 3 clients)", f(s["lockstep_hub_rt"]) + "x", ">= 10x",
+            s["lockstep_hub_rt"] >= 10)
+        add("lockstep_hub_rt, no recorder", f(s["lockstep_hub_norec_rt"]) + "x", "(info)", None)
+    if "round_trip_ms" in s:
+        for k, v in s["round_trip_ms"].items():
+            add(f"round trip/cycle {k}", f(v, 3) + " ms",
+                f"limit {f(s['round_trip_limit_rt'][k])}x", None)
+        if "lockstep_hub_fraction_of_limit" in s:
+            add("lockstep_hub_rt / its round-trip limit", f(100 * s["lockstep_hub_fraction_of_limit"], 0) + " %",
+                "(info)", None)
+    if "realtime_jitter_ms" in s:
+        j = s["realtime_jitter_ms"]
+        add(f"realtime period dev p50/p99/max ({j['duration_s']:g} s)",
+            f"{f(j['p50'], 3)}/{f(j['p99'], 3)}/{f(j['max'], 2)} ms", "p99 <= 1 ms",
+            j["p99"] is not None and j["p99"] <= 1.0)
+        add("realtime overruns / late frames", f"{j['overruns']} / {j['late_frames']}", "0 overruns",
+            j["overruns"] == 0)
+    if "busload_pct" in s:
+        b = s["busload_pct"]
+        ok = b["measured"] is not None and abs(b["measured"] - b["computed"]) <= 2.0 and b["measured"] <= 35
+        add("busload measured / computed", f"{f(b['measured'], 2)} / {f(b['computed'], 2)} %",
+            "within 2 pts, <= 35 %", ok)
+        add("busload, exact stuffing of the frames seen", f(b["measured_exact_stuffing"], 2) + " %", "(info)", None)
+    if "rss_mb_start" in s:
+        add(f"RSS start -> end ({s['rss_sim_s']:g} s lockstep)",
+            f"{f(s['rss_mb_start'])} -> {f(s['rss_mb_end'])} MB ({s['rss_growth_pct']:+.1f} %)",
+            "growth < 5 %", s["rss_growth_pct"] < 5.0)
+    return rows
+
+
+def format_table(res: dict[str, Any]) -> str:
+    rows = goal_checks(res["summary"])
+    w0 = max(len(r[0]) for r in rows) if rows else 10
+    w1 = max(len(r[1]) for r in rows) if rows else 10
+    lines = [f"{'measure':<{w0}}  {'value':<{w1}}  {'goal':<22} met"]
+    for name, value, goal, met in rows:
+        lines.append(f"{name:<{w0}}  {value:<{w1}}  {goal:<22} {'-' if met is None else ('yes' if met else 'NO')}")
+    m = res["machine"]
+    lines.append(f"machine: {m.get('nproc')} CPUs ({m.get('cpu', '?')}), Python {m.get('python')}, "
+                 f"load average {m.get('load_avg_start')} -> {m.get('load_avg_end')}; "
+                 f"bench took {res['bench_wall_s']:.0f} s")
+    return "\n".join(lines)
+
+
+def _child_echo(channel: str) -> int:
+    """Round-trip probe, the TCU's side: three frames per HIL_Sync."""
+    from dbc.bus import open_bus
+    _, tcu_frames = _probe_frames()
+    bus = open_bus("remote", channel)
+    print("ready", flush=True)
+    try:
+        while True:
+            m = bus.recv(30.0)
+            if m is None:
+                return 2
+            if m.arbitration_id == 0x010:
+                if m.data[7] == STOP_BYTE:
+                    return 0
+                for f in tcu_frames:
+                    bus.send(f)
+    finally:
+        bus.shutdown()
+
+
+def _child_sink(channel: str) -> int:
+    """Round-trip probe, a recorder: receives everything until the probe's STOP."""
+    from dbc.bus import open_bus
+    bus = open_bus("remote", channel)
+    print("ready", flush=True)
+    n = 0
+    try:
+        while True:
+            m = bus.recv(30.0)
+            if m is None:
+                return 2
+            n += 1
+            if m.arbitration_id == 0x010 and m.data[7] == STOP_BYTE:
+                return 0
+    finally:
+        bus.shutdown()
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(prog="python -m tools.bench", description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="shorter runs, fewer repeats (~2 min)")
+    ap.add_argument("--tiny", action="store_true", help=argparse.SUPPRESS)   # tests: seconds
+    ap.add_argument("--out", default="hil-out/bench", help="directory for bench.json (default hil-out/bench)")
+    ap.add_argument("--only", default=None, help="comma-separated: plant_only, lockstep_inproc, "
+                    "lockstep_hub, round_trip, realtime, rss, rss_hub, runner_check")
+    ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--channel", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--scenario", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--timing-out", default=None, help=argparse.SUPPRESS)
+    args = ap.parse_args(argv)
+    if args.child == "echo":
+        return _child_echo(args.channel)
+    if args.child == "sink":
+        return _child_sink(args.channel)
+    if args.child == "rt-tcu":
+        return _child_rt_tcu(args.channel, args.timing_out)
+    if args.child == "rt-plant":
+        return _child_rt_plant(args.channel, args.scenario, args.timing_out)
+    budget = TINY if args.tiny else QUICK if args.quick else FULL
+    only = set(args.only.split(",")) if args.only else None
+    res = run_bench(budget, Path(args.out), only)
+    print(format_table(res))
+    print(f"written: {Path(args.out) / 'bench.json'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())
