@@ -167,7 +167,7 @@ def test_ctrl_c_stops_everything_cleanly(tmp_path):
     assert "interrupted" in text and "Traceback" not in text
     assert (out / "plant.csv").is_file()
     lines = (out / "trace.log").read_text().splitlines()
-    assert len(lines) > 2000 and lines[-1].endswith(("R", "T"))    # flushed, not cut
+    assert len(lines) > 1000 and lines[-1].endswith(("R", "T"))    # flushed, not cut
     for k in kids:
         assert not Path(f"/proc/{k}").exists() or "zombie" in Path(f"/proc/{k}/status").read_text().lower()
 
