@@ -39,7 +39,6 @@ import statistics
 import subprocess
 import sys
 import tempfile
-import threading
 import time
 from dataclasses import asdict, dataclass
 from pathlib import Path
@@ -125,37 +124,13 @@ def load_avg() -> list[float] | None:
         return None
 
 
-class CpuWatch(threading.Thread):
-    """Samples the CPU time of some processes every 50 ms (the last sample before a
-    process ends stands for its total)."""
+def cpu_snapshot(pids: dict[str, int]) -> dict[str, float | None]:
+    return {n: cpu_s(p) for n, p in pids.items()}
 
-    def __init__(self, pids: dict[str, int]):
-        super().__init__(daemon=True)
-        self.pids = dict(pids)
-        self.first: dict[str, float] = {}
-        self.last: dict[str, float] = {}
-        self.stop_event = threading.Event()
-        self._sample()
 
-    def add(self, name: str, pid: int) -> None:
-        self.pids[name] = pid
-
-    def _sample(self) -> None:
-        for name, pid in list(self.pids.items()):
-            c = cpu_s(pid)
-            if c is not None:
-                self.first.setdefault(name, c)
-                self.last[name] = c
-
-    def run(self) -> None:
-        while not self.stop_event.wait(0.05):
-            self._sample()
-
-    def stop(self) -> dict[str, float]:
-        self._sample()
-        self.stop_event.set()
-        self.join(1.0)
-        return {n: self.last[n] - self.first[n] for n in self.last}
+def cpu_ms_per_cycle(c0: dict, c1: dict, cycles: int) -> dict[str, float]:
+    return {n: (c1[n] - c0[n]) / cycles * 1e3 for n in c0
+            if c0.get(n) is not None and c1.get(n) is not None}
 
 
 def _child_env() -> dict[str, str]:
@@ -277,7 +252,6 @@ def _hub_lockstep_once(scenario: str, out: Path, record: bool) -> dict[str, Any]
     procs: list[Proc] = []
     recorder = None
     with Hub(log_path=out / "hub.log") as hub:
-        watch = CpuWatch({"hub": hub.process.pid, "bench": os.getpid()})
         try:
             if record:
                 recorder = Recorder(open_bus("remote", hub.url), TraceWriter(out / "trace.log", channel="hub0"))
@@ -285,17 +259,20 @@ def _hub_lockstep_once(scenario: str, out: Path, record: bool) -> dict[str, Any]
             bus_args = ["--interface", "remote", "--channel", hub.url]
             tcu = Proc([sys.executable, "-m", "tcu", *bus_args], out / "tcu.log")
             procs.append(tcu)
-            watch.add("tcu", tcu.pid)
             tcu.wait_line(READY_LINE, 60)
             plant = Proc([sys.executable, "-m", "plant", *bus_args, "--scenario", str(scn.resolve(scenario)),
                           "--out", str(out), "--quiet"], out / "plant.log")
             procs.append(plant)
-            watch.add("plant", plant.pid)
-            watch.start()
+            pids = {"hub": hub.process.pid, "tcu": tcu.pid, "plant": plant.pid,
+                    "runner_recorder": os.getpid()}
+            # CPU of the loop alone: from the plant's "scenario ..." line (bus open, loop
+            # next) to its "done:" line (polled every 20 ms)
+            plant.wait_line("plant: scenario", 120)
+            c0 = cpu_snapshot(pids)
             line = plant.wait_line("plant: done:", 600)
+            c1 = cpu_snapshot(pids)
             rc_p = plant.wait(60)
             rc_t = tcu.wait(30)
-            cpu = watch.stop()
         finally:
             for p in procs:
                 p.kill()
@@ -305,8 +282,11 @@ def _hub_lockstep_once(scenario: str, out: Path, record: bool) -> dict[str, Any]
     m = re.search(r"done: ([\d.]+) s simulated in ([\d.]+) s wall", line)
     sim, wall = float(m.group(1)), float(m.group(2))
     cycles = int(round(sim / CYCLE_S)) + 1
+    cpu = cpu_ms_per_cycle(c0, c1, cycles)
+    if not record:
+        cpu.pop("runner_recorder", None)
     res = {"sim_time_s": sim, "loop_wall_s": wall, "rt": sim / wall, "exit_codes": [rc_p, rc_t],
-           "cpu_ms_per_cycle": {k: v / cycles * 1e3 for k, v in cpu.items()}}
+           "cpu_ms_per_cycle": cpu}
     if recorder is not None:
         res["frames_recorded"] = recorder.frames
     return res
@@ -421,7 +401,7 @@ def rtt_hub(cycles: int, recorder: bool, out: Path) -> dict[str, Any]:
             pids = {"hub": hub.process.pid, "plant_probe": os.getpid(), "tcu_echo": echo.pid}
             if recorder:
                 pids["recorder_sink"] = procs[1].pid
-            c0 = {n: cpu_s(p) for n, p in pids.items()}
+            c0 = cpu_snapshot(pids)
             times = []
             t_start = time.perf_counter()
             for k in range(cycles):
@@ -429,7 +409,7 @@ def rtt_hub(cycles: int, recorder: bool, out: Path) -> dict[str, Any]:
                 _rtt_cycle(bus, plant_frames, k)
                 times.append(time.perf_counter() - t0)
             wall = time.perf_counter() - t_start
-            c1 = {n: cpu_s(p) for n, p in pids.items()}
+            c1 = cpu_snapshot(pids)
             bus.send(can.Message(arbitration_id=0x010, is_extended_id=False,
                                  data=bytes(7) + bytes([STOP_BYTE])))
             for p in procs:
@@ -438,7 +418,7 @@ def rtt_hub(cycles: int, recorder: bool, out: Path) -> dict[str, Any]:
         finally:
             for p in procs:
                 p.kill()
-    cpu = {n: (c1[n] - c0[n]) / cycles * 1e3 for n in pids if c0[n] is not None and c1[n] is not None}
+    cpu = cpu_ms_per_cycle(c0, c1, cycles)
     fpc = 5.5 + 1 + 3
     relayed = fpc * (2 if recorder else 1)
     return {"frames_per_cycle": fpc, "frames_relayed_per_cycle": relayed, **_stats_ms(times),
