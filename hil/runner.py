@@ -404,6 +404,12 @@ def _supervise(plant: Child, tcu: Child, recorder: Recorder, hub, sc: scn.Scenar
             progress.update(max(recorder.k, 0) * 0.01, recorder.gear, recorder.phase,
                             recorder.speed_kph, recorder.frames)
             rp, rt = plant.poll(), tcu.poll()
+            if hub is not None and ((rp or 0) != 0 or (rt or 0) != 0):
+                time.sleep(0.3)      # a child that lost the bus may notice before we do
+            if hub is not None and not hub.alive():
+                _let_end(plant, tcu)
+                return EXIT_TRANSPORT, (f"the hub died; plant and tcu stopped (plant {plant.how()}, "
+                                        f"tcu {tcu.how()})")
             if rp is not None and rp != 0:
                 tcu.stop()
                 return EXIT_CHILD, f"plant died ({plant.how()}): {plant.last_line}; stopped the tcu"
@@ -427,9 +433,6 @@ def _supervise(plant: Child, tcu: Child, recorder: Recorder, hub, sc: scn.Scenar
                     plant.stop()
                     why = "after the plant's STOP" if recorder.stop_seen else "before the plant's STOP"
                     return EXIT_CHILD, f"tcu exited {why} but the plant did not end; stopped the plant"
-            if hub is not None and not hub.alive():
-                _let_end(plant, tcu)
-                return EXIT_TRANSPORT, "the hub died; plant and tcu stopped"
             if recorder.error is not None:
                 _let_end(plant, tcu)
                 return EXIT_TRANSPORT, f"recording failed: {recorder.error}; plant and tcu stopped"

@@ -115,6 +115,14 @@ def _cmdline(pid):
         return ""
 
 
+def _long_scenario(tmp_path):
+    """A run long enough (60 s simulated, many seconds of wall time) to be interrupted."""
+    p = tmp_path / "long.toml"
+    p.write_text('name = "long"\nduration_s = 60.0\n[initial]\nspeed_kph = 90.0\ngear = 5\n'
+                 '[driver]\npedal_pct = 27.0\n')
+    return str(p)
+
+
 def _wait_trace(out, n_lines, proc, timeout=60):
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
@@ -129,7 +137,8 @@ def _wait_trace(out, n_lines, proc, timeout=60):
 @needs_loop
 def test_dead_child_stops_the_other_and_says_who(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([PY, "-m", "hil", "run", "--transport", "hub", "--out", str(out)],
+    proc = subprocess.Popen([PY, "-m", "hil", "run", "--transport", "hub", "--scenario", _long_scenario(tmp_path),
+                             "--out", str(out)],
                             cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
         _wait_trace(out, 2000, proc)
@@ -152,7 +161,8 @@ def test_dead_child_stops_the_other_and_says_who(tmp_path):
 @needs_loop
 def test_ctrl_c_stops_everything_cleanly(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([PY, "-m", "hil", "run", "--transport", "hub", "--out", str(out)],
+    proc = subprocess.Popen([PY, "-m", "hil", "run", "--transport", "hub", "--scenario", _long_scenario(tmp_path),
+                             "--out", str(out)],
                             cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)
     try:
@@ -203,7 +213,7 @@ def test_by_hand_in_terminals_over_the_hub(tmp_path):
 @needs_loop
 def test_dead_hub_is_reported_and_files_are_whole(tmp_path):
     out = tmp_path / "run"
-    proc = subprocess.Popen([PY, "-m", "hil", "run", "--transport", "hub", "--scenario", "brake_to_stop",
+    proc = subprocess.Popen([PY, "-m", "hil", "run", "--transport", "hub", "--scenario", _long_scenario(tmp_path),
                              "--out", str(out)], cwd=ROOT, env=_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:
