@@ -290,3 +290,102 @@ def open_bus_from_args(args: Any, **kw: Any) -> can.BusABC:
 def describe(bus: can.BusABC) -> str:
     """One line naming the bus, for logs and reports."""
     return f"{type(bus).__name__}: {bus.channel_info}"
+
+
+# --------------------------------------------------------------- in-process, fast
+class LocalBus(can.BusABC):
+    """python-can's ``virtual`` bus for one process, without its per-frame cost.
+
+    Same behaviour as ``can.Bus(interface="virtual", channel=NAME)``: every other bus
+    of the same channel name gets its own copy of each sent frame, stamped with
+    ``time.time()`` at send (one stamp for all receivers), ``channel`` = the channel
+    name and ``is_rx=True``; ``receive_own_messages`` echoes to the sender too
+    (``is_rx=False``); ``recv(timeout)`` blocks up to ``timeout`` (None: for ever),
+    ``recv(0)`` never blocks; filters work (python-can's matching). What it leaves
+    out is the cost: ``virtual`` copies each frame with ``copy.deepcopy`` and hands it
+    over through a ``queue.Queue`` and the ``BusABC.recv`` loop; this one copies with
+    one ``can.Message(...)`` call (what ``Message.__deepcopy__`` does, without the
+    deepcopy machinery) into a ``collections.deque`` and reads it back directly
+    (``python -m tools.bench``: round trip per lockstep cycle about a quarter of
+    ``virtual``'s). For hil.inproc and tests; one process only.
+    """
+
+    _channels: dict[Any, list["LocalBus"]] = {}
+    _channels_lock = __import__("threading").Lock()
+
+    def __init__(self, channel: Any = "local", receive_own_messages: bool = False,
+                 preserve_timestamps: bool = False, **kwargs: Any) -> None:
+        import collections
+        import threading
+        super().__init__(channel=channel, **kwargs)
+        self.channel_id = channel
+        self.channel_info = f"local bus channel {channel}"
+        self.receive_own_messages = receive_own_messages
+        self.preserve_timestamps = preserve_timestamps
+        self._queue: Any = collections.deque()
+        self._cv = threading.Condition(threading.Lock())
+        with LocalBus._channels_lock:
+            self._peers = LocalBus._channels.setdefault(channel, [])
+            self._peers.append(self)
+
+    def _check_open(self) -> None:
+        if self._is_shutdown:
+            raise can.CanOperationError("Cannot operate on a closed bus")
+
+    def send(self, msg: can.Message, timeout: float | None = None) -> None:
+        self._check_open()
+        stamp = msg.timestamp if self.preserve_timestamps else time.time()
+        data = msg.data
+        for peer in self._peers:
+            if peer is self and not self.receive_own_messages:
+                continue
+            copy = can.Message(timestamp=stamp, arbitration_id=msg.arbitration_id,
+                               is_extended_id=msg.is_extended_id,
+                               is_remote_frame=msg.is_remote_frame,
+                               is_error_frame=msg.is_error_frame, channel=self.channel_id,
+                               dlc=msg.dlc, data=bytearray(data), is_fd=msg.is_fd,
+                               is_rx=peer is not self, bitrate_switch=msg.bitrate_switch,
+                               error_state_indicator=msg.error_state_indicator)
+            with peer._cv:
+                peer._queue.append(copy)
+                peer._cv.notify()
+
+    def _recv_internal(self, timeout: float | None) -> tuple[can.Message | None, bool]:
+        self._check_open()
+        q = self._queue
+        if q:
+            return q.popleft(), False
+        if timeout is not None and timeout <= 0:
+            return None, False
+        with self._cv:
+            end = None if timeout is None else time.monotonic() + timeout
+            while not q:
+                if end is None:
+                    self._cv.wait()
+                else:
+                    left = end - time.monotonic()
+                    if left <= 0:
+                        return None, False
+                    self._cv.wait(left)
+            return q.popleft(), False
+
+    def recv(self, timeout: float | None = None) -> can.Message | None:
+        if self._filters is not None:
+            return super().recv(timeout)          # python-can's filter matching
+        self._check_open()
+        q = self._queue
+        if q:
+            return q.popleft()
+        return self._recv_internal(timeout)[0]
+
+    def shutdown(self) -> None:
+        if self._is_shutdown:
+            return
+        super().shutdown()
+        with LocalBus._channels_lock:
+            try:
+                self._peers.remove(self)
+            except ValueError:
+                pass
+            if not self._peers:
+                LocalBus._channels.pop(self.channel_id, None)
