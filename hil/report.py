@@ -439,7 +439,8 @@ def to_markdown(r: dict[str, Any]) -> str:
               "|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for i, s in enumerate(r["shifts"], 1):
             L.append(
-                f"| {i} | {s['from_gear']}->{s['to_gear']} | {s['kind']} | {_fmt(s['t_start_s'])} | "
+                f"| {i} | {s['from_gear']}->{s['to_gear']} | {s['kind']}{'' if s['complete'] else ' (cut by the end)'} | "
+                f"{_fmt(s['t_start_s'])} | "
                 f"{_fmt(s['duration_s'])} | {_fmt(s.get('gearless_s'))} | "
                 f"{_fmt(s.get('min_accel_gearless_mps2'))} / {_fmt(s.get('mean_accel_gearless_mps2'))} | "
                 f"{_fmt(s.get('peak_jerk_mps3'), 1)} | {_fmt(s.get('acl_energy_J'), 0)} | "
@@ -493,7 +494,8 @@ def summary_lines(r: dict[str, Any]) -> list[str]:
     L.append(f"{'shift':7} {'kind':10} {'start':>6} {'dur':>5} {'a_min':>6} {'a_mean':>6} "
              f"{'jerk':>6} {'E_ACL':>6} {'E_CL':>6} {'slip':>5} clash")
     for s in r["shifts"]:
-        L.append(f"{s['from_gear']}->{s['to_gear']:<4} {s['kind']:10} {_fmt(s['t_start_s']):>6} "
+        kind = s["kind"] if s["complete"] else s["kind"] + "*"
+        L.append(f"{s['from_gear']}->{s['to_gear']:<4} {kind:10} {_fmt(s['t_start_s']):>6} "
                  f"{_fmt(s['duration_s']):>5} {_fmt(s.get('min_accel_gearless_mps2')):>6} "
                  f"{_fmt(s.get('mean_accel_gearless_mps2')):>6} {_fmt(s.get('peak_jerk_mps3'), 1):>6} "
                  f"{_fmt(s.get('acl_energy_J'), 0):>6} {_fmt(s.get('clutch_energy_J'), 0):>6} "
