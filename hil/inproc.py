@@ -33,18 +33,28 @@ class InprocResult:
 def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
         strategy: str | None = None, out: str | Path | None = None,
         progress: Callable[[int, Any], None] | None = None,
-        record: bool = True) -> InprocResult:
+        record: bool = True, bus: str = "virtual") -> InprocResult:
     """Run ``scenario`` to its end; with ``out``, write trace.log, plant.csv and
-    events.json there (the report is made by the caller)."""
+    events.json there (the report is made by the caller). ``bus``: "virtual" (python-can)
+    or "local" (``dbc.bus.LocalBus``: the same behaviour, a quarter of the cost)."""
     from plant.restbus import PlantNode, LockstepMaster, LockstepTimeout, TCU_FRAMES
     from tcu.node import TcuNode, LockstepFollower
 
     plant = PlantNode(scenario, vehicle=vehicle)
     tcu = TcuNode(calibration, strategy=strategy or scenario.strategy)
     channel = f"hil-inproc-{uuid.uuid4().hex[:8]}"
-    pbus = can.Bus(interface="virtual", channel=channel)
-    tbus = can.Bus(interface="virtual", channel=channel)
-    rbus = can.Bus(interface="virtual", channel=channel) if (out is not None and record) else None
+    if bus == "local":
+        from dbc.bus import LocalBus
+
+        def make():
+            return LocalBus(channel=channel)
+    elif bus == "virtual":
+        def make():
+            return can.Bus(interface="virtual", channel=channel)
+    else:
+        raise ValueError(f"bus {bus!r}: virtual or local")
+    pbus, tbus = make(), make()
+    rbus = make() if (out is not None and record) else None
     out_dir = Path(out) if out is not None else None
     writer = None
     if out_dir is not None:
@@ -102,6 +112,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("scenario", nargs="?", default=None)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--out", default=None, help="also write trace.log, plant.csv, events.json")
+    ap.add_argument("--bus", choices=("virtual", "local"), default="virtual",
+                    help="python-can virtual (default) or dbc.bus.LocalBus")
     args = ap.parse_args(argv)
     try:
         sc = scn.load(args.scenario)
@@ -110,10 +122,10 @@ def main(argv: list[str] | None = None) -> int:
         return 1
     walls = []
     for i in range(max(1, args.repeat)):
-        res = run(sc, out=args.out if i == 0 else None)
+        res = run(sc, out=args.out if i == 0 else None, bus=args.bus)
         walls.append(res.wall_time_s)
     best = min(walls)
-    print(f"{sc.name}: {res.cycles} cycles, {res.sim_time_s:.2f} s simulated; wall best {best:.3f} s, "
+    print(f"{sc.name} on {args.bus}: {res.cycles} cycles, {res.sim_time_s:.2f} s simulated; wall best {best:.3f} s, "
           f"median {sorted(walls)[len(walls) // 2]:.3f} s over {len(walls)} runs; "
           f"{res.sim_time_s / best:.1f} x real time, {best / res.cycles * 1e3:.3f} ms per 10 ms cycle")
     return 0

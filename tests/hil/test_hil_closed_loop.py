@@ -123,6 +123,8 @@ def test_inproc_full_acceleration_and_determinism(tmp_path):
     sa, sb = signal_sequence(tmp_path / "a" / "trace.log"), signal_sequence(tmp_path / "b" / "trace.log")
     assert len(sa) > 1000
     assert sa == sb
+    inproc.run(sc, out=tmp_path / "c", bus="local")          # dbc.bus.LocalBus: the same run
+    assert signal_sequence(tmp_path / "c" / "trace.log") == sa
     r = report.build_report(tmp_path / "a")
     assert [(s["from_gear"], s["to_gear"]) for s in r["shifts"] if s["kind"] == "upshift"][:1] == [(1, 2)]
 
