@@ -215,6 +215,12 @@ def _measure(shift: dict[str, Any], truth: dict[str, np.ndarray] | None, trace: 
         e_acl = e_cl = None
         source = "bus"
     shift["signal_source"] = source
+    i_start = int(np.searchsorted(tt, t0 - 1e-9))
+    i_start = min(i_start, len(tt) - 1)
+    if truth is not None:
+        shift["n_e_start_rpm"] = round(float(truth["n_e_rpm"][i_start]), 0)
+        pedal, brake = float(truth["pedal"][i_start]), float(truth["brake_bar"][i_start])
+        shift["load"] = "braking" if brake > 0.5 else ("power_on" if pedal > 0.05 else "coast")
     gearless = w & (gear == 0)
     if gearless.any():
         ag = a[gearless]
