@@ -261,3 +261,24 @@ def test_own_vehicle_and_calibration_by_path(tmp_path):
              timeout=120)
     ref = json.loads((tmp_path / "ref" / "report.json").read_text())
     assert heavy["final_speed_kph"] < ref["final_speed_kph"]
+
+
+@needs_loop
+def test_plant_started_before_the_tcu_waits_for_it(tmp_path):
+    """Cycle 0 is the start handshake: the plant repeats it until a TCU answers."""
+    with Hub() as hub:
+        env = dict(_env(), CAN_INTERFACE="remote", CAN_CHANNEL=hub.url)
+        plant = subprocess.Popen([PY, "-m", "plant", "--scenario", "one_upshift", "--out", str(tmp_path)],
+                                 cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
+        try:
+            assert plant.stdout.readline().startswith("plant: scenario one_upshift")
+            time.sleep(1.5)                            # the plant has sent cycle 0 into the void
+            tcu = subprocess.run([PY, "-m", "tcu"], cwd=ROOT, env=env, capture_output=True, text=True,
+                                 timeout=120)
+            assert tcu.returncode == 0, tcu.stdout + tcu.stderr
+            assert plant.wait(30) == 0
+        finally:
+            if plant.poll() is None:
+                plant.kill()
+    rows = (tmp_path / "plant.csv").read_text().splitlines()
+    assert len(rows) == 1 + 301                        # header + cycles 0..300
