@@ -32,6 +32,7 @@ numbers are reported, never asserted (tests/bench checks the structure only).
 from __future__ import annotations
 
 import argparse
+import itertools
 import json
 import os
 import platform
@@ -200,7 +201,7 @@ def drive_scenario_toml(duration_s: float, period_s: float = 30.0) -> str:
         brake += [[t, 0.0], [t + 15.0, 0.0], [t + 15.5, 30.0], [t + period_s - 1.0, 30.0],
                   [t + period_s - 0.7, 0.0]]
         t += period_s
-    pts = lambda p: "[" + ", ".join(f"[{a:g}, {b:g}]" for a, b in p) + "]"  # noqa: E731
+    pts = lambda p: "[" + ", ".join(f"[{a:g}, {b:g}]" for a, b in p) + "]"
     return (f'name = "bench_drive"\n'
             f'description = "tools.bench: launch, full throttle, brake to a stop, every {period_s:g} s"\n'
             f'duration_s = {duration_s:g}\nstrategy = "acl"\n\n[initial]\nspeed_kph = 0.0\ngear = 1\n\n'
@@ -224,15 +225,33 @@ def bench_plant_only(b: Budget) -> dict[str, Any]:
 
 # -------------------------------------------------------- 2. one process, virtual
 def bench_inproc(b: Budget) -> dict[str, Any]:
+    """hil.inproc.run on python-can ``virtual`` and on dbc.bus.LocalBus (``bus="local"``),
+    interleaved run by run (the same load for both); and whether the two traces are the
+    same frame for frame (identifier, bytes, order)."""
     from hil import inproc, scenario
+    from hil.trace import read_frames
     sc = scenario.load(b.inproc_scenario)
-    rts, per_cycle = [], []
+    kinds = ("virtual", "local")
+    rts: dict[str, list[float]] = {k: [] for k in kinds}
+    per_cycle: dict[str, list[float]] = {k: [] for k in kinds}
     for _ in range(b.inproc_repeat):
-        r = inproc.run(sc, record=False)
-        rts.append(r.sim_time_s / r.wall_time_s)
-        per_cycle.append(r.wall_time_s / r.cycles)
-    return {"scenario": sc.name, "sim_time_s": sc.duration_s, **_median_block(rts),
-            "wall_per_cycle_ms": statistics.median(per_cycle) * 1e3}
+        for kind in kinds:
+            r = inproc.run(sc, record=False, bus=kind)
+            rts[kind].append(r.sim_time_s / r.wall_time_s)
+            per_cycle[kind].append(r.wall_time_s / r.cycles)
+    with tempfile.TemporaryDirectory() as d:
+        traces = {}
+        for kind in kinds:
+            inproc.run(sc, out=Path(d) / kind, bus=kind)
+            traces[kind] = [(fid, data) for _, fid, data in read_frames(Path(d) / kind / "trace.log")]
+    res: dict[str, Any] = {"scenario": sc.name, "sim_time_s": sc.duration_s,
+                           "trace_identical": traces["virtual"] == traces["local"],
+                           "frames_per_run": len(traces["virtual"])}
+    for kind in kinds:
+        res[kind] = {**_median_block(rts[kind]),
+                     "wall_per_cycle_ms": statistics.median(per_cycle[kind]) * 1e3}
+    res["local_gain_pct"] = 100.0 * (res["local"]["median"] / res["virtual"]["median"] - 1)
+    return res
 
 
 # ----------------------------------------------------- 3. two processes, the hub
@@ -336,14 +355,24 @@ def _cycle_frames(plant, k: int):
     return plant if k % 2 == 0 else [plant[0]] + plant[2:]
 
 
-def rtt_virtual(cycles: int, recorder: bool) -> dict[str, Any]:
-    """The protocol on python-can ``virtual`` in one thread (as hil.inproc pumps it)."""
+def _bus_factory(kind: str):
     import can
+
+    from dbc.bus import LocalBus
+    if kind == "local":
+        return lambda ch: LocalBus(ch)
+    return lambda ch: can.Bus(interface="virtual", channel=ch)
+
+
+def rtt_virtual(cycles: int, recorder: bool, kind: str = "virtual") -> dict[str, Any]:
+    """The protocol in one thread (as hil.inproc pumps it) on python-can ``virtual`` or
+    on dbc.bus.LocalBus (``kind="local"``)."""
     import uuid
     plant_frames, tcu_frames = _probe_frames()
     ch = f"bench-rtt-{uuid.uuid4().hex[:8]}"
-    a, b = can.Bus(interface="virtual", channel=ch), can.Bus(interface="virtual", channel=ch)
-    r = can.Bus(interface="virtual", channel=ch) if recorder else None
+    make = _bus_factory(kind)
+    a, b = make(ch), make(ch)
+    r = make(ch) if recorder else None
     times = []
     try:
         for k in range(cycles):
@@ -443,6 +472,7 @@ def _rtt_cycle(bus, plant_frames, k: int) -> None:
 def bench_round_trip(b: Budget, out: Path) -> dict[str, Any]:
     res: dict[str, Any] = {}
     for name, fn in (("virtual", lambda rec, i: rtt_virtual(b.rtt_cycles, rec)),
+                     ("local", lambda rec, i: rtt_virtual(b.rtt_cycles, rec, "local")),
                      ("hub", lambda rec, i: rtt_hub(b.rtt_cycles, rec, out / f"rtt_{'rec' if rec else 'norec'}_{i}"))):
         for rec in (False, True):
             runs = [fn(rec, i) for i in range(b.rtt_repeat)]
@@ -584,7 +614,7 @@ def bench_realtime(b: Budget, out: Path) -> dict[str, Any]:
     T = json.loads(t_tcu.read_text())
     P = json.loads(t_plant.read_text())
     steps = T["steps"]
-    periods = [b_ - a for a, b_ in zip(steps, steps[1:])]
+    periods = [b_ - a for a, b_ in itertools.pairwise(steps)]
     dev = [abs(p - CYCLE_S) for p in periods]
     late = [s - (steps[0] + i * CYCLE_S) for i, s in enumerate(steps)]
     pc = P["cycles"]
@@ -761,7 +791,7 @@ def machine() -> dict[str, Any]:
 
 
 def run_bench(budget: Budget, out: Path, only: set[str] | None = None,
-              say=print) -> dict[str, Any]:
+              say=print, experiments: bool = False) -> dict[str, Any]:
     out.mkdir(parents=True, exist_ok=True)
     work = Path(tempfile.mkdtemp(prefix="bench-", dir=str(out)))
     res: dict[str, Any] = {"machine": machine(), "budget": asdict(budget), "goals": GOALS}
@@ -778,6 +808,8 @@ def run_bench(budget: Budget, out: Path, only: set[str] | None = None,
         steps.append(("rss_hub", lambda: bench_rss_hub(budget, work / "rss_hub")))
     if budget.runner_check:
         steps.append(("runner_check", lambda: bench_runner_check(budget, work)))
+    if experiments:
+        steps.append(("experiment_hub_fast", lambda: bench_hub_fast(budget, work)))
     for name, fn in steps:
         if only and name not in only:
             continue
@@ -803,7 +835,8 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
     if "plant_only" in res:
         s["plant_only_rt"] = res["plant_only"]["median"]
     if "lockstep_inproc" in res:
-        s["lockstep_inproc_rt"] = res["lockstep_inproc"]["median"]
+        s["lockstep_inproc_rt"] = res["lockstep_inproc"]["virtual"]["median"]
+        s["lockstep_inproc_local_rt"] = res["lockstep_inproc"]["local"]["median"]
     if "lockstep_hub" in res:
         s["lockstep_hub_rt"] = res["lockstep_hub"]["with_recorder"]["median"]
         s["lockstep_hub_norec_rt"] = res["lockstep_hub"]["without_recorder"]["median"]
@@ -819,6 +852,8 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
         if "lockstep_inproc" in res:
             s["lockstep_inproc_fraction_of_limit"] = (s["lockstep_inproc_rt"] /
                                                       rt["virtual_without_recorder"]["limit_rt"])
+            s["lockstep_inproc_local_fraction_of_limit"] = (s["lockstep_inproc_local_rt"] /
+                                                            rt["local_without_recorder"]["limit_rt"])
     if "realtime" in res:
         r = res["realtime"]
         s["realtime_jitter_ms"] = {"p50": r["tcu_period_dev"]["p50_ms"], "p99": r["tcu_period_dev"]["p99_ms"],
@@ -844,11 +879,14 @@ def goal_checks(s: dict[str, Any]) -> list[tuple[str, str, str, bool | None]]:
 
     def add(name, value, goal, met):
         rows.append((name, value, goal, met))
-    f = lambda v, nd=1: "-" if v is None else f"{v:.{nd}f}"  # noqa: E731
+    f = lambda v, nd=1: "-" if v is None else f"{v:.{nd}f}"
     if "plant_only_rt" in s:
         add("plant_only_rt", f(s["plant_only_rt"]) + "x", ">= 100x", s["plant_only_rt"] >= 100)
     if "lockstep_inproc_rt" in s:
-        add("lockstep_inproc_rt", f(s["lockstep_inproc_rt"]) + "x", ">= 30x", s["lockstep_inproc_rt"] >= 30)
+        add("lockstep_inproc_rt (python-can virtual)", f(s["lockstep_inproc_rt"]) + "x", ">= 30x",
+            s["lockstep_inproc_rt"] >= 30)
+        add("lockstep_inproc_rt (dbc.bus.LocalBus)", f(s["lockstep_inproc_local_rt"]) + "x", ">= 30x",
+            s["lockstep_inproc_local_rt"] >= 30)
     if "lockstep_hub_rt" in s:
         add("lockstep_hub_rt (runner's 3 clients)", f(s["lockstep_hub_rt"]) + "x", ">= 10x",
             s["lockstep_hub_rt"] >= 10)
@@ -892,6 +930,72 @@ def format_table(res: dict[str, Any]) -> str:
                  f"load average {m.get('load_avg_start')} -> {m.get('load_avg_end')}; "
                  f"bench took {res['bench_wall_s']:.0f} s")
     return "\n".join(lines)
+
+
+def _child_hub_fast(argv: list[str]) -> int:
+    """EXPERIMENT (not used by the bench proper): python-can-remote's server with two
+    changes inside its python-can ``virtual`` bus, to measure what the hub's own
+    per-frame cost is made of: (1) one Message object for all receivers instead of a
+    ``copy.deepcopy`` per receiver (the server's send threads only read it), (2) a
+    ``queue.SimpleQueue`` (C) per client instead of ``queue.Queue`` (Python Condition
+    per put/get). Everything else is can_remote 0.3 as ``python -m can_remote``."""
+    import queue
+
+    from can.interfaces import virtual
+    init = virtual.VirtualBus.__init__
+
+    def fast_init(self, *a, **kw):
+        init(self, *a, **kw)
+        with virtual.channels_lock:
+            i = next(i for i, q in enumerate(self.channel) if q is self.queue)
+            self.queue = queue.SimpleQueue()
+            self.channel[i] = self.queue
+
+    def shared_send(self, msg, timeout=None):
+        self._check_if_open()
+        msg.timestamp = msg.timestamp if self.preserve_timestamps else time.time()
+        msg.channel = self.channel_id
+        for q in self.channel:
+            if q is self.queue and not self.receive_own_messages:
+                continue
+            q.put(msg)
+
+    virtual.VirtualBus.__init__ = fast_init
+    virtual.VirtualBus.send = shared_send
+    from can_remote.__main__ import main as can_remote_main
+    sys.argv = ["can_remote", *argv]
+    can_remote_main()
+    return 0
+
+
+class _hub_fast:
+    """Context: dbc.hub.Hub starts the experimental server (``--child hub-fast``)."""
+
+    def __enter__(self):
+        import dbc.hub as dh
+        self._dh, self._orig = dh, dh.hub_command
+        dh.hub_command = lambda port, host="127.0.0.1", python=None: [
+            python or sys.executable, "-m", "tools.bench", "--child", "hub-fast", "--",
+            "-i", "virtual", "-c", "0", "-H", host, "-p", str(port)]
+        return self
+
+    def __exit__(self, *exc):
+        self._dh.hub_command = self._orig
+
+
+def bench_hub_fast(b: Budget, out: Path) -> dict[str, Any]:
+    """EXPERIMENT: the round trip and the lockstep over the experimental hub server."""
+    res: dict[str, Any] = {"what": "hub server without per-receiver deepcopy, SimpleQueue per client"}
+    with _hub_fast():
+        for rec in (False, True):
+            key = "with_recorder" if rec else "without_recorder"
+            runs = [rtt_hub(b.rtt_cycles, rec, out / f"fast_rtt_{key}_{i}") for i in range(b.rtt_repeat)]
+            res[f"round_trip_{key}"] = sorted(runs, key=lambda r: r["p50_ms"])[len(runs) // 2]
+            loops = [_hub_lockstep_once(b.hub_scenario, out / f"fast_hub_{key}_{i}", rec)
+                     for i in range(b.hub_repeat)]
+            res[f"lockstep_{key}"] = {**_median_block([r["rt"] for r in loops]),
+                                      "cpu_ms_per_cycle": loops[len(loops) // 2]["cpu_ms_per_cycle"]}
+    return res
 
 
 def _child_echo(channel: str) -> int:
@@ -943,7 +1047,15 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--channel", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--scenario", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--timing-out", default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--experiments", action="store_true",
+                    help="also the experiment: the hub server without deepcopy and with "
+                    "SimpleQueue (what the hub's per-frame cost is made of)")
+    ap.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
+    if args.rest and args.rest[0] == "--":
+        args.rest = args.rest[1:]
+    if args.child == "hub-fast":
+        return _child_hub_fast(args.rest)
     if args.child == "echo":
         return _child_echo(args.channel)
     if args.child == "sink":
@@ -954,7 +1066,7 @@ def main(argv: list[str] | None = None) -> int:
         return _child_rt_plant(args.channel, args.scenario, args.timing_out)
     budget = TINY if args.tiny else QUICK if args.quick else FULL
     only = set(args.only.split(",")) if args.only else None
-    res = run_bench(budget, Path(args.out), only)
+    res = run_bench(budget, Path(args.out), only, experiments=args.experiments)
     print(format_table(res))
     print(f"written: {Path(args.out) / 'bench.json'}")
     return 0

@@ -38,7 +38,8 @@ def test_table_printed(result):
 def test_named_values_present_and_positive(result):
     res, _ = result
     s = res["summary"]
-    for key in ("plant_only_rt", "lockstep_inproc_rt", "lockstep_hub_rt", "lockstep_hub_norec_rt",
+    for key in ("plant_only_rt", "lockstep_inproc_rt", "lockstep_inproc_local_rt", "lockstep_hub_rt",
+                "lockstep_hub_norec_rt",
                 "rss_mb_start", "rss_mb_end"):
         assert _positive(s[key]), key
     j = s["realtime_jitter_ms"]
@@ -51,6 +52,7 @@ def test_named_values_present_and_positive(result):
         assert _positive(v), k
         assert _positive(s["round_trip_limit_rt"][k]), k
     assert set(s["round_trip_ms"]) == {"virtual_without_recorder", "virtual_with_recorder",
+                                       "local_without_recorder", "local_with_recorder",
                                        "hub_without_recorder", "hub_with_recorder"}
 
 
@@ -99,3 +101,9 @@ def test_drive_scenario_loads():
     assert sc.duration_s == 65.0
     assert sc.pedal(5.0) == 1.0 and sc.pedal(20.0) == 0.0      # pedal 0..1
     assert sc.brake_pressure_bar(20.0) > 0 and sc.brake_pressure_bar(35.0) == 0.0
+
+
+def test_inproc_buses_give_the_same_trace(result):
+    res, _ = result
+    assert res["lockstep_inproc"]["trace_identical"] is True
+    assert res["lockstep_inproc"]["frames_per_run"] > 0
