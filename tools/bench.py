@@ -483,9 +483,11 @@ def bench_round_trip(b: Budget, out: Path) -> dict[str, Any]:
 
 
 # --------------------------------------------------- 5. real time over the hub
-def _child_rt_tcu(channel: str, timing_out: str) -> int:
+def _child_rt_tcu(channel: str, timing_out: str, fifo: bool = False) -> int:
     from hil.transport import open_bus
     from tcu.node import RealtimeTcu, TcuNode
+    if fifo:        # experiment: the TCU process at real-time priority (SCHED_FIFO 10)
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
     node = TcuNode(None)
     bus = open_bus("remote", channel)
     clock = time.monotonic
@@ -582,7 +584,7 @@ def _late_frames(tx: list, rx: list, cycle_of: dict[int, float]) -> dict[str, An
     return {"frames": len(lat), "late": late, "not_received": lost, "latency": _stats_ms(lat)}
 
 
-def bench_realtime(b: Budget, out: Path) -> dict[str, Any]:
+def bench_realtime(b: Budget, out: Path, fifo: bool = False) -> dict[str, Any]:
     from dbc.codec import Codec
     from dbc.hub import Hub
     from hil.runner import Recorder
@@ -597,7 +599,7 @@ def bench_realtime(b: Budget, out: Path) -> dict[str, Any]:
         recorder.start()
         try:
             tcu = Proc([sys.executable, "-m", "tools.bench", "--child", "rt-tcu", "--channel", hub.url,
-                        "--timing-out", str(t_tcu)], out / "tcu.log")
+                        "--timing-out", str(t_tcu), *(["--fifo"] if fifo else [])], out / "tcu.log")
             procs.append(tcu)
             tcu.wait_line("ready", 60)
             plant = Proc([sys.executable, "-m", "tools.bench", "--child", "rt-plant", "--channel", hub.url,
@@ -622,7 +624,8 @@ def bench_realtime(b: Budget, out: Path) -> dict[str, Any]:
     codec = Codec()
     cycle_of = {codec.frame_id(n): codec.cycle_time(n) for n in codec.messages}
     return {
-        "duration_s": b.realtime_s, "exit_codes": [rc_p, rc_t], "tcu_cycles": len(steps),
+        "duration_s": b.realtime_s, "tcu_sched_fifo": fifo, "exit_codes": [rc_p, rc_t],
+        "tcu_cycles": len(steps),
         "tcu_period_dev": _stats_ms(dev),
         "tcu_period_ms": {"min": min(periods) * 1e3, "max": max(periods) * 1e3,
                           "mean": statistics.fmean(periods) * 1e3},
@@ -809,6 +812,7 @@ def run_bench(budget: Budget, out: Path, only: set[str] | None = None,
     if budget.runner_check:
         steps.append(("runner_check", lambda: bench_runner_check(budget, work)))
     if experiments:
+        steps.append(("experiment_realtime_fifo", lambda: bench_realtime(budget, work / "realtime_fifo", fifo=True)))
         steps.append(("experiment_hub_fast", lambda: bench_hub_fast(budget, work)))
     for name, fn in steps:
         if only and name not in only:
@@ -1048,8 +1052,10 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--timing-out", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--experiments", action="store_true",
-                    help="also the experiment: the hub server without deepcopy and with "
-                    "SimpleQueue (what the hub's per-frame cost is made of)")
+                    help="also the experiments: the hub server without deepcopy and with "
+                    "SimpleQueue (what the hub's per-frame cost is made of); the real-time "
+                    "run with the TCU at SCHED_FIFO priority")
+    ap.add_argument("--fifo", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.rest and args.rest[0] == "--":
@@ -1061,7 +1067,7 @@ def main(argv: list[str] | None = None) -> int:
     if args.child == "sink":
         return _child_sink(args.channel)
     if args.child == "rt-tcu":
-        return _child_rt_tcu(args.channel, args.timing_out)
+        return _child_rt_tcu(args.channel, args.timing_out, args.fifo)
     if args.child == "rt-plant":
         return _child_rt_plant(args.channel, args.scenario, args.timing_out)
     budget = TINY if args.tiny else QUICK if args.quick else FULL
