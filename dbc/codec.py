@@ -321,6 +321,13 @@ class MessageSpec:
     frame is one ``int.from_bytes`` / ``int.to_bytes`` and shifts, bit for bit what
     cantools packs (tests/bench/test_codec_fastpath.py checks it on random values).
     None: cantools packs and unpacks."""
+    pack: Any = field(default=None, repr=False)
+    """Generated straight-line packer of ``layout`` (values -> payload word, without
+    counter and CRC), or None when a value needs the checked path (missing, a label,
+    not finite, out of range): see :func:`_generate`. Used only with ``layout``."""
+    unpack: Any = field(default=None, repr=False)
+    """Generated unpacker (payload bytes -> physical values dict, or None when a raw
+    value is out of range: the checked path then names it). Used only with ``layout``."""
 
     def signal(self, name: str) -> SignalSpec:
         for sig in self.signals:
@@ -386,6 +393,44 @@ def _int_layout(m: Any, payload: list, specs: tuple) -> tuple | None:
                  for s, spec in zip(payload, specs))
 
 
+def _generate(name: str, layout: tuple) -> tuple[Any, Any]:
+    """Straight-line Python for one message's integer packing (as opendbc generates
+    its packers): ``pack(values) -> word | None`` and ``unpack(data) -> dict | None``.
+    The same arithmetic as ``SignalSpec.to_raw`` / ``to_physical`` term for term, so
+    the bytes and values are the checked path's (tests/bench/test_codec_fastpath.py);
+    anything unusual returns None and the checked path decides."""
+    env: dict[str, Any] = {"_round": round, "_int": int, "_from_bytes": int.from_bytes}
+    enc = [f"def pack(values):  # {name}", "    try:"]
+    dec = [f"def unpack(data):  # {name}", "    w = _from_bytes(data, 'little')"]
+    terms, items = [], []
+    for i, (spec, sname, offset, inverse, scale, integer, lo, hi, start, mask, sign) in enumerate(layout):
+        env[f"o{i}"], env[f"i{i}"], env[f"s{i}"] = offset, inverse, scale
+        key = repr(sname)
+        if inverse is not None:
+            enc.append(f"        r{i} = _int(_round((values[{key}] - o{i}) * i{i}))")
+        else:
+            enc.append(f"        r{i} = _int(_round((values[{key}] - o{i}) / s{i}))")
+        enc.append(f"        if r{i} < {lo} or r{i} > {hi}: return None")
+        terms.append(f"((r{i} & {mask}) << {start})")
+        dec.append(f"    r{i} = (w >> {start}) & {mask}")
+        if sign:
+            dec.append(f"    if r{i} & {sign}: r{i} -= {mask + 1}")
+        dec.append(f"    if r{i} < {lo} or r{i} > {hi}: return None")
+        if integer:
+            phys = f"r{i}" if (scale == 1 and offset == 0) else f"_int(r{i} * s{i} + o{i})"
+        elif inverse is not None:
+            phys = f"r{i} / i{i} + o{i}"
+        else:
+            phys = f"r{i} * s{i} + o{i}"
+        items.append(f"{key}: {phys}")
+    enc.append("    except (KeyError, TypeError, ValueError, OverflowError):")
+    enc.append("        return None")
+    enc.append(f"    return {' | '.join(terms) or '0'}")
+    dec.append("    return {" + ", ".join(items) + "}")
+    exec("\n".join(enc) + "\n\n" + "\n".join(dec) + "\n", env)   # noqa: S102 - generated from the DBC
+    return env["pack"], env["unpack"]
+
+
 def load_database(dbc_path: str | Path | None = None) -> cantools.database.can.Database:
     """The DBC loaded by cantools in strict mode (None = dbc/aclamt.dbc)."""
     return cantools.database.load_file(str(dbc_path or DBC_PATH), strict=True)
@@ -435,13 +480,15 @@ class Codec:
         cycle = m.cycle_time / 1000.0
         payload = [s for s in m.signals if s.name not in (CRC_SIGNAL, COUNTER_SIGNAL)]
         signals = tuple(_signal_spec(s) for s in payload)
+        layout = _int_layout(m, payload, signals)
+        pack, unpack = _generate(m.name, layout) if layout is not None else (None, None)
         return MessageSpec(
             name=m.name, frame_id=m.frame_id, length=m.length,
             data_id=int(attrs[DATA_ID_ATTRIBUTE].value), cycle_time=cycle,
             timeout=self.timeout_cycles * cycle, senders=tuple(m.senders),
             signals=signals, db_message=m,
             signal_names=frozenset(s.name for s in signals),
-            layout=_int_layout(m, payload, signals))
+            layout=layout, pack=pack, unpack=unpack)
 
     # -- encoding --------------------------------------------------------------------
 
@@ -458,7 +505,17 @@ class Codec:
         if spec is None:
             raise EncodeError(f"unknown message {name!r}")
         if spec.layout is not None:
-            return self._encode_int(spec, name, values, counter, timestamp, saturate)
+            word = None if saturate or len(values) != len(spec.signals) else spec.pack(values)
+            if word is None:
+                return self._encode_int(spec, name, values, counter, timestamp, saturate)
+            if counter is None:
+                counter = spec.tx_counter
+                spec.tx_counter = (counter + 1) % e2e.COUNTER_MODULO
+            data = bytearray((word | (counter & e2e.COUNTER_MASK) << 8).to_bytes(spec.length, "little"))
+            data[0] = e2e.crc_profile2(data, spec.data_id)
+            return can.Message(timestamp=timestamp, arbitration_id=spec.frame_id,
+                               is_extended_id=False, is_rx=False, dlc=spec.length, data=data,
+                               check=False)
         raw: dict[str, int] = {}
         where = name + "."
         for sig in spec.signals:
@@ -594,9 +651,12 @@ class Codec:
                 what = "repeated" if delta == 0 else f"jumped by {delta}"
                 return self._fail(spec, name, Reason.COUNTER,
                                   f"{name}: counter {previous} -> {counter} ({what})")
-        values: dict[str, float | int] = {}
         layout = spec.layout
-        if layout is not None:
+        values = spec.unpack(data) if layout is not None else None
+        if values is not None:
+            pass
+        elif layout is not None:
+            values = {}
             word = int.from_bytes(data, "little")
             for sig, sname, offset, inverse, scale, integer, lo, hi, start, mask, sign in layout:
                 r = (word >> start) & mask
@@ -614,6 +674,7 @@ class Codec:
                 else:
                     values[sname] = r * scale + offset
         else:
+            values = {}
             raw = spec.db_message.decode(data, decode_choices=False, scaling=False)
             for sig in spec.signals:
                 r = raw[sig.name]

@@ -1,5 +1,5 @@
-"""The codec's integer packing (dbc.codec MessageSpec.layout) is cantools' packing, bit
-for bit: the same bytes out of encode, the same values and the same failures out of
+"""The codec's integer packing (dbc.codec MessageSpec.layout, its generated pack/unpack
+and the checked loop behind them) is cantools' packing, bit for bit: the same bytes out of encode, the same values and the same failures out of
 decode, on random raw values of every message (the speed path must not change a frame)."""
 from __future__ import annotations
 
@@ -10,24 +10,40 @@ import pytest
 from dbc import codec as dc
 
 
-def _pair():
+def _pair(slow_kind: str = "cantools"):
     fast = dc.Codec()
     slow = dc.Codec()
     for spec in slow.messages.values():
-        spec.layout = None          # cantools packs and unpacks
+        if slow_kind == "cantools":
+            spec.layout = None          # cantools packs and unpacks
+        else:                           # the checked integer loop, no generated code
+            spec.pack = lambda values: None
+            spec.unpack = lambda data: None
     return fast, slow
 
 
 def test_every_message_of_the_dbc_takes_the_integer_path():
     c = dc.Codec()
-    assert all(spec.layout is not None for spec in c.messages.values())
+    assert all(spec.layout is not None and spec.pack and spec.unpack for spec in c.messages.values())
 
 
-@pytest.mark.parametrize("seed", range(3))
-def test_encode_and_decode_equal_cantools_on_random_values(seed):
-    rng = random.Random(seed)
+def test_typed_values_take_the_generated_path_with_the_same_bytes():
+    """IntEnum, bool and numpy values (what the nodes pass) encode as plain numbers."""
+    import numpy as np
     fast, slow = _pair()
-    rx_fast, rx_slow = _pair()
+    vals = {"Strategy": dc.Strategy(0), "LimpMode": False, "CurrentGear": dc.Gear(2),
+            "TargetGear": np.int64(3), "ShiftPhase": 4, "FaultCode": 0, "ShiftCounter": np.float64(7.0),
+            "SyncEcho": 65535}
+    assert fast.messages["TCU_Status"].pack(vals) is not None
+    assert bytes(fast.encode("TCU_Status", vals).data) == bytes(slow.encode("TCU_Status", vals).data)
+
+
+@pytest.mark.parametrize("slow_kind", ["cantools", "loop"])
+@pytest.mark.parametrize("seed", range(3))
+def test_encode_and_decode_equal_cantools_on_random_values(seed, slow_kind):
+    rng = random.Random(seed)
+    fast, slow = _pair(slow_kind)
+    rx_fast, rx_slow = _pair(slow_kind)
     now = 0.0
     for _ in range(400):
         now += 0.01
@@ -52,8 +68,9 @@ def test_encode_and_decode_equal_cantools_on_random_values(seed):
             assert [type(x) for x in ra.values.values()] == [type(x) for x in rb.values.values()]
 
 
-def test_saturate_and_errors_equal_cantools():
-    fast, slow = _pair()
+@pytest.mark.parametrize("slow_kind", ["cantools", "loop"])
+def test_saturate_and_errors_equal_cantools(slow_kind):
+    fast, slow = _pair(slow_kind)
     for name, spec in fast.messages.items():
         hi = {s.name: s.maximum * 2 + 10 for s in spec.signals}
         lo = {s.name: s.minimum * 2 - 10 for s in spec.signals}
@@ -79,12 +96,13 @@ def test_saturate_and_errors_equal_cantools():
         assert str(ea.value) == str(eb.value)
 
 
-def test_decode_of_random_payloads_equals_cantools():
+@pytest.mark.parametrize("slow_kind", ["cantools", "loop"])
+def test_decode_of_random_payloads_equals_cantools(slow_kind):
     """Any 8 bytes with a valid CRC and counter: the same values or the same RANGE
     failure (raw values outside the DBC min/max) from both paths."""
     from dbc import e2e
     rng = random.Random(7)
-    fast, slow = _pair()
+    fast, slow = _pair(slow_kind)
     import can
     for i in range(3000):
         name = rng.choice(list(fast.messages))
