@@ -1,8 +1,8 @@
 """Enumerations and the three records of the TCU core: inputs, outputs, state.
 
-Numbering follows the value tables of ``dbc/aclamt.dbc`` (ShiftPhase, FaultCode,
-Strategy, Gear, TqReqType ...); ``tests/tcu/test_types.py`` checks them against the
-DBC so that the two cannot drift apart. Units are SI unless a name says otherwise.
+The value tables of ``dbc/aclamt.dbc`` (ShiftPhase, FaultCode, Strategy, Gear,
+TqReqType ...) come from ``dbc/enums.py``, the one definition the codec uses too;
+``tests/tcu/test_tcu_types.py`` and ``tests/can`` check them against the DBC. Units are SI unless a name says otherwise.
 """
 from __future__ import annotations
 
@@ -10,81 +10,13 @@ import dataclasses
 from dataclasses import dataclass
 from enum import IntEnum
 
-
-class ShiftPhase(IntEnum):
-    DRIVE = 0
-    HANDOVER = 1
-    DISENGAGE = 2
-    SYNC = 3
-    ENGAGE = 4
-    RELEASE = 5
-    TORQUE_CUT = 6
-    CLUTCH_OPEN = 7
-    SYNCHRONISER = 8
-    CLUTCH_CLOSE = 9
-    TORQUE_RESUME = 10
-    NEUTRAL = 11
-    LAUNCH = 12
-    CREEP = 13
-    MOTORING_ASSIST = 14
-    ABORT = 15
-    LIMP = 16
-
-
-class FaultCode(IntEnum):
-    NONE = 0
-    TIMEOUT_ECU_ENGINE1 = 1
-    TIMEOUT_ECU_ENGINE2 = 2
-    TIMEOUT_GBX_SPEEDS = 3
-    TIMEOUT_GBX_ACTUATORS = 4
-    TIMEOUT_VEH_DYNAMICS = 5
-    E2E_ECU_ENGINE1 = 11
-    E2E_ECU_ENGINE2 = 12
-    E2E_GBX_SPEEDS = 13
-    E2E_GBX_ACTUATORS = 14
-    E2E_VEH_DYNAMICS = 15
-    SLEEVE_NOT_MOVING = 20
-    SLEEVE_NOT_NEUTRAL = 21
-    SLEEVE_NOT_ENGAGED = 22
-    SYNC_TIMEOUT = 23
-    HANDOVER_TIMEOUT = 24
-    RELEASE_TIMEOUT = 25
-    SPEED_IMPLAUSIBLE = 30
-    TORQUE_INTERVENTION_IGNORED = 31
-    ACL_NOT_FOLLOWING = 32
-    CLUTCH_NOT_FOLLOWING = 33
-    ENGINE_STALLED = 34
-
-
-class Strategy(IntEnum):
-    ACL_AMT = 0
-    AMT = 1
-    MT = 2
+# The DBC's value tables (shift phase, fault code, gear ...): one definition, shared with the codec.
+from dbc.enums import (  # noqa: F401
+    ClutchState, EngineState, FaultCode, Gear, ShiftPhase, Strategy, TqReqPath, TqReqType,
+)
 
 
 STRATEGY_BY_NAME = {"acl": Strategy.ACL_AMT, "amt": Strategy.AMT, "mt": Strategy.MT}
-
-
-class Gear(IntEnum):
-    N = 0
-    G1 = 1
-    G2 = 2
-    G3 = 3
-    G4 = 4
-    G5 = 5
-    UNDEFINED = 15
-
-
-class TqReqType(IntEnum):
-    NONE = 0
-    LIMIT_DOWN = 1
-    RAISE = 2
-    EXACT = 3
-
-
-class TqReqPath(IntEnum):
-    SLOW = 0
-    FAST = 1
 
 
 class SleeveTarget(IntEnum):
@@ -92,20 +24,6 @@ class SleeveTarget(IntEnum):
     NEUTRAL = 0
     LOW = 1
     HIGH = 2
-
-
-class ClutchState(IntEnum):
-    OPEN = 0
-    SLIPPING = 1
-    LOCKED = 2
-
-
-class EngineState(IntEnum):
-    OFF = 0
-    RUNNING = 1
-    IDLE_CONTROL = 2
-    REV_LIMIT = 3
-    STALLED = 4
 
 
 class MsgStatus(IntEnum):
