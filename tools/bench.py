@@ -522,10 +522,12 @@ def _child_rt_tcu(channel: str, timing_out: str, fifo: bool = False) -> int:
     return 0
 
 
-def _child_rt_plant(channel: str, scenario: str, timing_out: str) -> int:
+def _child_rt_plant(channel: str, scenario: str, timing_out: str, fifo: bool = False) -> int:
     from hil import scenario as scn
     from hil.transport import open_bus
     from plant import restbus
+    if fifo:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
     node = restbus.PlantNode(scn.load(scenario), runmode=restbus.RUNMODE_REALTIME)
     bus = open_bus("remote", channel)
     clock = time.monotonic
@@ -560,6 +562,48 @@ def _child_rt_plant(channel: str, scenario: str, timing_out: str) -> int:
     return 0
 
 
+def _child_timer(seconds: float, timing_out: str, fifo: bool) -> int:
+    """The floor of this machine's timer: a loop that does nothing but wait (select) for
+    absolute 10 ms deadlines, as RealtimeTcu waits, and notes when it woke up."""
+    import select
+    if fifo:
+        os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
+    clock = time.monotonic
+    t0 = clock()
+    wakes = []
+    for i in range(int(seconds / CYCLE_S)):
+        deadline = t0 + i * CYCLE_S
+        while True:
+            now = clock()
+            if now >= deadline:
+                break
+            select.select([], [], [], deadline - now)
+        wakes.append(clock())
+    Path(timing_out).write_text(json.dumps({"steps": wakes}))
+    return 0
+
+
+def bench_timer_floor(seconds: float, out: Path) -> dict[str, Any]:
+    """Wake-up jitter of a bare 10 ms loop, at normal and at SCHED_FIFO priority, in a
+    child process each: what the machine allows the TCU's loop at best."""
+    out.mkdir(parents=True, exist_ok=True)
+    res: dict[str, Any] = {"duration_s": seconds}
+    for fifo in (False, True):
+        f = out / f"timer_{'fifo' if fifo else 'normal'}.json"
+        p = Proc([sys.executable, "-m", "tools.bench", "--child", "timer", "--seconds", str(seconds),
+                  "--timing-out", str(f), *(["--fifo"] if fifo else [])], out / f"timer_{fifo}.log")
+        p.wait(seconds + 60)
+        p.kill()
+        steps = json.loads(f.read_text())["steps"]
+        periods = [b_ - a for a, b_ in itertools.pairwise(steps)]
+        res["fifo" if fifo else "normal"] = {
+            "period_dev": _stats_ms([abs(x - CYCLE_S) for x in periods]),
+            "lateness": _stats_ms([s_ - (steps[0] + i * CYCLE_S) for i, s_ in enumerate(steps)]),
+            "late_over_1ms": sum(1 for i, s_ in enumerate(steps) if s_ - (steps[0] + i * CYCLE_S) > 1e-3)}
+    res["steal_note"] = "a Firecracker micro-VM: host-side descheduling shows as late wake-ups at any priority"
+    return res
+
+
 def _late_frames(tx: list, rx: list, cycle_of: dict[int, float]) -> dict[str, Any]:
     """Match the n-th frame of each identifier sent to the n-th received (the hub keeps
     each sender's order) and count those that arrived more than one period of their
@@ -584,7 +628,9 @@ def _late_frames(tx: list, rx: list, cycle_of: dict[int, float]) -> dict[str, An
     return {"frames": len(lat), "late": late, "not_received": lost, "latency": _stats_ms(lat)}
 
 
-def bench_realtime(b: Budget, out: Path, fifo: bool = False) -> dict[str, Any]:
+def bench_realtime(b: Budget, out: Path, fifo: str = "") -> dict[str, Any]:
+    """``fifo``: "" (normal scheduling, the bench proper), "tcu" (the TCU process at
+    SCHED_FIFO 10) or "all" (TCU, plant and hub at SCHED_FIFO 10)."""
     from dbc.codec import Codec
     from dbc.hub import Hub
     from hil.runner import Recorder
@@ -595,6 +641,8 @@ def bench_realtime(b: Budget, out: Path, fifo: bool = False) -> dict[str, Any]:
     procs: list[Proc] = []
     t_tcu, t_plant = out / "timing_tcu.json", out / "timing_plant.json"
     with Hub(log_path=out / "hub.log") as hub:
+        if fifo == "all":      # before any client connects: the hub's threads inherit it
+            os.sched_setscheduler(hub.process.pid, os.SCHED_FIFO, os.sched_param(10))
         recorder = Recorder(open_bus("remote", hub.url), TraceWriter(out / "trace.log", channel="hub0"))
         recorder.start()
         try:
@@ -603,7 +651,8 @@ def bench_realtime(b: Budget, out: Path, fifo: bool = False) -> dict[str, Any]:
             procs.append(tcu)
             tcu.wait_line("ready", 60)
             plant = Proc([sys.executable, "-m", "tools.bench", "--child", "rt-plant", "--channel", hub.url,
-                          "--scenario", str(sc_path), "--timing-out", str(t_plant)], out / "plant.log")
+                          "--scenario", str(sc_path), "--timing-out", str(t_plant),
+                          *(["--fifo"] if fifo == "all" else [])], out / "plant.log")
             procs.append(plant)
             plant.wait_line("ready", 60)
             rc_p = plant.wait(b.realtime_s + 120)
@@ -624,7 +673,7 @@ def bench_realtime(b: Budget, out: Path, fifo: bool = False) -> dict[str, Any]:
     codec = Codec()
     cycle_of = {codec.frame_id(n): codec.cycle_time(n) for n in codec.messages}
     return {
-        "duration_s": b.realtime_s, "tcu_sched_fifo": fifo, "exit_codes": [rc_p, rc_t],
+        "duration_s": b.realtime_s, "sched_fifo": fifo or "none", "exit_codes": [rc_p, rc_t],
         "tcu_cycles": len(steps),
         "tcu_period_dev": _stats_ms(dev),
         "tcu_period_ms": {"min": min(periods) * 1e3, "max": max(periods) * 1e3,
@@ -804,6 +853,7 @@ def run_bench(budget: Budget, out: Path, only: set[str] | None = None,
         ("lockstep_inproc", lambda: bench_inproc(budget)),
         ("lockstep_hub", lambda: bench_hub(budget, work)),
         ("round_trip", lambda: bench_round_trip(budget, work)),
+        ("timer_floor", lambda: bench_timer_floor(max(3.0, budget.realtime_s / 3), work / "timer")),
         ("realtime", lambda: bench_realtime(budget, work / "realtime")),
         ("rss", lambda: bench_rss(budget, work)),
     ]
@@ -812,7 +862,10 @@ def run_bench(budget: Budget, out: Path, only: set[str] | None = None,
     if budget.runner_check:
         steps.append(("runner_check", lambda: bench_runner_check(budget, work)))
     if experiments:
-        steps.append(("experiment_realtime_fifo", lambda: bench_realtime(budget, work / "realtime_fifo", fifo=True)))
+        steps.append(("experiment_realtime_fifo_tcu",
+                      lambda: bench_realtime(budget, work / "realtime_fifo_tcu", fifo="tcu")))
+        steps.append(("experiment_realtime_fifo_all",
+                      lambda: bench_realtime(budget, work / "realtime_fifo_all", fifo="all")))
         steps.append(("experiment_hub_fast", lambda: bench_hub_fast(budget, work)))
     for name, fn in steps:
         if only and name not in only:
@@ -1056,6 +1109,7 @@ def main(argv: list[str] | None = None) -> int:
                     "SimpleQueue (what the hub's per-frame cost is made of); the real-time "
                     "run with the TCU at SCHED_FIFO priority")
     ap.add_argument("--fifo", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--seconds", type=float, default=10.0, help=argparse.SUPPRESS)
     ap.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.rest and args.rest[0] == "--":
@@ -1066,10 +1120,12 @@ def main(argv: list[str] | None = None) -> int:
         return _child_echo(args.channel)
     if args.child == "sink":
         return _child_sink(args.channel)
+    if args.child == "timer":
+        return _child_timer(args.seconds, args.timing_out, args.fifo)
     if args.child == "rt-tcu":
         return _child_rt_tcu(args.channel, args.timing_out, args.fifo)
     if args.child == "rt-plant":
-        return _child_rt_plant(args.channel, args.scenario, args.timing_out)
+        return _child_rt_plant(args.channel, args.scenario, args.timing_out, args.fifo)
     budget = TINY if args.tiny else QUICK if args.quick else FULL
     only = set(args.only.split(",")) if args.only else None
     res = run_bench(budget, Path(args.out), only, experiments=args.experiments)
