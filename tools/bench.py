@@ -757,8 +757,8 @@ def busload_from_trace(trace: str | Path, bitrate: int = 500_000) -> dict[str, A
 
 # ------------------------------------------------------------------------- 7. RSS
 def bench_rss(b: Budget, out: Path) -> dict[str, Any]:
-    """A long lockstep run in this process (both nodes, the codec, the virtual bus):
-    RSS sampled every 10 simulated seconds."""
+    """A long lockstep run in this process (both nodes, the codec, the virtual bus, the
+    truth files written as in a real run): RSS sampled every 10 simulated seconds."""
     import gc
 
     from hil import inproc, scenario
@@ -770,7 +770,8 @@ def bench_rss(b: Budget, out: Path) -> dict[str, Any]:
             samples.append((plant.t, rss_mb()))
 
     gc.collect()
-    r = inproc.run(sc, record=False, progress=progress)
+    # as a real run: plant.csv and events.json written (no trace: that is the recorder's)
+    r = inproc.run(sc, record=False, progress=progress, out=out / "rss_inproc")
     samples.append((r.sim_time_s, rss_mb()))
     start = next((m for t, m in samples if t >= 10.0), samples[0][1])     # after 10 s warm-up
     end = samples[-1][1]
@@ -797,8 +798,8 @@ def bench_rss_hub(b: Budget, out: Path) -> dict[str, Any]:
             tcu = Proc([sys.executable, "-m", "tcu", *bus_args], out / "tcu.log")
             procs.append(tcu)
             tcu.wait_line(READY_LINE, 60)
-            plant = Proc([sys.executable, "-m", "plant", *bus_args, "--scenario", str(sc_path), "--quiet"],
-                         out / "plant.log")
+            plant = Proc([sys.executable, "-m", "plant", *bus_args, "--scenario", str(sc_path), "--quiet",
+                          "--out", str(out)], out / "plant.log")
             procs.append(plant)
             t0 = time.monotonic()
             while plant.p.poll() is None:
@@ -883,6 +884,7 @@ def run_bench(budget: Budget, out: Path, only: set[str] | None = None,
     res["summary"] = summary(res)
     res["work_dir"] = str(work)
     (out / "bench.json").write_text(json.dumps(res, indent=1) + "\n")
+    (out / "bench.md").write_text(format_markdown(res))
     return res
 
 
@@ -922,6 +924,28 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
         bl = res["busload"]
         s["busload_pct"] = {"measured": bl["measured_pct"], "computed": bl["computed_pct"],
                             "measured_exact_stuffing": bl.get("measured_exact_stuffing_pct")}
+    if "timer_floor" in res:
+        s["timer_floor_ms"] = {k: {"p99": res["timer_floor"][k]["period_dev"]["p99_ms"],
+                                   "max": res["timer_floor"][k]["period_dev"]["max_ms"]}
+                               for k in ("normal", "fifo")}
+    for key in ("experiment_realtime_fifo_tcu", "experiment_realtime_fifo_all"):
+        if key in res:
+            r = res[key]
+            s[key] = {"p50": r["tcu_period_dev"]["p50_ms"], "p99": r["tcu_period_dev"]["p99_ms"],
+                      "max": r["tcu_period_dev"]["max_ms"], "overruns": r["tcu_overruns"],
+                      "late_frames": r["frames_plant_to_tcu"]["late"] + r["frames_tcu_to_plant"]["late"]}
+    if "experiment_hub_fast" in res:
+        e = res["experiment_hub_fast"]
+        s["experiment_hub_fast"] = {
+            "lockstep_rt_with_recorder": e["lockstep_with_recorder"]["median"],
+            "lockstep_rt_without_recorder": e["lockstep_without_recorder"]["median"],
+            "round_trip_ms_with_recorder": e["round_trip_with_recorder"]["p50_ms"],
+            "round_trip_ms_without_recorder": e["round_trip_without_recorder"]["p50_ms"],
+            "hub_cpu_ms_per_cycle_with_recorder": e["lockstep_with_recorder"]["cpu_ms_per_cycle"].get("hub")}
+    if "rss_hub" in res:
+        for n in ("plant", "tcu"):
+            if n in res["rss_hub"]:
+                s[f"rss_hub_{n}"] = res["rss_hub"][n]
     if "rss" in res:
         s["rss_mb_start"] = res["rss"]["rss_mb_start"]
         s["rss_mb_end"] = res["rss"]["rss_mb_end"]
@@ -962,6 +986,22 @@ def goal_checks(s: dict[str, Any]) -> list[tuple[str, str, str, bool | None]]:
             j["p99"] is not None and j["p99"] <= 1.0)
         add("realtime overruns / late frames", f"{j['overruns']} / {j['late_frames']}", "0 overruns",
             j["overruns"] == 0)
+    if "timer_floor_ms" in s:
+        t = s["timer_floor_ms"]
+        add("timer floor: bare 10 ms loop, dev p99/max", f"{f(t['normal']['p99'], 3)}/{f(t['normal']['max'], 2)} ms"
+            f" (FIFO {f(t['fifo']['p99'], 3)}/{f(t['fifo']['max'], 2)})", "(info)", None)
+    for key, label in (("experiment_realtime_fifo_tcu", "TCU SCHED_FIFO"),
+                       ("experiment_realtime_fifo_all", "all SCHED_FIFO")):
+        if key in s:
+            j = s[key]
+            add(f"realtime, {label}: dev p50/p99/max, overruns", f"{f(j['p50'], 3)}/{f(j['p99'], 3)}/"
+                f"{f(j['max'], 2)} ms, {j['overruns']}", "(experiment)", None)
+    if "experiment_hub_fast" in s:
+        e = s["experiment_hub_fast"]
+        add("hub without deepcopy: lockstep rec/no rec", f"{f(e['lockstep_rt_with_recorder'])}x / "
+            f"{f(e['lockstep_rt_without_recorder'])}x", "(experiment)", None)
+        add("hub without deepcopy: round trip rec/no rec", f"{f(e['round_trip_ms_with_recorder'], 3)} / "
+            f"{f(e['round_trip_ms_without_recorder'], 3)} ms", "(experiment)", None)
     if "busload_pct" in s:
         b = s["busload_pct"]
         ok = b["measured"] is not None and abs(b["measured"] - b["computed"]) <= 2.0 and b["measured"] <= 35
@@ -972,6 +1012,11 @@ def goal_checks(s: dict[str, Any]) -> list[tuple[str, str, str, bool | None]]:
         add(f"RSS start -> end ({s['rss_sim_s']:g} s lockstep)",
             f"{f(s['rss_mb_start'])} -> {f(s['rss_mb_end'])} MB ({s['rss_growth_pct']:+.1f} %)",
             "growth < 5 %", s["rss_growth_pct"] < 5.0)
+    for n in ("plant", "tcu"):
+        if f"rss_hub_{n}" in s:
+            r = s[f"rss_hub_{n}"]
+            add(f"RSS over the hub, {n} process", f"{f(r['rss_mb_start'])} -> {f(r['rss_mb_end'])} MB "
+                f"({r['growth_pct']:+.1f} %)", "growth < 5 %", r["growth_pct"] < 5.0)
     return rows
 
 
@@ -1055,6 +1100,21 @@ def bench_hub_fast(b: Budget, out: Path) -> dict[str, Any]:
     return res
 
 
+def format_markdown(res: dict[str, Any]) -> str:
+    """The table as Markdown (bench.md beside bench.json)."""
+    rows = goal_checks(res["summary"])
+    lines = ["| measure | value | goal | met |", "|---|---|---|---|"]
+    for name, value, goal, met in rows:
+        lines.append(f"| {name} | {value} | {goal} | {'' if met is None else ('yes' if met else '**no**')} |")
+    m = res["machine"]
+    lines.append("")
+    lines.append(f"Machine: {m.get('nproc')} vCPUs ({m.get('cpu', '?')}), {m.get('platform')}, Python "
+                 f"{m.get('python')}, python-can {m.get('python_can')}, python-can-remote "
+                 f"{m.get('python_can_remote')}; load average (1/5/15 min) {m.get('load_avg_start')} at the "
+                 f"start, {m.get('load_avg_end')} at the end; the bench took {res['bench_wall_s']:.0f} s.")
+    return "\n".join(lines) + "\n"
+
+
 def _child_echo(channel: str) -> int:
     """Round-trip probe, the TCU's side: three frames per HIL_Sync."""
     from dbc.bus import open_bus
@@ -1130,7 +1190,7 @@ def main(argv: list[str] | None = None) -> int:
     only = set(args.only.split(",")) if args.only else None
     res = run_bench(budget, Path(args.out), only, experiments=args.experiments)
     print(format_table(res))
-    print(f"written: {Path(args.out) / 'bench.json'}")
+    print(f"written: {Path(args.out) / 'bench.json'}, {Path(args.out) / 'bench.md'}")
     return 0
 
 

@@ -1,0 +1,62 @@
+"""The measuring hooks the bench relies on: the TCU's per-cycle wake-up times in real
+time (``python -m tcu --timing-out FILE``) and the plant's truth rows streamed to
+plant.csv (flat memory in long runs) with the same bytes as written at the end."""
+from __future__ import annotations
+
+import filecmp
+import subprocess
+import sys
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[2]
+
+
+def _tcu_has_timing_out() -> bool:
+    from tcu.__main__ import build_parser
+    return any("--timing-out" in a.option_strings for a in build_parser()._actions)
+
+
+@pytest.mark.skipif(not _tcu_has_timing_out(), reason="python -m tcu has no --timing-out yet")
+def test_tcu_timing_out_writes_one_wakeup_per_cycle(tmp_path):
+    from dbc.hub import Hub
+    from tools.bench import Proc
+    timing = tmp_path / "tcu_wakeups.txt"
+    with Hub(log_path=tmp_path / "hub.log") as hub:
+        bus = ["--interface", "remote", "--channel", hub.url]
+        tcu = Proc([sys.executable, "-m", "tcu", *bus, "--realtime", "--timing-out", str(timing)],
+                   tmp_path / "tcu.log")
+        try:
+            tcu.wait_line("tcu: ready", 60)
+            plant = Proc([sys.executable, "-m", "plant", *bus, "--realtime", "--scenario", "one_upshift",
+                          "--quiet"], tmp_path / "plant.log")
+            try:
+                assert plant.wait(120) == 0
+            finally:
+                plant.kill()
+            assert tcu.wait(30) == 0
+        finally:
+            tcu.kill()
+    t = [float(x) for x in timing.read_text().split()]
+    assert len(t) > 200                           # one_upshift: 3 s of 10 ms cycles
+    assert all(b > a for a, b in zip(t, t[1:]))
+    span = t[-1] - t[0]
+    assert span == pytest.approx((len(t) - 1) * 0.01, rel=0.05)   # absolute deadlines: no drift
+
+
+def test_streamed_truth_is_the_same_file(tmp_path):
+    from hil import inproc, scenario
+    from plant.restbus import PlantNode
+    if not hasattr(PlantNode, "stream_truth"):
+        pytest.skip("plant.restbus.PlantNode has no stream_truth yet")
+    sc = scenario.load("one_upshift")
+    inproc.run(sc, out=tmp_path / "a", record=False)           # streamed (inproc with out)
+    orig = PlantNode.stream_truth
+    try:
+        PlantNode.stream_truth = lambda self, out_dir: None     # rows kept, written at the end
+        inproc.run(sc, out=tmp_path / "b", record=False)
+    finally:
+        PlantNode.stream_truth = orig
+    assert filecmp.cmp(tmp_path / "a" / "plant.csv", tmp_path / "b" / "plant.csv", shallow=False)
+    assert (tmp_path / "a" / "plant.csv").stat().st_size > 10_000
