@@ -841,17 +841,35 @@ def check_bus_log(frames: Sequence[tuple[float, str, int, bytes]], db=None,
 
 
 def compare_frames(got: Sequence[tuple], want: Sequence[tuple], max_errors: int = 10) -> list[str]:
-    """Compare two frame sequences by (arbitration_id, data), in order; timestamps ignored."""
+    """Compare two captures of the same bus by (arbitration_id, data), timestamps ignored.
+
+    Every identifier's frames must be the same, in the same order, in both. The
+    interleaving of different identifiers is not compared: two receivers on a
+    multi-CPU kernel may see frames of different senders in a different order (vcan
+    loops each frame back through the sending CPU's backlog; seen here: one HIL_Sync
+    behind the TCU's answers to it in candump.log, in order in the runner's trace).
+    """
     errors = []
-    a = [(f[2], bytes(f[3])) for f in got]
-    b = [(f[2], bytes(f[3])) for f in want]
-    if len(a) != len(b):
-        errors.append(f"{len(a)} frames on the bus, {len(b)} in the trace")
-    for i, (x, y) in enumerate(zip(a, b)):
-        if x != y:
-            errors.append(f"frame {i}: bus 0x{x[0]:X}#{x[1].hex()} != trace 0x{y[0]:X}#{y[1].hex()}")
-            if len(errors) >= max_errors:
+    if len(got) != len(want):
+        errors.append(f"{len(got)} frames on the bus, {len(want)} in the trace")
+
+    def by_id(frames):
+        out: dict[int, list[bytes]] = {}
+        for f in frames:
+            out.setdefault(f[2], []).append(bytes(f[3]))
+        return out
+
+    a, b = by_id(got), by_id(want)
+    for can_id in sorted(set(a) | set(b)):
+        xs, ys = a.get(can_id, []), b.get(can_id, [])
+        if len(xs) != len(ys):
+            errors.append(f"0x{can_id:X}: {len(xs)} frames on the bus, {len(ys)} in the trace")
+        for i, (x, y) in enumerate(zip(xs, ys)):
+            if x != y:
+                errors.append(f"0x{can_id:X} frame {i}: bus {x.hex()} != trace {y.hex()}")
                 break
+        if len(errors) >= max_errors:
+            break
     return errors
 
 

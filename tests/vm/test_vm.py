@@ -147,3 +147,15 @@ def test_cli_rejects_both_scenario_and_command(capsys):
 def test_hil_run_command_uses_socketcan_and_this_python(tmp_path):
     cmd = vm.hil_run_command("upshift_1_2", tmp_path)
     assert cmd[0] == sys.executable and "socketcan" in cmd and "upshift_1_2" in cmd
+
+
+def test_compare_frames_allows_interleaving_but_not_per_id_changes():
+    from hil import vm
+    bus = [(0.0, "vcan0", 0x10, b"\x01"), (0.1, "vcan0", 0xA0, b"\x02"), (0.2, "vcan0", 0x10, b"\x03")]
+    # another receiver saw the two senders interleaved differently: the same capture
+    assert vm.compare_frames(bus, [bus[1], bus[0], bus[2]]) == []
+    # one identifier's own order changed, a payload differs, a frame is missing: all caught
+    assert vm.compare_frames(bus, [bus[2], bus[1], bus[0]]) != []
+    assert vm.compare_frames(bus, [bus[0], (0.1, "vcan0", 0xA0, b"\x09"), bus[2]]) != []
+    errors = vm.compare_frames(bus, bus[:2])
+    assert errors and "3 frames on the bus, 2 in the trace" in errors[0]
