@@ -118,6 +118,27 @@ def cpu_s(pid: int) -> float | None:
         return None
 
 
+def cpu_times() -> list[int] | None:
+    """The aggregate ``cpu`` line of /proc/stat (user nice system idle iowait irq
+    softirq steal ...), in clock ticks."""
+    try:
+        with open("/proc/stat") as f:
+            return [int(x) for x in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+
+
+def cpu_share(t0: list[int] | None, t1: list[int] | None) -> dict[str, float] | None:
+    """Busy and steal shares [%] of all CPUs between two cpu_times(): steal is time
+    the hypervisor gave this VM's vCPUs to someone else."""
+    if not t0 or not t1 or len(t0) < 8:
+        return None
+    d = [b - a for a, b in zip(t0, t1)]
+    total = sum(d[:8]) or 1
+    return {"busy_pct": round(100.0 * (total - d[3] - d[4]) / total, 1),
+            "steal_pct": round(100.0 * d[7] / total, 2)}
+
+
 def load_avg() -> list[float] | None:
     try:
         return [round(x, 2) for x in os.getloadavg()]
@@ -849,6 +870,7 @@ def run_bench(budget: Budget, out: Path, only: set[str] | None = None,
     work = Path(tempfile.mkdtemp(prefix="bench-", dir=str(out)))
     res: dict[str, Any] = {"machine": machine(), "budget": asdict(budget), "goals": GOALS}
     t_all = time.monotonic()
+    c_all = cpu_times()
     steps = [
         ("plant_only", lambda: bench_plant_only(budget)),
         ("lockstep_inproc", lambda: bench_inproc(budget)),
@@ -873,13 +895,16 @@ def run_bench(budget: Budget, out: Path, only: set[str] | None = None,
             continue
         t0 = time.monotonic()
         la = load_avg()
+        c0 = cpu_times()
         say(f"bench: {name} ...")
         res[name] = fn()
         res[name]["bench_wall_s"] = round(time.monotonic() - t0, 2)
         res[name]["load_avg_before"] = la
+        res[name]["cpu_during"] = cpu_share(c0, cpu_times())
     if "realtime" in res:
         res["busload"] = busload_from_trace(res["realtime"]["trace"])
     res["machine"]["load_avg_end"] = load_avg()
+    res["machine"]["cpu_during_bench"] = cpu_share(c_all, cpu_times())
     res["bench_wall_s"] = round(time.monotonic() - t_all, 1)
     res["summary"] = summary(res)
     res["work_dir"] = str(work)
@@ -1029,7 +1054,8 @@ def format_table(res: dict[str, Any]) -> str:
         lines.append(f"{name:<{w0}}  {value:<{w1}}  {goal:<22} {'-' if met is None else ('yes' if met else 'NO')}")
     m = res["machine"]
     lines.append(f"machine: {m.get('nproc')} CPUs ({m.get('cpu', '?')}), Python {m.get('python')}, "
-                 f"load average {m.get('load_avg_start')} -> {m.get('load_avg_end')}; "
+                 f"load average {m.get('load_avg_start')} -> {m.get('load_avg_end')}, "
+                 f"CPU during the bench {m.get('cpu_during_bench')}; "
                  f"bench took {res['bench_wall_s']:.0f} s")
     return "\n".join(lines)
 
@@ -1111,7 +1137,9 @@ def format_markdown(res: dict[str, Any]) -> str:
     lines.append(f"Machine: {m.get('nproc')} vCPUs ({m.get('cpu', '?')}), {m.get('platform')}, Python "
                  f"{m.get('python')}, python-can {m.get('python_can')}, python-can-remote "
                  f"{m.get('python_can_remote')}; load average (1/5/15 min) {m.get('load_avg_start')} at the "
-                 f"start, {m.get('load_avg_end')} at the end; the bench took {res['bench_wall_s']:.0f} s.")
+                 f"start, {m.get('load_avg_end')} at the end; all CPUs during the bench: "
+                 f"{m.get('cpu_during_bench')} (busy includes the bench itself; steal = the host's); "
+                 f"the bench took {res['bench_wall_s']:.0f} s.")
     return "\n".join(lines) + "\n"
 
 
