@@ -61,6 +61,8 @@ def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
         out_dir.mkdir(parents=True, exist_ok=True)
         if rbus is not None:
             writer = TraceWriter(out_dir / "trace.log", channel="virtual0")
+    if out_dir is not None:
+        plant.stream_truth(out_dir)              # plant.csv as the run goes: flat memory
     master = LockstepMaster(plant, pbus)
     follower = LockstepFollower(tcu, tbus)
 

@@ -91,6 +91,12 @@ def main(argv: list[str] | None = None) -> int:
             m = nd.model
             _say(f"t={nd.t:6.2f} s  v={m.v_veh * 3.6:6.1f} km/h  n_e={m.omega_e * restbus.RPM_PER_RAD_S:5.0f} rpm")
 
+    if args.out:
+        try:
+            node.stream_truth(Path(args.out))       # plant.csv as the run goes: flat memory
+        except OSError as e:
+            _say(f"cannot write the truth files to {args.out}: {e}")
+            return EXIT_CONFIG
     code = EXIT_OK
     t0 = time.monotonic()
     loop = None

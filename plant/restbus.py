@@ -170,6 +170,11 @@ def _tau5(vehicle: Any) -> float:
     return 0.79  # reference vehicle (DESIGN.md)
 
 
+def _truth_cells(row: tuple) -> list:
+    """One plant.csv row as written: floats to 6 significant digits."""
+    return [f"{x:.6g}" if isinstance(x, float) else x for x in row]
+
+
 # ------------------------------------------------------------------------ the node
 class PlantNode:
     """Model + codec + driver profile + faults + truth. No bus, no clock.
@@ -194,7 +199,9 @@ class PlantNode:
         self.ranges = _Ranges()
         self.tau5 = _tau5(self.vehicle)
         self.k = -1
-        self.truth: list[tuple] = []
+        self.truth: list[tuple] = []              # rows kept until stream_truth() is called
+        self._truth_file = None                   # plant.csv while streaming
+        self._truth_csv = None
         self.fault_log: list[dict] = []           # faults as they start and end
         self._bus_fault_state: dict[int, dict] = {}
         self._plant_faults_on: set[int] = set()
@@ -379,7 +386,7 @@ class PlantNode:
     def _record(self, t: float) -> None:
         m = self.model
         d = m.driver
-        self.truth.append((
+        row = (
             round(t, 3), m.omega_e * RPM_PER_RAD_S, m.omega_p * RPM_PER_RAD_S,
             m.omega_s * RPM_PER_RAD_S, float(m.T_e), float(m.T_e_driver), float(m.T_ACL),
             float(m.T_ACL_cap), float(m.T_CL), float(m.T_CL_cap), 1000.0 * m.x_12,
@@ -388,7 +395,11 @@ class PlantNode:
             _state_code(m.acl_state, self.ranges.choices.get(("GBX_Actuators", "ACL_State"))),
             _state_code(m.cl_state, self.ranges.choices.get(("GBX_Actuators", "CL_State"))),
             self.E_ACL, self.E_CL,
-        ))
+        )
+        if self._truth_csv is not None:
+            self._truth_csv.writerow(_truth_cells(row))
+        else:
+            self.truth.append(row)
 
     # -- commands from the TCU
     def receive(self, msg: can.Message, now: float) -> tuple[str, int] | None:
@@ -421,14 +432,30 @@ class PlantNode:
             self.model.cmd.tq_req_type = 0
 
     # -- truth files
+    def stream_truth(self, out_dir: Path) -> None:
+        """Write plant.csv as the run goes instead of at the end: memory stays flat in
+        long runs; write_truth() then closes it (the file's bytes are the same)."""
+        out_dir = Path(out_dir)
+        out_dir.mkdir(parents=True, exist_ok=True)
+        self._truth_file = open(out_dir / "plant.csv", "w", newline="")
+        self._truth_csv = csv.writer(self._truth_file)
+        self._truth_csv.writerow(TRUTH_COLUMNS)
+        for row in self.truth:
+            self._truth_csv.writerow(_truth_cells(row))
+        self.truth = []
+
     def write_truth(self, out_dir: Path) -> None:
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        with open(out_dir / "plant.csv", "w", newline="") as f:
-            w = csv.writer(f)
-            w.writerow(TRUTH_COLUMNS)
-            for row in self.truth:
-                w.writerow([f"{x:.6g}" if isinstance(x, float) else x for x in row])
+        if self._truth_file is not None:
+            self._truth_file.close()
+            self._truth_file = self._truth_csv = None
+        else:
+            with open(out_dir / "plant.csv", "w", newline="") as f:
+                w = csv.writer(f)
+                w.writerow(TRUTH_COLUMNS)
+                for row in self.truth:
+                    w.writerow(_truth_cells(row))
         m = self.model
         events = {
             "scenario": self.scenario.name,

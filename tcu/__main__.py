@@ -34,6 +34,8 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--realtime", action="store_true", help="own 10 ms wall-clock cycle instead of lockstep")
     p.add_argument("--peer-timeout", type=float, default=None,
                    help="seconds without the plant before giving up (default 10)")
+    p.add_argument("--timing-out", default=None, metavar="FILE",
+                   help="real time: write each cycle's wake-up time (monotonic s) to FILE, one a line")
     p.add_argument("--first-timeout", type=float, default=None,
                    help="seconds to wait for the plant at the start (default 120)")
     return p
@@ -72,6 +74,14 @@ def main(argv: list[str] | None = None) -> int:
         kw["peer_timeout_s"] = args.peer_timeout
     if args.first_timeout is not None:
         kw["first_timeout_s"] = args.first_timeout
+    timing = None
+    if args.timing_out and args.realtime:
+        try:
+            timing = open(args.timing_out, "w")
+        except OSError as e:
+            _say(f"cannot write {args.timing_out}: {e}")
+            return EXIT_CONFIG
+        kw["wakeup_log"] = timing
     loop = tnode.RealtimeTcu(node, bus, **kw) if args.realtime else tnode.LockstepFollower(node, bus, **kw)
     mode = "real time" if args.realtime else "lockstep"
     print(f"{READY_LINE} ({mode}, strategy {args.strategy or 'from calibration'}) on "
@@ -104,6 +114,8 @@ def main(argv: list[str] | None = None) -> int:
             raise
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        if timing is not None:
+            timing.close()
         fails = {n: {str(r): c for r, c in d.items()} for n, d in node.codec.failures.items()}
         if fails:
             _say(f"frames refused: {fails}")

@@ -211,8 +211,9 @@ class RealtimeTcu:
 
     def __init__(self, node: TcuNode, bus: can.BusABC, peer_timeout_s: float = PEER_TIMEOUT_S,
                  first_timeout_s: float = FIRST_FRAME_TIMEOUT_S,
-                 clock: Callable[[], float] = time.monotonic):
+                 clock: Callable[[], float] = time.monotonic, wakeup_log: Any = None):
         self.node, self.bus = node, bus
+        self.wakeup_log = wakeup_log         # text file: each cycle's wake-up time (s), for tools.bench
         self.peer_timeout_s = peer_timeout_s
         self.first_timeout_s = first_timeout_s
         self.clock = clock
@@ -255,6 +256,8 @@ class RealtimeTcu:
             if self.stopped:
                 break
             now = self.clock()
+            if self.wakeup_log is not None:
+                self.wakeup_log.write(f"{now:.6f}\n")
             late = now - deadline
             self.max_late_s = max(self.max_late_s, late)
             if late > CYCLE_S:
