@@ -1,19 +1,24 @@
-"""Closed-loop benchmarks: ``python -m tools.bench [--quick] [--out DIR]``.
+"""Closed-loop benchmarks: ``python -m tools.bench [--quick] [--out DIR] [--experiments]``.
 
-Prints one table and writes DIR/bench.json (default DIR: hil-out/bench). What it runs,
-each on the project's own pieces (nothing here re-implements a node or a loop):
+Prints one table and writes DIR/bench.json and DIR/bench.md (default DIR:
+hil-out/bench). What it runs, each on the project's own pieces (nothing here
+re-implements a node or a loop):
 
-  plant_only_rt        the plant model alone at its 1 ms step over the scripted 60 s
+  plant_only           the plant model alone at its 1 ms step over the scripted 60 s
                        drive (tools.bench_plant.bench_drive): simulated s per wall s
-  lockstep_inproc_rt   plant + TCU + codec in one process on python-can ``virtual``
-                       (hil.inproc.run, full_acceleration, no recording)
-  lockstep_hub_rt      the same in two processes over the loopback hub, as
-                       ``python -m hil run`` starts them: ``python -m tcu``, ``python -m
-                       plant``, the runner's Recorder as third client (hil.runner.Recorder);
-                       the plant's own "done: ... s wall" line is the loop time (no start-up)
+  lockstep_inproc      plant + TCU + codec in one process (hil.inproc.run,
+                       full_acceleration, no recording) on python-can ``virtual`` and on
+                       dbc.bus.LocalBus, interleaved; the two traces compared
+  lockstep_hub         the same in two processes over the loopback hub, as ``python -m
+                       hil run`` starts them: ``python -m tcu``, ``python -m plant``, the
+                       runner's Recorder as third client (hil.runner.Recorder), and without
+                       it; the plant's own "done: ... s wall" line is the loop time; CPU
+                       per process per cycle from /proc
   round_trip           the lockstep protocol alone (the frames of one cycle, pre-encoded,
                        no model, no controller) on each transport: the bus round trip per
                        TCU cycle, and the real-time factor it allows at most
+  timer_floor          a bare 10 ms select loop (normal and SCHED_FIFO): this machine's
+                       wake-up jitter with nothing else in the loop
   realtime             both nodes paced on the wall clock (plant.restbus.RealtimePlant,
                        tcu.node.RealtimeTcu) over the hub for 60 s, with per-cycle
                        wake-up times and per-frame send/receive times recorded around them:
@@ -22,12 +27,15 @@ each on the project's own pieces (nothing here re-implements a node or a loop):
   busload              the realtime run's trace (recorder, hub timestamps) against
                        tools.busload's figure from the DBC (same bit model: worst-case
                        stuffing), plus the exact stuffed length of the frames seen
-  rss                  RSS of a 10-minute (simulated) lockstep run in one process,
-                       sampled as it goes
+  rss, rss_hub         RSS of a 10-minute (simulated) lockstep run in one process, and of
+                       the plant and TCU processes over the hub, sampled as they go
+  --experiments        the real-time run with SCHED_FIFO (TCU / all), and the hub server
+                       without its per-receiver deepcopy (what the hub's cost is made of)
 
-``--quick`` shortens the real-time and RSS runs and repeats less (about 2 minutes).
-Medians over repeats everywhere: the machine is shared and noisy. Not a test: the
-numbers are reported, never asserted (tests/bench checks the structure only).
+``--quick`` shortens the real-time and RSS runs and repeats less (about a minute);
+the full run takes about 8 minutes (11 with the experiments). Medians over repeats
+everywhere: the machine is shared and noisy. Not a test: the numbers are reported,
+never asserted (tests/bench checks the structure only).
 """
 from __future__ import annotations
 
@@ -334,9 +342,13 @@ def _hub_lockstep_once(scenario: str, out: Path, record: bool) -> dict[str, Any]
 
 def bench_hub(b: Budget, out: Path) -> dict[str, Any]:
     res: dict[str, Any] = {"scenario": b.hub_scenario}
+    all_runs: dict[bool, list[dict]] = {True: [], False: []}
+    for i in range(b.hub_repeat):                 # interleaved: both see the same load
+        for record in (True, False):
+            all_runs[record].append(_hub_lockstep_once(
+                b.hub_scenario, out / f"hub_{'rec' if record else 'norec'}_{i}", record))
     for record in (True, False):
-        runs = [_hub_lockstep_once(b.hub_scenario, out / f"hub_{'rec' if record else 'norec'}_{i}", record)
-                for i in range(b.hub_repeat)]
+        runs = all_runs[record]
         key = "with_recorder" if record else "without_recorder"
         cpu = {k: statistics.median(r["cpu_ms_per_cycle"].get(k, 0.0) for r in runs)
                for k in runs[0]["cpu_ms_per_cycle"]}
@@ -495,11 +507,14 @@ def bench_round_trip(b: Budget, out: Path) -> dict[str, Any]:
     for name, fn in (("virtual", lambda rec, i: rtt_virtual(b.rtt_cycles, rec)),
                      ("local", lambda rec, i: rtt_virtual(b.rtt_cycles, rec, "local")),
                      ("hub", lambda rec, i: rtt_hub(b.rtt_cycles, rec, out / f"rtt_{'rec' if rec else 'norec'}_{i}"))):
+        runs: dict[bool, list[dict]] = {False: [], True: []}
+        for i in range(b.rtt_repeat):             # interleaved: both see the same load
+            for rec in (False, True):
+                runs[rec].append(fn(rec, i))
         for rec in (False, True):
-            runs = [fn(rec, i) for i in range(b.rtt_repeat)]
-            best = sorted(runs, key=lambda r: r["p50_ms"])[len(runs) // 2]    # the median run
-            best["runs_p50_ms"] = [round(r["p50_ms"], 4) for r in runs]
-            res[f"{name}_{'with' if rec else 'without'}_recorder"] = best
+            mid = sorted(runs[rec], key=lambda r: r["p50_ms"])[len(runs[rec]) // 2]    # the median run
+            mid["runs_p50_ms"] = [round(r["p50_ms"], 4) for r in runs[rec]]
+            res[f"{name}_{'with' if rec else 'without'}_recorder"] = mid
     return res
 
 
