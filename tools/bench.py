@@ -977,11 +977,14 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
     if "experiment_hub_fast" in res:
         e = res["experiment_hub_fast"]
         s["experiment_hub_fast"] = {
-            "lockstep_rt_with_recorder": e["lockstep_with_recorder"]["median"],
-            "lockstep_rt_without_recorder": e["lockstep_without_recorder"]["median"],
+            **{f"lockstep_rt_{k}": e[f"lockstep_{k}"]["median"]
+               for k in ("std_with_recorder", "std_without_recorder", "fast_with_recorder",
+                         "fast_without_recorder")},
             "round_trip_ms_with_recorder": e["round_trip_with_recorder"]["p50_ms"],
             "round_trip_ms_without_recorder": e["round_trip_without_recorder"]["p50_ms"],
-            "hub_cpu_ms_per_cycle_with_recorder": e["lockstep_with_recorder"]["cpu_ms_per_cycle"].get("hub")}
+            "hub_cpu_ms_per_cycle_std_with_recorder": e["lockstep_std_with_recorder"]["cpu_ms_per_cycle"].get("hub"),
+            "hub_cpu_ms_per_cycle_fast_with_recorder": e["lockstep_fast_with_recorder"]["cpu_ms_per_cycle"].get("hub"),
+            "trace_identical": e["trace_identical"]}
     if "rss_hub" in res:
         for n in ("plant", "tcu"):
             if n in res["rss_hub"]:
@@ -1038,8 +1041,10 @@ def goal_checks(s: dict[str, Any]) -> list[tuple[str, str, str, bool | None]]:
                 f"{f(j['max'], 2)} ms, {j['overruns']}", "(experiment)", None)
     if "experiment_hub_fast" in s:
         e = s["experiment_hub_fast"]
-        add("hub without deepcopy: lockstep rec/no rec", f"{f(e['lockstep_rt_with_recorder'])}x / "
-            f"{f(e['lockstep_rt_without_recorder'])}x", "(experiment)", None)
+        add("A/B hub as shipped: lockstep rec/no rec", f"{f(e['lockstep_rt_std_with_recorder'])}x / "
+            f"{f(e['lockstep_rt_std_without_recorder'])}x", "(experiment)", None)
+        add("A/B hub without deepcopy: lockstep rec/no rec", f"{f(e['lockstep_rt_fast_with_recorder'])}x / "
+            f"{f(e['lockstep_rt_fast_without_recorder'])}x", "(experiment)", None)
         add("hub without deepcopy: round trip rec/no rec", f"{f(e['round_trip_ms_with_recorder'], 3)} / "
             f"{f(e['round_trip_ms_without_recorder'], 3)} ms", "(experiment)", None)
     if "busload_pct" in s:
@@ -1127,17 +1132,35 @@ class _hub_fast:
 
 
 def bench_hub_fast(b: Budget, out: Path) -> dict[str, Any]:
-    """EXPERIMENT: the round trip and the lockstep over the experimental hub server."""
+    """EXPERIMENT: the lockstep over python-can-remote's server as shipped and over the
+    experimental one (``--child hub-fast``), with and without the recorder, the four
+    interleaved run by run; the round trip on the experimental one; and whether its
+    trace decodes to the same run."""
+    from hil.trace import decode_trace
     res: dict[str, Any] = {"what": "hub server without per-receiver deepcopy, SimpleQueue per client"}
+    runs: dict[str, list[dict]] = {}
+    for i in range(b.hub_repeat):
+        for fast in (False, True):
+            for rec in (True, False):
+                key = f"{'fast' if fast else 'std'}_{'with' if rec else 'without'}_recorder"
+                where = out / f"hubexp_{key}_{i}"
+                if fast:
+                    with _hub_fast():
+                        r = _hub_lockstep_once(b.hub_scenario, where, rec)
+                else:
+                    r = _hub_lockstep_once(b.hub_scenario, where, rec)
+                runs.setdefault(key, []).append(r)
+    for key, rs in runs.items():
+        res[f"lockstep_{key}"] = {**_median_block([r["rt"] for r in rs]),
+                                  "cpu_ms_per_cycle": rs[len(rs) // 2]["cpu_ms_per_cycle"]}
+    std = decode_trace(out / "hubexp_std_with_recorder_0" / "trace.log", keep_sequence=True).sequence
+    fst = decode_trace(out / "hubexp_fast_with_recorder_0" / "trace.log", keep_sequence=True).sequence
+    res["trace_identical"] = std == fst
     with _hub_fast():
         for rec in (False, True):
             key = "with_recorder" if rec else "without_recorder"
-            runs = [rtt_hub(b.rtt_cycles, rec, out / f"fast_rtt_{key}_{i}") for i in range(b.rtt_repeat)]
-            res[f"round_trip_{key}"] = sorted(runs, key=lambda r: r["p50_ms"])[len(runs) // 2]
-            loops = [_hub_lockstep_once(b.hub_scenario, out / f"fast_hub_{key}_{i}", rec)
-                     for i in range(b.hub_repeat)]
-            res[f"lockstep_{key}"] = {**_median_block([r["rt"] for r in loops]),
-                                      "cpu_ms_per_cycle": loops[len(loops) // 2]["cpu_ms_per_cycle"]}
+            rr = [rtt_hub(b.rtt_cycles, rec, out / f"fast_rtt_{key}_{i}") for i in range(b.rtt_repeat)]
+            res[f"round_trip_{key}"] = sorted(rr, key=lambda r: r["p50_ms"])[len(rr) // 2]
     return res
 
 
