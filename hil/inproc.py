@@ -1,4 +1,6 @@
-"""The closed loop in ONE process on python-can's ``virtual`` bus.
+"""The closed loop in ONE process on an in-process bus: ``dbc.bus.LocalBus`` by default
+(python-can ``virtual``'s behaviour without its per-receiver deepcopy), or python-can's
+own ``virtual`` (``bus="virtual"``); both give the same trace, frame for frame.
 
 Same node classes and the same lockstep protocol as the two-process bench (the plant's
 ``PlantNode`` / ``LockstepMaster``, the TCU's ``TcuNode`` / ``LockstepFollower``), only
@@ -33,7 +35,7 @@ class InprocResult:
 def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
         strategy: str | None = None, out: str | Path | None = None,
         progress: Callable[[int, Any], None] | None = None,
-        record: bool = True, bus: str = "virtual") -> InprocResult:
+        record: bool = True, bus: str = "local") -> InprocResult:
     """Run ``scenario`` to its end; with ``out``, write trace.log, plant.csv and
     events.json there (the report is made by the caller). ``bus``: "virtual" (python-can)
     or "local" (``dbc.bus.LocalBus``: the same behaviour, a quarter of the cost)."""
@@ -114,7 +116,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("scenario", nargs="?", default=None)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--out", default=None, help="also write trace.log, plant.csv, events.json")
-    ap.add_argument("--bus", choices=("virtual", "local"), default="virtual",
+    ap.add_argument("--bus", choices=("virtual", "local"), default="local",
                     help="python-can virtual (default) or dbc.bus.LocalBus")
     args = ap.parse_args(argv)
     try:

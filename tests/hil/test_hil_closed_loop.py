@@ -112,8 +112,9 @@ def test_trace_decodes_every_upshift_phase_in_order(hub_run):
 
 # ------------------------------------------------------------------ one process
 def test_inproc_full_acceleration_and_determinism(tmp_path):
-    """The same closed loop in one process on python-can virtual; two runs give identical
-    decoded signal sequences (timestamps aside)."""
+    """The same closed loop in one process (dbc.bus.LocalBus, the default); two runs give
+    identical decoded signal sequences (timestamps aside), and python-can's own virtual
+    bus gives the same run."""
     from hil import inproc, report, scenario
     from hil.trace import signal_sequence
     sc = scenario.load("one_upshift")
@@ -123,7 +124,7 @@ def test_inproc_full_acceleration_and_determinism(tmp_path):
     sa, sb = signal_sequence(tmp_path / "a" / "trace.log"), signal_sequence(tmp_path / "b" / "trace.log")
     assert len(sa) > 1000
     assert sa == sb
-    inproc.run(sc, out=tmp_path / "c", bus="local")          # dbc.bus.LocalBus: the same run
+    inproc.run(sc, out=tmp_path / "c", bus="virtual")        # python-can virtual: the same run
     assert signal_sequence(tmp_path / "c" / "trace.log") == sa
     r = report.build_report(tmp_path / "a")
     assert [(s["from_gear"], s["to_gear"]) for s in r["shifts"] if s["kind"] == "upshift"][:1] == [(1, 2)]
