@@ -6,7 +6,6 @@ TqReqType ...) come from ``dbc/enums.py``, the one definition the codec uses too
 """
 from __future__ import annotations
 
-import dataclasses
 from dataclasses import dataclass
 from enum import IntEnum
 
