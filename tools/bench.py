@@ -1014,7 +1014,7 @@ def goal_checks(s: dict[str, Any]) -> list[tuple[str, str, str, bool | None]]:
     if "lockstep_hub_rt" in s:
         add("lockstep_hub_rt (runner's 3 clients)", f(s["lockstep_hub_rt"]) + "x", ">= 10x",
             s["lockstep_hub_rt"] >= 10)
-        add("lockstep_hub_rt, no recorder", f(s["lockstep_hub_norec_rt"]) + "x", "(info)", None)
+        add("lockstep_hub_rt, two processes, no recorder", f(s["lockstep_hub_norec_rt"]) + "x", "(info)", None)
     if "round_trip_ms" in s:
         for k, v in s["round_trip_ms"].items():
             add(f"round trip/cycle {k}", f(v, 3) + " ms",
@@ -1075,7 +1075,7 @@ def format_table(res: dict[str, Any]) -> str:
     m = res["machine"]
     lines.append(f"machine: {m.get('nproc')} CPUs ({m.get('cpu', '?')}), Python {m.get('python')}, "
                  f"load average {m.get('load_avg_start')} -> {m.get('load_avg_end')}, "
-                 f"CPU during the bench {m.get('cpu_during_bench')}; "
+                 f"{_cpu_text(m.get('cpu_during_bench'))}; "
                  f"bench took {res['bench_wall_s']:.0f} s")
     return "\n".join(lines)
 
@@ -1164,6 +1164,10 @@ def bench_hub_fast(b: Budget, out: Path) -> dict[str, Any]:
     return res
 
 
+def _cpu_text(c: dict | None) -> str:
+    return "?" if not c else f"CPU busy {c['busy_pct']:.0f} %, steal {c['steal_pct']:.1f} %"
+
+
 def format_markdown(res: dict[str, Any]) -> str:
     """The table as Markdown (bench.md beside bench.json)."""
     rows = goal_checks(res["summary"])
@@ -1175,9 +1179,10 @@ def format_markdown(res: dict[str, Any]) -> str:
     lines.append(f"Machine: {m.get('nproc')} vCPUs ({m.get('cpu', '?')}), {m.get('platform')}, Python "
                  f"{m.get('python')}, python-can {m.get('python_can')}, python-can-remote "
                  f"{m.get('python_can_remote')}; load average (1/5/15 min) {m.get('load_avg_start')} at the "
-                 f"start, {m.get('load_avg_end')} at the end; all CPUs during the bench: "
-                 f"{m.get('cpu_during_bench')} (busy includes the bench itself; steal = the host's); "
-                 f"the bench took {res['bench_wall_s']:.0f} s.")
+                 f"start, {m.get('load_avg_end')} at the end; over the whole bench "
+                 f"{_cpu_text(m.get('cpu_during_bench'))} of both vCPUs (busy includes the bench "
+                 f"itself; steal is time the host gave to other guests); the bench took "
+                 f"{res['bench_wall_s']:.0f} s.")
     return "\n".join(lines) + "\n"
 
 
