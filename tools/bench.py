@@ -284,10 +284,12 @@ def bench_inproc(b: Budget) -> dict[str, Any]:
 
 
 # ----------------------------------------------------- 3. two processes, the hub
-def _hub_lockstep_once(scenario: str, out: Path, record: bool) -> dict[str, Any]:
+def _hub_lockstep_once(scenario: str, out: Path, record: bool, plant_trace: bool = False) -> dict[str, Any]:
     """``python -m tcu`` and ``python -m plant`` over a fresh hub, as ``hil run`` starts
     them (TCU first, its ready line, then the plant), the runner's Recorder as the third
-    client when ``record``. Loop time = the plant's "done: X s simulated in Y s wall"."""
+    client when ``record``. Loop time = the plant's "done: X s simulated in Y s wall".
+    ``plant_trace`` (experiment, proposal 1 of docs/performance.md): the plant is
+    ``tools.bench --child ls-plant``, the same lockstep loop writing trace.log itself."""
     import re
 
     from dbc.hub import Hub
@@ -308,8 +310,13 @@ def _hub_lockstep_once(scenario: str, out: Path, record: bool) -> dict[str, Any]
             tcu = Proc([sys.executable, "-m", "tcu", *bus_args], out / "tcu.log")
             procs.append(tcu)
             tcu.wait_line(READY_LINE, 60)
-            plant = Proc([sys.executable, "-m", "plant", *bus_args, "--scenario", str(scn.resolve(scenario)),
-                          "--out", str(out), "--quiet"], out / "plant.log")
+            if plant_trace:
+                plant = Proc([sys.executable, "-m", "tools.bench", "--child", "ls-plant", "--channel", hub.url,
+                              "--scenario", str(scn.resolve(scenario)), "--timing-out", str(out)],
+                             out / "plant.log")
+            else:
+                plant = Proc([sys.executable, "-m", "plant", *bus_args, "--scenario", str(scn.resolve(scenario)),
+                              "--out", str(out), "--quiet"], out / "plant.log")
             procs.append(plant)
             pids = {"hub": hub.process.pid, "tcu": tcu.pid, "plant": plant.pid,
                     "runner_recorder": os.getpid()}
@@ -595,6 +602,47 @@ def _child_rt_plant(channel: str, scenario: str, timing_out: str, fifo: bool = F
         "cycles": cycles, "rx": rx, "tx": tx, "overruns": loop.overruns, "max_late_s": loop.max_late_s,
         "failures": {n: {str(r): c for r, c in d.items()} for n, d in node.codec.failures.items()}}))
     print(f"done: {len(cycles)} cycles, {loop.overruns} overruns", flush=True)
+    return 0
+
+
+def _child_ls_plant(channel: str, scenario: str, out_dir: str) -> int:
+    """EXPERIMENT (proposal 1): ``python -m plant``'s lockstep loop (PlantNode,
+    LockstepMaster, truth streamed to plant.csv) with the trace written by the plant
+    itself: every frame it sends and every frame it receives, in that order, which in
+    lockstep is the bus's order. Prints the plant's own "scenario" and "done" lines."""
+    from hil import scenario as scn
+    from hil.trace import TraceWriter
+    from hil.transport import open_bus
+    from plant import restbus
+    out = Path(out_dir)
+    sc = scn.load(scenario)
+    node = restbus.PlantNode(sc)
+    node.stream_truth(out)
+    bus = open_bus("remote", channel)
+    writer = TraceWriter(out / "trace.log", channel="hub0")
+    send, recv = bus.send, bus.recv
+
+    def traced_send(msg, timeout=None):
+        send(msg, timeout)
+        msg.timestamp = time.time()
+        writer.write(msg)
+
+    def traced_recv(timeout=None):
+        msg = recv(timeout)
+        if msg is not None:
+            writer.write(msg)
+        return msg
+
+    bus.send, bus.recv = traced_send, traced_recv
+    print(f"plant: scenario {sc.name} ({sc.duration_s:g} s), lockstep, plant-side trace", flush=True)
+    t0 = time.monotonic()
+    try:
+        restbus.LockstepMaster(node, bus).run()
+        print(f"plant: done: {node.t:.2f} s simulated in {time.monotonic() - t0:.2f} s wall", flush=True)
+    finally:
+        writer.close()
+        node.write_truth(out)
+        bus.shutdown()
     return 0
 
 
@@ -979,12 +1027,12 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
         s["experiment_hub_fast"] = {
             **{f"lockstep_rt_{k}": e[f"lockstep_{k}"]["median"]
                for k in ("std_with_recorder", "std_without_recorder", "fast_with_recorder",
-                         "fast_without_recorder")},
+                         "fast_without_recorder", "std_plant_trace", "fast_plant_trace")},
             "round_trip_ms_with_recorder": e["round_trip_with_recorder"]["p50_ms"],
             "round_trip_ms_without_recorder": e["round_trip_without_recorder"]["p50_ms"],
             "hub_cpu_ms_per_cycle_std_with_recorder": e["lockstep_std_with_recorder"]["cpu_ms_per_cycle"].get("hub"),
             "hub_cpu_ms_per_cycle_fast_with_recorder": e["lockstep_fast_with_recorder"]["cpu_ms_per_cycle"].get("hub"),
-            "trace_identical": e["trace_identical"]}
+            "trace_identical": e["trace_identical"], "plant_trace_identical": e["plant_trace_identical"]}
     if "rss_hub" in res:
         for n in ("plant", "tcu"):
             if n in res["rss_hub"]:
@@ -1045,6 +1093,8 @@ def goal_checks(s: dict[str, Any]) -> list[tuple[str, str, str, bool | None]]:
             f"{f(e['lockstep_rt_std_without_recorder'])}x", "(experiment)", None)
         add("A/B hub without deepcopy: lockstep rec/no rec", f"{f(e['lockstep_rt_fast_with_recorder'])}x / "
             f"{f(e['lockstep_rt_fast_without_recorder'])}x", "(experiment)", None)
+        add("A/B trace written by the plant: hub as shipped / without deepcopy",
+            f"{f(e['lockstep_rt_std_plant_trace'])}x / {f(e['lockstep_rt_fast_plant_trace'])}x", "(experiment)", None)
         add("hub without deepcopy: round trip rec/no rec", f"{f(e['round_trip_ms_with_recorder'], 3)} / "
             f"{f(e['round_trip_ms_without_recorder'], 3)} ms", "(experiment)", None)
     if "busload_pct" in s:
@@ -1139,23 +1189,27 @@ def bench_hub_fast(b: Budget, out: Path) -> dict[str, Any]:
     from hil.trace import decode_trace
     res: dict[str, Any] = {"what": "hub server without per-receiver deepcopy, SimpleQueue per client"}
     runs: dict[str, list[dict]] = {}
+    variants = [(fast, rec, False) for fast in (False, True) for rec in (True, False)] + \
+        [(False, False, True), (True, False, True)]          # + the plant writing the trace
     for i in range(b.hub_repeat):
-        for fast in (False, True):
-            for rec in (True, False):
-                key = f"{'fast' if fast else 'std'}_{'with' if rec else 'without'}_recorder"
-                where = out / f"hubexp_{key}_{i}"
-                if fast:
-                    with _hub_fast():
-                        r = _hub_lockstep_once(b.hub_scenario, where, rec)
-                else:
-                    r = _hub_lockstep_once(b.hub_scenario, where, rec)
-                runs.setdefault(key, []).append(r)
+        for fast, rec, ptrace in variants:
+            key = (f"{'fast' if fast else 'std'}_" +
+                   ("plant_trace" if ptrace else f"{'with' if rec else 'without'}_recorder"))
+            where = out / f"hubexp_{key}_{i}"
+            if fast:
+                with _hub_fast():
+                    r = _hub_lockstep_once(b.hub_scenario, where, rec, plant_trace=ptrace)
+            else:
+                r = _hub_lockstep_once(b.hub_scenario, where, rec, plant_trace=ptrace)
+            runs.setdefault(key, []).append(r)
     for key, rs in runs.items():
         res[f"lockstep_{key}"] = {**_median_block([r["rt"] for r in rs]),
                                   "cpu_ms_per_cycle": rs[len(rs) // 2]["cpu_ms_per_cycle"]}
     std = decode_trace(out / "hubexp_std_with_recorder_0" / "trace.log", keep_sequence=True).sequence
     fst = decode_trace(out / "hubexp_fast_with_recorder_0" / "trace.log", keep_sequence=True).sequence
     res["trace_identical"] = std == fst
+    pt = decode_trace(out / "hubexp_fast_plant_trace_0" / "trace.log", keep_sequence=True).sequence
+    res["plant_trace_identical"] = std == pt
     with _hub_fast():
         for rec in (False, True):
             key = "with_recorder" if rec else "without_recorder"
@@ -1251,6 +1305,8 @@ def main(argv: list[str] | None = None) -> int:
         return _child_echo(args.channel)
     if args.child == "sink":
         return _child_sink(args.channel)
+    if args.child == "ls-plant":
+        return _child_ls_plant(args.channel, args.scenario, args.timing_out)
     if args.child == "timer":
         return _child_timer(args.seconds, args.timing_out, args.fifo)
     if args.child == "rt-tcu":
