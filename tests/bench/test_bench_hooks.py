@@ -4,7 +4,6 @@ plant.csv (flat memory in long runs) with the same bytes as written at the end."
 from __future__ import annotations
 
 import filecmp
-import subprocess
 import sys
 from pathlib import Path
 
