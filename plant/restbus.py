@@ -202,6 +202,7 @@ class PlantNode:
         self.truth: list[tuple] = []              # rows kept until stream_truth() is called
         self._truth_file = None                   # plant.csv while streaming
         self._truth_csv = None
+        self._truth_streamed = False              # plant.csv written and closed: never rewritten
         self.fault_log: list[dict] = []           # faults as they start and end
         self._bus_fault_state: dict[int, dict] = {}
         self._plant_faults_on: set[int] = set()
@@ -450,7 +451,8 @@ class PlantNode:
         if self._truth_file is not None:
             self._truth_file.close()
             self._truth_file = self._truth_csv = None
-        else:
+            self._truth_streamed = True
+        elif not self._truth_streamed:
             with open(out_dir / "plant.csv", "w", newline="") as f:
                 w = csv.writer(f)
                 w.writerow(TRUTH_COLUMNS)

@@ -13,12 +13,10 @@ from pathlib import Path
 
 import pytest
 
-from conftest import needs_loop
 
 ROOT = Path(__file__).resolve().parents[2]
 UPSHIFT_PHASES = ["HANDOVER", "DISENGAGE", "SYNC", "ENGAGE", "RELEASE"]
 
-pytestmark = needs_loop
 
 
 def _env():

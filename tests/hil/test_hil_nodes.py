@@ -7,9 +7,7 @@ import uuid
 import can
 import pytest
 
-from conftest import needs_loop
 
-pytestmark = needs_loop
 
 
 def _buses(n=2):

@@ -11,9 +11,7 @@ import sys
 import time
 from pathlib import Path
 
-import pytest
 
-from conftest import needs_loop
 from dbc.hub import Hub, free_port
 
 ROOT = Path(__file__).resolve().parents[2]
@@ -134,7 +132,6 @@ def _wait_trace(out, n_lines, proc, timeout=60):
     raise AssertionError("no trace written")
 
 
-@needs_loop
 def test_dead_child_stops_the_other_and_says_who(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([PY, "-m", "hil", "run", "--transport", "hub", "--scenario", _long_scenario(tmp_path),
@@ -158,7 +155,6 @@ def test_dead_child_stops_the_other_and_says_who(tmp_path):
     assert r["exit_codes"]["tcu"] == -signal.SIGKILL
 
 
-@needs_loop
 def test_ctrl_c_stops_everything_cleanly(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([PY, "-m", "hil", "run", "--transport", "hub", "--scenario", _long_scenario(tmp_path),
@@ -182,7 +178,6 @@ def test_ctrl_c_stops_everything_cleanly(tmp_path):
         assert not Path(f"/proc/{k}").exists() or "zombie" in Path(f"/proc/{k}/status").read_text().lower()
 
 
-@needs_loop
 def test_by_hand_in_terminals_over_the_hub(tmp_path):
     """The README's by-hand use: `hil hub`, then `tcu` and `plant` configured by
     CAN_INTERFACE / CAN_CHANNEL only (python-can's conventions); both exit 0."""
@@ -210,7 +205,6 @@ def test_by_hand_in_terminals_over_the_hub(tmp_path):
             hub.kill()
 
 
-@needs_loop
 def test_dead_hub_is_reported_and_files_are_whole(tmp_path):
     out = tmp_path / "run"
     proc = subprocess.Popen([PY, "-m", "hil", "run", "--transport", "hub", "--scenario", _long_scenario(tmp_path),
@@ -244,7 +238,6 @@ def test_bad_calibration_refused(tmp_path):
     assert r.returncode == 1 and "strategy" in r.stdout
 
 
-@needs_loop
 def test_own_vehicle_and_calibration_by_path(tmp_path):
     """Copies of the shipped files, one value changed each, given by path: the run uses them."""
     veh = tmp_path / "heavy.toml"
@@ -263,7 +256,6 @@ def test_own_vehicle_and_calibration_by_path(tmp_path):
     assert heavy["final_speed_kph"] < ref["final_speed_kph"]
 
 
-@needs_loop
 def test_plant_started_before_the_tcu_waits_for_it(tmp_path):
     """Cycle 0 is the start handshake: the plant repeats it until a TCU answers."""
     with Hub() as hub:
