@@ -17,8 +17,8 @@ def _tcu_has_timing_out() -> bool:
     return any("--timing-out" in a.option_strings for a in build_parser()._actions)
 
 
-@pytest.mark.skipif(not _tcu_has_timing_out(), reason="python -m tcu has no --timing-out yet")
 def test_tcu_timing_out_writes_one_wakeup_per_cycle(tmp_path):
+    assert _tcu_has_timing_out()
     from dbc.hub import Hub
     from tools.bench import Proc
     timing = tmp_path / "tcu_wakeups.txt"
@@ -47,8 +47,7 @@ def test_tcu_timing_out_writes_one_wakeup_per_cycle(tmp_path):
 def test_streamed_truth_is_the_same_file(tmp_path):
     from hil import inproc, scenario
     from plant.restbus import PlantNode
-    if not hasattr(PlantNode, "stream_truth"):
-        pytest.skip("plant.restbus.PlantNode has no stream_truth yet")
+    assert hasattr(PlantNode, "stream_truth")
     sc = scenario.load("one_upshift")
     inproc.run(sc, out=tmp_path / "a", record=False)           # streamed (inproc with out)
     orig = PlantNode.stream_truth

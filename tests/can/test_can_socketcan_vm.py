@@ -25,7 +25,7 @@ def _in_ci() -> bool:
 
 @pytest.fixture(scope="module")
 def vm_out(tmp_path_factory):
-    vm = pytest.importorskip("hil.vm")
+    from hil import vm
     try:
         vm.check_host_tools()
     except vm.VmError as exc:

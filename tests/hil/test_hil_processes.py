@@ -1,5 +1,5 @@
 """Processes and their failures: clear one-line messages, defined exit codes, the logs
-kept. The tests that need the whole loop (TCU core) are skipped until it is in the tree."""
+kept."""
 from __future__ import annotations
 
 import json

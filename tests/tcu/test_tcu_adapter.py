@@ -8,7 +8,7 @@ import pytest
 from tcu import adapter, core
 from tcu.types import MsgStatus, RX_MESSAGES, TcuOutputs
 
-codec_mod = pytest.importorskip("dbc.codec")
+from dbc import codec as codec_mod  # noqa: E402
 
 SENSORS = {
     "ECU_Engine1": {"TqIntervState": 3, "EngineSpeed": 3000.0, "EngineTqActual": 120.5, "DriverDemandTq": 200.0},

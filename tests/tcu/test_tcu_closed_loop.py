@@ -12,8 +12,8 @@ from tcu import core
 from tcu.calibration import load_calibration
 from tcu.types import FaultCode as F, ShiftPhase as P, TcuInputs
 
-model = pytest.importorskip("plant.model")
-params = pytest.importorskip("plant.params")
+from plant import model  # noqa: E402
+from plant import params  # noqa: E402
 
 RPM = math.pi / 30.0
 GEARLESS = (P.SYNC, P.ENGAGE)

@@ -6,7 +6,6 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-import pytest
 from hypothesis import HealthCheck, given, settings, strategies as st
 
 from tcu import core
@@ -14,8 +13,8 @@ from tcu.types import MsgStatus, ShiftPhase as P
 from test_tcu_closed_loop import _inputs
 from test_tcu_invariants import CAL, violations
 
-model = pytest.importorskip("plant.model")
-params = pytest.importorskip("plant.params")
+from plant import model  # noqa: E402
+from plant import params  # noqa: E402
 
 VEHICLE = params.load_vehicle(None)
 PLANT_FAULTS = [None, "sleeve_stuck_12", "sleeve_stuck_34", "synchro_worn_12", "engine_ignores_intervention",
