@@ -330,6 +330,15 @@ def load_database(dbc_path: str | Path | None = None) -> cantools.database.can.D
     return cantools.database.load_file(str(dbc_path or DBC_PATH), strict=True)
 
 
+def _refuse_unknown(spec: MessageSpec, name: str, values: Mapping[str, Any]) -> None:
+    """EncodeError for signals that ``name`` does not have (CRC and Counter included)."""
+    extra = sorted(set(values) - spec.signal_names)
+    if extra:
+        hint = (" (the codec fills CRC and Counter itself)"
+                if {CRC_SIGNAL, COUNTER_SIGNAL} & set(extra) else "")
+        raise EncodeError(f"{name}: unknown signal(s) {', '.join(extra)}{hint}")
+
+
 class Codec:
     """Encoder and checking decoder for every message of the DBC.
 
@@ -402,14 +411,7 @@ class Codec:
             word = None if saturate or len(values) != len(spec.signals) else spec.pack(values)
             if word is None:
                 return self._encode_int(spec, name, values, counter, timestamp, saturate)
-            if counter is None:
-                counter = spec.tx_counter
-                spec.tx_counter = (counter + 1) % e2e.COUNTER_MODULO
-            data = bytearray((word | (counter & e2e.COUNTER_MASK) << 8).to_bytes(spec.length, "little"))
-            data[0] = e2e.crc_profile2(data, spec.data_id)
-            return can.Message(timestamp=timestamp, arbitration_id=spec.frame_id,
-                               is_extended_id=False, is_rx=False, dlc=spec.length, data=data,
-                               check=False)
+            return self._frame(spec, word, counter, timestamp)
         raw: dict[str, int] = {}
         where = name + "."
         for sig in spec.signals:
@@ -429,22 +431,12 @@ class Codec:
                     f"[{sig.minimum:.10g}, {sig.maximum:.10g}]")
             raw[sig.name] = r
         if len(values) != len(spec.signals):
-            extra = sorted(set(values) - spec.signal_names)
-            if extra:
-                hint = (" (the codec fills CRC and Counter itself)"
-                        if {CRC_SIGNAL, COUNTER_SIGNAL} & set(extra) else "")
-                raise EncodeError(f"{name}: unknown signal(s) {', '.join(extra)}{hint}")
-        if counter is None:
-            counter = spec.tx_counter
-            spec.tx_counter = (counter + 1) % e2e.COUNTER_MODULO
+            _refuse_unknown(spec, name, values)
         raw[CRC_SIGNAL] = 0
-        raw[COUNTER_SIGNAL] = counter & e2e.COUNTER_MASK
-        data = bytearray(spec.db_message.encode(raw, scaling=False, padding=False,
-                                                strict=False))
-        data[0] = e2e.crc_profile2(data, spec.data_id)
-        return can.Message(timestamp=timestamp, arbitration_id=spec.frame_id,
-                           is_extended_id=False, is_rx=False, dlc=spec.length, data=data,
-                           check=False)
+        raw[COUNTER_SIGNAL] = 0
+        word = int.from_bytes(spec.db_message.encode(raw, scaling=False, padding=False,
+                                                     strict=False), "little")
+        return self._frame(spec, word, counter, timestamp)
 
     def _encode_int(self, spec: MessageSpec, name: str, values: Mapping[str, Any],
                     counter: int | None, timestamp: float, saturate: bool) -> can.Message:
@@ -477,16 +469,18 @@ class Codec:
                 r = lo if r < lo else hi
             word |= (r & mask) << start
         if len(values) != len(spec.signals):
-            extra = sorted(set(values) - spec.signal_names)
-            if extra:
-                hint = (" (the codec fills CRC and Counter itself)"
-                        if {CRC_SIGNAL, COUNTER_SIGNAL} & set(extra) else "")
-                raise EncodeError(f"{name}: unknown signal(s) {', '.join(extra)}{hint}")
+            _refuse_unknown(spec, name, values)
+        return self._frame(spec, word, counter, timestamp)
+
+    @staticmethod
+    def _frame(spec: MessageSpec, word: int, counter: int | None, timestamp: float) -> can.Message:
+        """The frame of a packed payload (CRC and counter bits zero): the alive counter
+        (this codec's, +1 per frame, unless ``counter`` forces one) and the E2E profile 2
+        CRC filled in. Every encoding path ends here."""
         if counter is None:
             counter = spec.tx_counter
             spec.tx_counter = (counter + 1) % e2e.COUNTER_MODULO
-        word |= (counter & e2e.COUNTER_MASK) << 8
-        data = bytearray(word.to_bytes(spec.length, "little"))
+        data = bytearray((word | (counter & e2e.COUNTER_MASK) << 8).to_bytes(spec.length, "little"))
         data[0] = e2e.crc_profile2(data, spec.data_id)
         return can.Message(timestamp=timestamp, arbitration_id=spec.frame_id,
                            is_extended_id=False, is_rx=False, dlc=spec.length, data=data,
