@@ -248,31 +248,24 @@ def validate_inputs(opts: RunOptions) -> scn.Scenario:
         sc = scn.load(opts.scenario)
     except scn.ScenarioError as e:
         raise RunError(f"refused: {e}", EXIT_CONFIG) from None
-    try:
-        from plant.model import FAULTS as plant_faults
-    except ImportError:
-        plant_faults = None
+    from plant.model import FAULTS as plant_faults
     for i, f in enumerate(sc.faults):
-        if f.kind == "plant" and plant_faults is not None and f.name not in plant_faults:
+        if f.kind == "plant" and f.name not in plant_faults:
             raise RunError(f"refused: scenario {sc.source}: key 'faults[{i}].name': {f.name!r} is not a "
                            f"plant fault (known: {', '.join(sorted(plant_faults))})", EXIT_CONFIG)
         if f.kind == "plant" and f.params:
             raise RunError(f"refused: scenario {sc.source}: key 'faults[{i}].params': the plant model's "
                            f"faults take no parameters", EXIT_CONFIG)
     if opts.vehicle is not None:
+        from plant import params
         try:
-            from plant import params
             params.load_vehicle(opts.vehicle)
-        except ImportError:
-            pass
         except Exception as e:
             raise RunError(f"refused vehicle {opts.vehicle}: {e}", EXIT_CONFIG) from None
     if opts.calibration is not None:
+        from tcu import calibration
         try:
-            from tcu import calibration
             calibration.load_calibration(opts.calibration)
-        except ImportError:
-            pass
         except Exception as e:
             raise RunError(f"refused calibration {opts.calibration}: {e}", EXIT_CONFIG) from None
     return sc
