@@ -56,6 +56,7 @@ class RunOptions:
     port: int = 0
     quiet: bool = False
     echo_timeout_s: float | None = None
+    dbc: str | None = None                # a DBC file instead of dbc/aclamt.dbc (both children)
     extra_env: dict[str, str] = field(default_factory=dict)
 
 
@@ -268,6 +269,12 @@ def validate_inputs(opts: RunOptions) -> scn.Scenario:
             calibration.load_calibration(opts.calibration)
         except Exception as e:
             raise RunError(f"refused calibration {opts.calibration}: {e}", EXIT_CONFIG) from None
+    if opts.dbc is not None:
+        from dbc.codec import Codec
+        try:
+            Codec(opts.dbc)
+        except Exception as e:
+            raise RunError(f"refused DBC {opts.dbc}: {e}", EXIT_CONFIG) from None
     return sc
 
 
@@ -327,6 +334,8 @@ def run(opts: RunOptions) -> RunResult:
             tcu_argv += ["--strategy", strategy]
         if opts.realtime:
             tcu_argv.append("--realtime")
+        if opts.dbc:
+            tcu_argv += ["--dbc", str(opts.dbc)]
         plant_argv = [sys.executable, "-m", "plant", *cfg.argv(), "--scenario",
                       str(scn.resolve(opts.scenario)), "--out", str(out), "--quiet"]
         if opts.vehicle:
@@ -335,6 +344,8 @@ def run(opts: RunOptions) -> RunResult:
             plant_argv.append("--realtime")
         if opts.echo_timeout_s is not None:
             plant_argv += ["--echo-timeout", str(opts.echo_timeout_s)]
+        if opts.dbc:
+            plant_argv += ["--dbc", str(opts.dbc)]
         from tcu.__main__ import READY_LINE
         tcu = Child("tcu", tcu_argv, env, out / "tcu.log", ready_marker=READY_LINE)
         children.append(tcu)
