@@ -148,7 +148,9 @@ def decode_trace(path: str | Path, db=None, keep_sequence: bool = False,
         elif fid in TCU_IDS:
             echo = int(vals.get("SyncEcho", 0))
             base = max(k_last, 0)
-            k = base - ((base - echo) & 0xFFFF)   # the latest counter <= base whose low bits are echo
+            # the counter nearest to the latest HIL_Sync whose low 16 bits are echo: the
+            # TCU answers the latest cycle, or counts on alone when the plant went silent
+            k = base + (((echo - base + 0x8000) & 0xFFFF) - 0x8000)
             if k < 0:
                 k = echo
             t = k * CYCLE_S

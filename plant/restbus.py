@@ -42,8 +42,9 @@ SENSOR_FRAMES = ("ECU_Engine1", "ECU_Engine2", "GBX_Speeds", "GBX_Actuators", "V
 RUNMODE_LOCKSTEP, RUNMODE_REALTIME = 0, 1
 RUNSTATE_INIT, RUNSTATE_RUN, RUNSTATE_STOP = 0, 1, 2
 BRAKE_SWITCH_ON_BAR = 0.5       # brake light switch threshold
-ECHO_TIMEOUT_S = 5.0            # lockstep: wall time the plant waits for the TCU's echoes
-ECHO_RESEND_S = 1.0             # lockstep: re-send the same cycle's frames after this
+ECHO_TIMEOUT_S = 2.0            # lockstep: wall time the plant waits for the TCU's echoes
+                                # before it declares the TCU lost and runs on without it
+ECHO_RESEND_S = 0.5             # lockstep: re-send the same cycle's frames after this
 STARTUP_TIMEOUT_S = 60.0        # lockstep: wall time for the TCU to answer cycle 0
 RPM_PER_RAD_S = 30.0 / math.pi
 
@@ -58,6 +59,19 @@ TRUTH_COLUMNS = (
 
 class LockstepTimeout(RuntimeError):
     """The TCU did not answer a HIL_Sync in time."""
+
+
+class TcuLost(LockstepTimeout):
+    """The TCU went silent in the middle of the run; the plant ran the scenario to its
+    end without it (the ECUs' own timeouts acted) and wrote its files."""
+
+
+def _lost_statuses():
+    from dbc.codec import MessageStatus
+    return frozenset((MessageStatus.STALE, MessageStatus.INVALID))
+
+
+_LOST = _lost_statuses()
 
 
 # --------------------------------------------------------------------------- helpers
@@ -210,6 +224,9 @@ class PlantNode:
         self.E_ACL = 0.0
         self.E_CL = 0.0
         self.rx_failures: dict[str, dict[str, int]] = {}
+        self.cmd_lost: dict[str, float] = {}      # TCU message -> time its timeout acted
+        self.tcu_lost: dict | None = None         # lockstep: when the TCU went silent
+        self.T_CL_unpowered = float(getattr(self.model, "_cl_max", 0.0))
         known = getattr(plant_model, "FAULTS", None)
         for i, f in enumerate(scenario.faults):
             if f.kind == "plant" and known is not None and f.name not in known:
@@ -426,11 +443,30 @@ class PlantNode:
         return res.name, int(_num(v.get("SyncEcho", -1)))
 
     def command_watchdog(self, now: float) -> None:
-        """Real time: an engine ECU drops a stale torque intervention (back to the
-        driver's demand); the actuators hold their last request."""
+        """The other ECUs' own command timeouts (the codec's: 5 cycle times of the
+        message). Once a TCU frame has been heard and then goes stale or invalid:
+
+        - TCU_EngineTorqueReq: the engine ECU drops the torque intervention (back to
+          the driver's demand, TqIntervState NONE);
+        - TCU_ActuatorReq: the gearbox actuators go to their unpowered state: the ACL
+          valve vents (the pressure decays with the actuator's lag: the ACL opens), the
+          main clutch's release actuator vents (the diaphragm spring closes the clutch),
+          the shift force is 0 (the sleeves stay in their detents).
+
+        Before the first TCU frame nothing is overridden (the initial state stands)."""
+        c = self.model.cmd
         st = self.codec.status("TCU_EngineTorqueReq", now)
-        if getattr(st, "name", str(st)) != "OK":
-            self.model.cmd.tq_req_type = 0
+        if st in _LOST:
+            if c.tq_req_type != 0 and "TCU_EngineTorqueReq" not in self.cmd_lost:
+                self.cmd_lost["TCU_EngineTorqueReq"] = round(now, 3)
+            c.tq_req_type = 0
+        st = self.codec.status("TCU_ActuatorReq", now)
+        if st in _LOST:
+            if "TCU_ActuatorReq" not in self.cmd_lost:
+                self.cmd_lost["TCU_ActuatorReq"] = round(now, 3)
+            c.T_ACL_req = 0.0
+            c.T_CL_req = self.T_CL_unpowered
+            c.F_shift = 0.0
 
     # -- truth files
     def stream_truth(self, out_dir: Path) -> None:
@@ -468,6 +504,8 @@ class PlantNode:
             "energy_restbus_J": {"ACL": self.E_ACL, "CL": self.E_CL},
             "faults": self.fault_log,
             "rx_failures": self.rx_failures,
+            "command_timeouts": self.cmd_lost,
+            "tcu_lost": self.tcu_lost,
             "tau_V": self.tau5,
             "tau": _jsonable(getattr(self.vehicle, "tau", None)),
             "x_blocker_mm": _jsonable(getattr(getattr(self.vehicle, "synchroniser", None), "x_blocker_mm", None)),
@@ -489,6 +527,8 @@ class LockstepMaster:
         self.startup_timeout_s = startup_timeout_s
         self.progress = progress
         self.resends = 0
+        self.resend_s = min(ECHO_RESEND_S, echo_timeout_s / 4.0)
+        self.on_tcu_lost: Callable[[int, PlantNode], None] | None = None
 
     def send_all(self, frames: Iterable[can.Message]) -> None:
         for f in frames:
@@ -506,31 +546,56 @@ class LockstepMaster:
             msg = self.bus.recv(0)
 
     def cycle(self, k: int) -> None:
+        # the ECUs' own timeouts on the TCU's commands, on the plant's clock
+        self.node.command_watchdog(k * CYCLE_S)
         frames = self.node.frames(k)
         self.send_all(frames)
+        if self.node.tcu_lost is not None:
+            self._drain()
+            return                     # no TCU to wait for: the scenario runs on
         pending = set(TCU_FRAMES)
         limit = self.startup_timeout_s if k == 0 else self.echo_timeout_s
         start = last = time.monotonic()
         while pending:
             now = time.monotonic()
             if now - start > limit:
-                what = "answer to the start handshake (HIL_Sync INIT)" if k == 0 else \
-                    f"echo of HIL_Sync StepCounter={k}"
-                raise LockstepTimeout(f"TCU did not send its {what} within {limit:.1f} s "
-                                      f"(missing: {', '.join(sorted(pending))})")
-            if now - last > ECHO_RESEND_S:
+                if k == 0:
+                    raise LockstepTimeout(
+                        f"TCU did not send its answer to the start handshake (HIL_Sync INIT) "
+                        f"within {limit:.1f} s (missing: {', '.join(sorted(pending))})")
+                self.node.tcu_lost = {"k": k, "t_s": round(self.node.t, 3),
+                                      "wall_waited_s": round(now - start, 3),
+                                      "missing": sorted(pending)}
+                if self.on_tcu_lost is not None:
+                    self.on_tcu_lost(k, self.node)
+                return
+            if now - last > self.resend_s:
                 self.send_all(frames)     # same bytes: a lost frame costs a retry, nothing else
                 self.resends += 1
                 last = now
-            self.poll(k, pending, min(0.05, ECHO_RESEND_S))
+            self.poll(k, pending, min(0.05, self.resend_s))
 
-    def run(self) -> None:
+    def _drain(self) -> None:
+        msg = self.bus.recv(0)
+        while msg is not None:
+            self.node.receive(msg, self.node.t)
+            msg = self.bus.recv(0)
+
+    def run(self, start: int = 0) -> None:
+        """Cycles ``start`` .. the scenario's end, then HIL_Sync STOP. A TCU that stops
+        answering is waited for ``echo_timeout_s`` (wall), then the plant runs on without
+        it and raises TcuLost at the end (after the STOP frame)."""
         n = self.node.n_cycles
-        for k in range(n + 1):
+        for k in range(start, n + 1):
             self.cycle(k)
             if self.progress is not None:
                 self.progress(k, self.node)
         self.bus.send(self.node.stop_frame())
+        lost = self.node.tcu_lost
+        if lost is not None:
+            raise TcuLost(f"TCU silent from StepCounter={lost['k']} (t={lost['t_s']:.2f} s, no "
+                          f"{', '.join(lost['missing'])} for {lost['wall_waited_s']:.1f} s wall); "
+                          f"ran the scenario to its end without it")
 
 
 class RealtimePlant:

@@ -10,7 +10,11 @@ Layers:
   ``RealtimeTcu``       steps on absolute 10 ms wall-clock deadlines
 
 Nothing here raises on a bad frame or a dead peer: a bad frame is counted by the codec
-and ignored, a silent plant ends the loop with ``PeerLost`` (exit code 2 in
+and ignored. A silent plant: in real time the TCU's own clock goes on, the codec's
+timeouts raise the faults and the controller reacts; in lockstep, after
+``peer_timeout_s`` of wall time without a new HIL_Sync, the follower does the same on
+its own 10 ms clock from the last cycle for ``run_on_s`` (a real TCU's clock does not
+stop with the bench). Then the loop ends with ``PeerLost`` (exit code 2 in
 ``tcu.__main__``).
 """
 from __future__ import annotations
@@ -23,7 +27,8 @@ import can
 CYCLE_S = 0.010
 TX_FRAMES = ("TCU_EngineTorqueReq", "TCU_ActuatorReq", "TCU_Status")
 RUNSTATE_INIT, RUNSTATE_RUN, RUNSTATE_STOP = 0, 1, 2
-PEER_TIMEOUT_S = 10.0          # wall time without a HIL_Sync (lockstep) or any plant frame (real time)
+PEER_TIMEOUT_S = 2.0           # wall time without a HIL_Sync (lockstep) or any plant frame (real time)
+RUN_ON_S = 1.0                 # lockstep: own-clock time the TCU runs on after the plant went silent
 FIRST_FRAME_TIMEOUT_S = 120.0  # wall time to wait for the plant at the start
 STRATEGY_NAMES = {"acl": 0, "amt": 1, "mt": 2}
 
@@ -131,10 +136,12 @@ class LockstepFollower:
     gets the same frames again, byte for byte; HIL_Sync RunState=STOP ends the run."""
 
     def __init__(self, node: TcuNode, bus: can.BusABC, peer_timeout_s: float = PEER_TIMEOUT_S,
-                 first_timeout_s: float = FIRST_FRAME_TIMEOUT_S):
+                 first_timeout_s: float = FIRST_FRAME_TIMEOUT_S, run_on_s: float = RUN_ON_S):
         self.node, self.bus = node, bus
         self.peer_timeout_s = peer_timeout_s
         self.first_timeout_s = first_timeout_s
+        self.run_on_s = run_on_s
+        self.lost_at: int | None = None      # the last plant cycle before it went silent
         self.buffer: list[can.Message] = []
         self.last_k: int | None = None
         self.last_frames: list[can.Message] = []
@@ -190,7 +197,7 @@ class LockstepFollower:
 
     def run(self, clock: Callable[[], float] = time.monotonic) -> None:
         last_sync = clock()
-        started = False
+        started = self.last_k is not None
         while not self.stopped:
             k_before = self.last_k
             self.pump(0.1)
@@ -200,8 +207,59 @@ class LockstepFollower:
                 continue
             limit = self.peer_timeout_s if started else self.first_timeout_s
             if now - last_sync > limit:
-                where = f"after StepCounter={self.last_k}" if started else "since the start"
-                raise PeerLost(f"no HIL_Sync from the plant for {limit:.1f} s ({where})")
+                if not started:
+                    raise PeerLost(f"no HIL_Sync from the plant for {limit:.1f} s since the start")
+                k_lost = self.last_k
+                self.run_on_own_clock(clock)
+                if self.stopped:
+                    return
+                out = self.node.outputs
+                what = ""
+                if out is not None:
+                    what = (f"; after {self.run_on_s:.1f} s on its own clock: phase "
+                            f"{_enum_name('ShiftPhase', out.phase)}, fault {_enum_name('FaultCode', out.fault_code)}")
+                raise PeerLost(f"no HIL_Sync from the plant for {limit:.1f} s (after StepCounter={k_lost}){what}")
+
+    def run_on_own_clock(self, clock: Callable[[], float] = time.monotonic) -> None:
+        """The plant went silent: step on the own 10 ms wall clock from the last cycle
+        for ``run_on_s`` with the frames still buffered and whatever else comes (a
+        HIL_Sync that comes back is not followed: the run is broken; STOP ends it)."""
+        k0 = self.last_k if self.last_k is not None else -1
+        n = max(1, int(round(self.run_on_s / CYCLE_S)))
+        self.lost_at = k0
+        t0 = clock()
+        for i in range(1, n + 1):
+            deadline = t0 + i * CYCLE_S
+            while True:
+                wait = deadline - clock()
+                msg = self.bus.recv(max(0.0, wait))
+                if msg is not None:
+                    if msg.arbitration_id == self.sync_id and not msg.is_extended_id:
+                        res = self.node.receive(msg, (k0 + i) * CYCLE_S)
+                        if res.ok and int(_num(res.values["RunState"])) == RUNSTATE_STOP:
+                            self.stopped = True
+                            return
+                    else:
+                        self.buffer.append(msg)
+                if wait <= 0.0:
+                    break
+            k = k0 + i
+            now = k * CYCLE_S
+            for m in self.buffer:
+                self.node.receive(m, now)
+            self.buffer.clear()
+            frames = self.node.step(now, k)
+            for f in frames:
+                self.bus.send(f)
+            self.last_k, self.last_frames = k, frames
+
+
+def _enum_name(table: str, v) -> str:
+    from dbc import enums
+    try:
+        return getattr(enums, table)(int(v)).name
+    except (ValueError, TypeError):
+        return str(v)
 
 
 class RealtimeTcu:
