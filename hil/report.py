@@ -408,6 +408,15 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
     checked = bool((scen or {}).get("targets", meta.get("targets", False)))
     report["targets_checked"] = checked
     report["targets"] = check_targets(report) if checked else []
+    if meta.get("killed") is not None:
+        report["killed"] = meta["killed"]
+    from hil import expect
+    fault_checks, measured = expect.evaluate(scen or {}, trace, truth, events, shifts, meta)
+    if fault_checks:
+        # the expected reaction to the scenario's faults: checked like the targets
+        report["fault_reaction"] = measured
+        report["targets_checked"] = True
+        report["targets"] += fault_checks
     return report
 
 

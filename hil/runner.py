@@ -84,6 +84,8 @@ class Recorder(threading.Thread):
         self.speed_kph = None
         self.stop_seen = False
         self.last_rx = time.monotonic()
+        self.kill_plan: tuple | None = None   # (Fault, {"tcu": Child, "plant": Child})
+        self.killed: dict[str, Any] | None = None
 
     def run(self) -> None:
         try:
@@ -113,6 +115,26 @@ class Recorder(threading.Thread):
             self.phase = d[3]
         elif fid == 0x120 and len(d) >= 4:
             self.speed_kph = int.from_bytes(d[2:4], "little") * 0.01
+        if self.kill_plan is not None and self.killed is None:
+            self._maybe_kill()
+
+    def _maybe_kill(self) -> None:
+        """A scenario's kind = "kill" fault: SIGKILL the node the moment the trace shows
+        the condition (from this thread: a frame later at most, not a polling period)."""
+        f, children = self.kill_plan
+        if self.k * 0.01 < f.t_start_s - 1e-9:
+            return
+        names = scn.SHIFT_PHASE_NAMES
+        phase = names[self.phase] if self.phase is not None and self.phase < len(names) else None
+        if f.at_phase is not None and phase != f.at_phase:
+            return
+        child = children[f.node]
+        try:
+            os.kill(child.proc.pid, signal.SIGKILL)
+        except ProcessLookupError:
+            return
+        self.killed = {"node": f.node, "pid": child.proc.pid, "k": self.k,
+                       "t_s": round(self.k * 0.01, 3), "wall": time.time(), "phase": phase}
 
     def stop(self, drain_s: float = DRAIN_S) -> None:
         time.sleep(drain_s)
@@ -303,6 +325,9 @@ def run(opts: RunOptions) -> RunResult:
         say(str(e))
         return RunResult(EXIT_TRANSPORT, out, None, str(e))
     mode = "realtime" if opts.realtime else "lockstep"
+    if kind == "virtual" and sc.kills:
+        say("refused: a kind = \"kill\" fault needs two processes: use --transport hub or socketcan")
+        return RunResult(EXIT_CONFIG, out, None, "kill on virtual")
     if kind == "virtual":
         if opts.realtime:
             say("--realtime needs two processes: use --transport hub or socketcan")
@@ -358,6 +383,8 @@ def run(opts: RunOptions) -> RunResult:
                 raise RunError(f"tcu not ready within {READY_TIMEOUT_S:.0f} s", EXIT_CHILD)
         plant = Child("plant", plant_argv, env, out / "plant.log")
         children.append(plant)
+        if sc.kills:
+            recorder.kill_plan = (sc.kills[0], {"tcu": tcu, "plant": plant})
         code, message = _supervise(plant, tcu, recorder, hub, sc, opts)
     except RunError as e:
         code, message = e.code, str(e)
@@ -385,7 +412,8 @@ def run(opts: RunOptions) -> RunResult:
     wall = time.monotonic() - t_wall0
     if message:
         say(message)
-    report = _finish(out, sc, kind, mode, strategy, wall, code, children, opts)
+    report = _finish(out, sc, kind, mode, strategy, wall, code, children, opts,
+                     killed=recorder.killed if recorder is not None else None)
     return RunResult(code, out, report, message)
 
 
@@ -407,6 +435,8 @@ def _supervise(plant: Child, tcu: Child, recorder: Recorder, hub, sc: scn.Scenar
         while True:
             progress.update(max(recorder.k, 0) * 0.01, recorder.gear, recorder.phase,
                             recorder.speed_kph, recorder.frames)
+            if recorder.killed is not None:
+                return _after_kill(plant, tcu, recorder, progress)
             rp, rt = plant.poll(), tcu.poll()
             if hub is not None and ((rp or 0) != 0 or (rt or 0) != 0):
                 time.sleep(0.3)      # a child that lost the bus may notice before we do
@@ -445,6 +475,35 @@ def _supervise(plant: Child, tcu: Child, recorder: Recorder, hub, sc: scn.Scenar
         progress.done()
 
 
+# what the survivor of a kill must do by itself: detect the silence, run into its safe
+# state, end with its "peer lost" exit code (plant and tcu: 2), within this wall time
+SURVIVOR_EXIT = {"plant": 2, "tcu": 2}
+SURVIVOR_TIMEOUT_S = 120.0
+
+
+def _after_kill(plant: Child, tcu: Child, recorder: Recorder, progress: Progress) -> tuple[int, str]:
+    k = recorder.killed
+    victim, survivor = (tcu, plant) if k["node"] == "tcu" else (plant, tcu)
+    victim.wait(5.0)
+    say(f"killed the {victim.name} (SIGKILL) at t={k['t_s']:.2f} s, phase {k['phase']}; "
+        f"the {survivor.name} must notice by itself")
+    t0 = time.monotonic()
+    while survivor.poll() is None:
+        progress.update(max(recorder.k, 0) * 0.01, recorder.gear, recorder.phase,
+                        recorder.speed_kph, recorder.frames)
+        if time.monotonic() - t0 > SURVIVOR_TIMEOUT_S:
+            survivor.stop()
+            return EXIT_CHILD, (f"the {survivor.name} did not end {SURVIVOR_TIMEOUT_S:.0f} s after the "
+                                f"{victim.name} was killed; stopped it")
+        time.sleep(0.05)
+    rc = survivor.proc.returncode
+    if rc != SURVIVOR_EXIT[survivor.name]:
+        return EXIT_CHILD, (f"the {survivor.name} ended with {survivor.how()} after the {victim.name} was "
+                            f"killed (expected exit code {SURVIVOR_EXIT[survivor.name]}: peer lost): "
+                            f"{survivor.last_line}")
+    return EXIT_OK, ""
+
+
 def _plant_loop_wall(children: list[Child]) -> float | None:
     """Wall time of the plant's loop alone (its 'done:' line), without process start-up."""
     import re
@@ -470,9 +529,11 @@ def _realtime_stats(children: list[Child]) -> dict[str, dict[str, float]]:
 
 
 def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | None, wall: float,
-            code: int, children: list[Child], opts: RunOptions) -> dict | None:
+            code: int, children: list[Child], opts: RunOptions,
+            killed: dict | None = None) -> dict | None:
     from hil import plot, report
     meta = {"scenario": sc.name, "scenario_def": sc.to_dict(), "transport": kind, "mode": mode,
+            "killed": killed, "child_last_lines": {c.name: c.last_line for c in children},
             "wall_time_s": wall, "strategy": strategy, "loop_wall_time_s": _plant_loop_wall(children),
             "exit_codes": {c.name: c.proc.returncode for c in children},
             "realtime": _realtime_stats(children) if mode == "realtime" else None,

@@ -29,6 +29,31 @@ File format (all keys but ``name`` and ``duration_s`` optional)::
     name = "acl_no_pressure"      # one of plant.model.FAULTS
     t_start_s = 8.0
     duration_s = 1.0              # omit for "until the end"
+    [[faults]]
+    kind = "delay"                # every frame of the message sent params.delay_s late
+    message = ["GBX_Speeds", "ECU_Engine1"]   # a name, a list of names, or "*" = every
+    t_start_s = 5.0                            # sensor message (all but HIL_Sync)
+    duration_s = 0.5
+    params = { delay_s = 0.03 }   # whole cycles of 10 ms; at the end the queue is flushed
+    [[faults]]
+    kind = "kill"                 # the runner kills a process with SIGKILL (two processes)
+    node = "tcu"                  # tcu | plant
+    at_phase = "SYNC"             # when TCU_Status first shows this phase at t >= t_start_s
+    t_start_s = 2.0               # (without at_phase: at t_start_s)
+    [expect]                      # the reaction the run must show (hil/expect.py checks it)
+    fault = "TIMEOUT_GBX_SPEEDS"  # FaultCode the TCU must raise ("NONE": it must raise none)
+    detect_within_s = 0.08        # from the fault's start (a kill: the killed node's last frame)
+    detect_from_fault = 0         # which [[faults]] entry starts the clock (default the first)
+    detect_from_phase = "DISENGAGE"  # or: the first TCU cycle in this phase after that start
+                                  # (a latent fault shows when the TCU first uses the part)
+    phase = ["LIMP"]              # ShiftPhase(s) of the safe state ...
+    safe_within_s = 0.05          # ... reached this long after the detection
+    limp = true                   # LimpMode set in the safe state
+    strategy = "amt"              # strategy in effect after the reaction (ACL fallback)
+    quiet_until_s = 6.0           # no fault code before this time
+    upshifts_min = 1              # completed upshifts the run must still have
+    ecu_release_within_s = 0.08   # a killed TCU: engine back to the driver's demand ...
+    acl_release_within_s = 0.3    # ... and ACL capacity under 2 Nm, from its last frame
 """
 from __future__ import annotations
 
@@ -43,11 +68,17 @@ SCENARIO_DIR = Path(__file__).with_name("scenarios")
 DEFAULT_SCENARIO = "full_acceleration"
 
 STRATEGIES = ("acl", "amt", "mt")
-BUS_FAULT_KINDS = ("drop", "crc", "freeze_counter")
-FAULT_KINDS = BUS_FAULT_KINDS + ("plant",)
+BUS_FAULT_KINDS = ("drop", "crc", "freeze_counter", "delay")
+FAULT_KINDS = BUS_FAULT_KINDS + ("plant", "kill")
+KILL_NODES = ("tcu", "plant")
 # messages the plant sends: the only ones a plant-side bus fault can touch
-PLANT_MESSAGES = ("ECU_Engine1", "ECU_Engine2", "GBX_Speeds", "GBX_Actuators",
-                  "VEH_Dynamics", "HIL_Sync")
+SENSOR_MESSAGES = ("ECU_Engine1", "ECU_Engine2", "GBX_Speeds", "GBX_Actuators", "VEH_Dynamics")
+PLANT_MESSAGES = SENSOR_MESSAGES + ("HIL_Sync",)
+ALL_SENSORS = "*"
+MAX_DELAY_S = 1.0
+SHIFT_PHASE_NAMES = ("DRIVE", "HANDOVER", "DISENGAGE", "SYNC", "ENGAGE", "RELEASE", "TORQUE_CUT",
+                     "CLUTCH_OPEN", "SYNCHRONISER", "CLUTCH_CLOSE", "TORQUE_RESUME", "NEUTRAL",
+                     "LAUNCH", "CREEP", "MOTORING_ASSIST", "ABORT", "LIMP")   # the DBC's ShiftPhase
 
 MAX_DURATION_S = 3600.0
 PEDAL_RANGE = (0.0, 100.0)
@@ -56,10 +87,15 @@ GRADE_RANGE_PCT = (-40.0, 40.0)
 SPEED_RANGE_KPH = (0.0, 250.0)
 GEAR_RANGE = (0, 5)
 
-_TOP_KEYS = {"name", "description", "duration_s", "strategy", "initial", "driver", "faults", "targets"}
+_TOP_KEYS = {"name", "description", "duration_s", "strategy", "initial", "driver", "faults", "targets",
+             "expect"}
 _INITIAL_KEYS = {"speed_kph", "gear"}
 _DRIVER_KEYS = {"pedal_pct", "brake_bar", "grade_pct"}
-_FAULT_KEYS = {"kind", "message", "name", "t_start_s", "duration_s", "params"}
+_FAULT_KEYS = {"kind", "message", "name", "t_start_s", "duration_s", "params", "node", "at_phase"}
+_EXPECT_NUMBERS = ("detect_within_s", "safe_within_s", "quiet_until_s", "ecu_release_within_s",
+                   "acl_release_within_s")
+_EXPECT_KEYS = set(_EXPECT_NUMBERS) | {"fault", "detect_from_fault", "detect_from_phase", "phase",
+                                       "limp", "strategy", "upshifts_min"}
 
 
 class ScenarioError(ValueError):
@@ -97,12 +133,19 @@ class Profile:
 
 @dataclass(frozen=True)
 class Fault:
-    kind: str                     # drop | crc | freeze_counter | plant
+    kind: str                     # drop | crc | freeze_counter | delay | plant | kill
     t_start_s: float
     duration_s: float | None      # None: until the end of the run
-    message: str | None = None    # bus faults
+    message: str | list | None = None   # bus faults: as written in the file
     name: str | None = None       # plant faults
     params: dict = field(default_factory=dict)
+    messages: tuple[str, ...] = ()  # bus faults: the message names it touches
+    node: str | None = None       # kill: tcu | plant
+    at_phase: str | None = None   # kill: when the TCU first reports this ShiftPhase
+
+    @property
+    def delay_cycles(self) -> int:
+        return int(round(float(self.params.get("delay_s", 0.0)) / 0.01))
 
     def active(self, t: float) -> bool:
         if t < self.t_start_s:
@@ -116,8 +159,35 @@ class Fault:
             d["message"] = self.message
         if self.name is not None:
             d["name"] = self.name
+        if self.node is not None:
+            d["node"] = self.node
+        if self.at_phase is not None:
+            d["at_phase"] = self.at_phase
         if self.params:
             d["params"] = dict(self.params)
+        return d
+
+
+@dataclass(frozen=True)
+class Expect:
+    """The reaction a fault scenario must show (None: not checked)."""
+    fault: str | None = None              # FaultCode name; "NONE" = no fault may be raised
+    detect_within_s: float | None = None
+    detect_from_fault: int = 0
+    detect_from_phase: str | None = None  # the clock starts when the TCU enters this phase
+    phase: tuple[str, ...] = ()
+    safe_within_s: float | None = None
+    limp: bool | None = None
+    strategy: str | None = None
+    quiet_until_s: float | None = None
+    upshifts_min: int | None = None
+    ecu_release_within_s: float | None = None
+    acl_release_within_s: float | None = None
+
+    def to_dict(self) -> dict[str, Any]:
+        d = {k: v for k, v in self.__dict__.items() if v is not None and v != ()}
+        if self.phase:
+            d["phase"] = list(self.phase)
         return d
 
 
@@ -135,6 +205,11 @@ class Scenario:
     faults: tuple[Fault, ...]
     source: str = "<memory>"
     targets: bool = False         # check the full-acceleration targets (issue 5, point 6)
+    expect: Expect | None = None  # the expected reaction to the faults (hil/expect.py)
+
+    @property
+    def kills(self) -> tuple[Fault, ...]:
+        return tuple(f for f in self.faults if f.kind == "kill")
 
     # -- driver inputs in the plant model's units ---------------------------------
     def pedal(self, t: float) -> float:
@@ -166,6 +241,7 @@ class Scenario:
                        "grade_pct": self.grade_pct.to_list()},
             "faults": [f.to_dict() for f in self.faults],
             "targets": self.targets,
+            "expect": self.expect.to_dict() if self.expect is not None else None,
             "source": self.source,
         }
 
@@ -306,21 +382,131 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
             raise err(p + "params", "must be a table")
         message = fr.get("message")
         fname = fr.get("name")
+        node = fr.get("node")
+        at_phase = fr.get("at_phase")
+        messages: tuple[str, ...] = ()
+        if kind != "kill":
+            for key, v in (("node", node), ("at_phase", at_phase)):
+                if v is not None:
+                    raise err(p + key, "only for kind = \"kill\"")
         if kind in BUS_FAULT_KINDS:
-            if message not in PLANT_MESSAGES:
-                raise err(p + "message", f"{message!r} is not a message the plant sends "
-                          f"({', '.join(PLANT_MESSAGES)})")
+            if message == ALL_SENSORS:
+                messages = SENSOR_MESSAGES
+            elif isinstance(message, str):
+                messages = (message,)
+            elif isinstance(message, list) and message and all(isinstance(m, str) for m in message):
+                messages = tuple(message)
+            else:
+                raise err(p + "message", f"required for kind = {kind!r}: a message name, a list of "
+                          f"names or \"*\" (every sensor message), got {message!r}")
+            for m in messages:
+                if m not in PLANT_MESSAGES:
+                    raise err(p + "message", f"{m!r} is not a message the plant sends "
+                              f"({', '.join(PLANT_MESSAGES)})")
+            if len(set(messages)) != len(messages):
+                raise err(p + "message", "a message is listed twice")
             if fname is not None:
                 raise err(p + "name", "only for kind = \"plant\"")
-        else:
+            if kind == "delay":
+                unknown(params, {"delay_s"}, p + "params.")
+                if "delay_s" not in params:
+                    raise err(p + "params.delay_s", "required for kind = \"delay\"")
+                dl = number(params["delay_s"], p + "params.delay_s", 0.01, MAX_DELAY_S)
+                if abs(dl / 0.01 - round(dl / 0.01)) > 1e-6:
+                    raise err(p + "params.delay_s", f"{dl:g} s is not a whole number of 10 ms cycles")
+                if "HIL_Sync" in messages:
+                    raise err(p + "message", "HIL_Sync cannot be delayed (it is the lockstep clock)")
+            elif params:
+                raise err(p + "params", f"kind = {kind!r} takes no parameters")
+        elif kind == "plant":
             if not isinstance(fname, str) or not fname:
                 raise err(p + "name", "required for kind = \"plant\": the model's fault name")
             if message is not None:
-                raise err(p + "message", "only for bus faults (drop, crc, freeze_counter)")
+                raise err(p + "message", "only for bus faults (" + ", ".join(BUS_FAULT_KINDS) + ")")
+        else:  # kill
+            for key, v in (("message", message), ("name", fname)):
+                if v is not None:
+                    raise err(p + key, "not for kind = \"kill\" (it has node and at_phase)")
+            if node not in KILL_NODES:
+                raise err(p + "node", f"{node!r} is not one of {', '.join(KILL_NODES)}")
+            if at_phase is not None and at_phase not in SHIFT_PHASE_NAMES:
+                raise err(p + "at_phase", f"{at_phase!r} is not a ShiftPhase ({', '.join(SHIFT_PHASE_NAMES)})")
+            if dur is not None:
+                raise err(p + "duration_s", "a kill has no duration")
+            if params:
+                raise err(p + "params", "kind = \"kill\" takes no parameters")
         faults.append(Fault(kind=kind, t_start_s=t0, duration_s=dur, message=message,
-                            name=fname, params=dict(params)))
+                            name=fname, params=dict(params), messages=messages, node=node,
+                            at_phase=at_phase))
+    kills = [f for f in faults if f.kind == "kill"]
+    if len(kills) > 1:
+        raise err("faults", "at most one kind = \"kill\" per scenario")
+
+    expect = None
+    if "expect" in data:
+        expect = _expect(data["expect"], faults, err, number, unknown)
 
     return Scenario(name=name.strip(), description=description, duration_s=duration,
                     strategy=strategy, speed0_kph=speed0, gear0=gear0v,
                     pedal_pct=pedal, brake_bar=brake, grade_pct=grade,
-                    faults=tuple(faults), source=source, targets=targets)
+                    faults=tuple(faults), source=source, targets=targets, expect=expect)
+
+
+def _expect(raw: Any, faults: list[Fault], err, number, unknown) -> Expect:
+    from dbc.enums import FaultCode
+    if not isinstance(raw, dict):
+        raise err("expect", "must be a table")
+    unknown(raw, _EXPECT_KEYS, "expect.")
+    kw: dict[str, Any] = {}
+    fault = raw.get("fault")
+    if fault is not None:
+        if not isinstance(fault, str) or fault not in FaultCode.__members__:
+            raise err("expect.fault", f"{fault!r} is not a FaultCode ({', '.join(FaultCode.__members__)})")
+        kw["fault"] = fault
+    for key in _EXPECT_NUMBERS:
+        if key in raw:
+            kw[key] = number(raw[key], "expect." + key, 0.0, MAX_DURATION_S)
+    if "detect_from_fault" in raw:
+        i = raw["detect_from_fault"]
+        if isinstance(i, bool) or not isinstance(i, int) or not 0 <= i < len(faults):
+            raise err("expect.detect_from_fault", f"{i!r} is not the index of a [[faults]] entry "
+                      f"(0..{len(faults) - 1})")
+        kw["detect_from_fault"] = i
+    if "detect_from_phase" in raw:
+        x = raw["detect_from_phase"]
+        if x not in SHIFT_PHASE_NAMES:
+            raise err("expect.detect_from_phase", f"{x!r} is not a ShiftPhase ({', '.join(SHIFT_PHASE_NAMES)})")
+        kw["detect_from_phase"] = x
+    if "upshifts_min" in raw:
+        n = raw["upshifts_min"]
+        if isinstance(n, bool) or not isinstance(n, int) or n < 0:
+            raise err("expect.upshifts_min", f"must be a non-negative integer, got {n!r}")
+        kw["upshifts_min"] = n
+    if "phase" in raw:
+        ph = raw["phase"]
+        ph = [ph] if isinstance(ph, str) else ph
+        if not isinstance(ph, list) or not ph or not all(isinstance(x, str) for x in ph):
+            raise err("expect.phase", "must be a ShiftPhase name or a list of names")
+        for x in ph:
+            if x not in SHIFT_PHASE_NAMES:
+                raise err("expect.phase", f"{x!r} is not a ShiftPhase ({', '.join(SHIFT_PHASE_NAMES)})")
+        kw["phase"] = tuple(ph)
+    if "limp" in raw:
+        if not isinstance(raw["limp"], bool):
+            raise err("expect.limp", f"must be true or false, got {raw['limp']!r}")
+        kw["limp"] = raw["limp"]
+    if "strategy" in raw:
+        if raw["strategy"] not in STRATEGIES:
+            raise err("expect.strategy", f"{raw['strategy']!r} is not one of {', '.join(STRATEGIES)}")
+        kw["strategy"] = raw["strategy"]
+    e = Expect(**kw)
+    if e.fault not in (None, "NONE") and e.detect_within_s is None:
+        raise err("expect.detect_within_s", f"required with fault = {e.fault!r}")
+    if (e.phase or e.limp is not None) and e.safe_within_s is None:
+        raise err("expect.safe_within_s", "required with phase or limp")
+    if (e.ecu_release_within_s is not None or e.acl_release_within_s is not None) and \
+            not any(f.kind == "kill" and f.node == "tcu" for f in faults):
+        raise err("expect", "ecu_release_within_s and acl_release_within_s need a kill of the tcu")
+    if e.detect_within_s is not None and not faults:
+        raise err("expect.detect_within_s", "needs a [[faults]] entry to start the clock")
+    return e

@@ -41,12 +41,16 @@ ENG_OFF, ENG_RUNNING, ENG_IDLE_CONTROL, ENG_REV_LIMIT, ENG_STALLED = 0, 1, 2, 3,
 CL_OPEN, CL_SLIPPING, CL_LOCKED = 0, 1, 2
 SLEEVE_NEUTRAL, SLEEVE_LOW, SLEEVE_HIGH = 0, 1, 2
 
+GLAZED_FACTOR = 0.005         # cone friction left on a glazed synchroniser (fault synchro_glazed_*)
+
 #: fault names accepted by :meth:`Plant.inject_fault`
 FAULTS = {
     "sleeve_stuck_12": "sleeve 1/2 does not move whatever the command",
     "sleeve_stuck_34": "sleeve 3/4 does not move whatever the command",
     "synchro_worn_12": "cone friction of synchroniser 1/2 reduced to worn_factor: the blocker no longer blocks, engagement attempts clash",
     "synchro_worn_34": "same for synchroniser 3/4",
+    "synchro_glazed_12": "cone friction of synchroniser 1/2 reduced to 0.5 % (glazed cone) but the blocker still blocks: it cannot synchronise, the sleeve waits at the blocker",
+    "synchro_glazed_34": "same for synchroniser 3/4",
     "engine_ignores_intervention": "the engine ECU ignores TqReq* (torque = driver demand, TqIntervState NONE)",
     "acl_no_pressure": "the ACL gets no pressure (capacity 0) whatever the request",
     "acl_pressure_stuck": "the ACL pressure freezes at its present value",
@@ -446,10 +450,11 @@ class Plant:
         """Activate a fault (see FAULTS); it acts from the next advance().
 
         Parameters: ``synchro_worn_*`` takes ``factor`` (cone friction left, default the
-        vehicle file's ``synchroniser.worn_factor``); the others take none."""
+        vehicle file's ``synchroniser.worn_factor``), ``synchro_glazed_*`` too (default
+        GLAZED_FACTOR); the others take none."""
         if name not in FAULTS:
             raise ValueError(f"unknown fault {name!r}; known: {', '.join(sorted(FAULTS))}")
-        allowed = {"factor"} if name.startswith("synchro_worn") else set()
+        allowed = {"factor"} if name.startswith(("synchro_worn", "synchro_glazed")) else set()
         bad = set(params) - allowed
         if bad:
             raise ValueError(f"fault {name!r} takes no parameter {', '.join(sorted(bad))}")
@@ -549,6 +554,9 @@ class Plant:
                 wf = float(self.fault_params.get(name, {}).get("factor", self._worn))
                 cone_ok[r] = k_cone * wf
                 holds[r] = self._blk_holds_ratio * wf >= 1.0
+        for r, name in ((0, "synchro_glazed_12"), (1, "synchro_glazed_34")):
+            if name in faults:
+                cone_ok[r] = k_cone * float(self.fault_params.get(name, {}).get("factor", GLAZED_FACTOR))
         Fc = [F * cone_ok[0], F * cone_ok[1]]
         stuck_rail = ["sleeve_stuck_12" in faults, "sleeve_stuck_34" in faults]
         tg12, tg34 = int(cmd.sleeve_target_12), int(cmd.sleeve_target_34)

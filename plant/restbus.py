@@ -53,7 +53,7 @@ TRUTH_COLUMNS = (
     "t_s", "n_e_rpm", "n_p_rpm", "n_s_rpm", "T_e_Nm", "T_e_driver_Nm", "T_ACL_Nm",
     "T_ACL_cap_Nm", "T_CL_Nm", "T_CL_cap_Nm", "x_12_mm", "x_34_mm", "gear_engaged",
     "v_kph", "a_mps2", "pedal", "brake_bar", "grade_rad", "acl_state", "cl_state",
-    "E_ACL_J", "E_CL_J",
+    "E_ACL_J", "E_CL_J", "clashes",
 )
 
 
@@ -221,6 +221,10 @@ class PlantNode:
         self._bus_fault_state: dict[int, dict] = {}
         self._plant_faults_on: set[int] = set()
         self._frozen: dict[str, int] = {}
+        self._n_events = 0                        # model events looked at by _record
+        self.clashes = 0                          # clash events so far (plant.csv: a killed
+                                                  # plant writes no events.json)
+        self._delayed: dict[str, list[tuple[int, can.Message]]] = {}   # delay: (send at k, frame)
         self.E_ACL = 0.0
         self.E_CL = 0.0
         self.rx_failures: dict[str, dict[str, int]] = {}
@@ -284,17 +288,19 @@ class PlantNode:
             raise RuntimeError(f"the plant model has no fault hook for {name!r}")
 
     def _bus_fault(self, name: str, t: float):
+        """The active bus fault on message ``name`` at t (the first listed wins), or None."""
         for i, f in enumerate(self.scenario.faults):
-            if f.kind == "plant" or f.message != name:
+            if f.kind in ("plant", "kill") or name not in f.messages:
                 continue
-            st = self._bus_fault_state.setdefault(i, {"on": False})
+            key = (i, name)
+            st = self._bus_fault_state.setdefault(key, {"on": False})
             on = f.active(t)
             if on != st["on"]:
                 st["on"] = on
                 self.fault_log.append({"t_s": round(t, 3), "event": "start" if on else "end",
-                                       **f.to_dict()})
+                                       "message_now": name, **f.to_dict()})
             if on:
-                return f.kind
+                return f
         return None
 
     # -- frames
@@ -339,23 +345,39 @@ class PlantNode:
         }
         return {n: self.ranges.clamp(n, v) for n, v in vals.items()}
 
-    def _encode(self, name: str, values: dict, t: float) -> can.Message | None:
-        fault = self._bus_fault(name, t)
+    def _encode(self, name: str, values: dict, t: float) -> list[can.Message]:
+        """The frames of message ``name`` to send this cycle (none, one, or a delayed
+        queue being flushed), with its bus fault applied."""
+        f = self._bus_fault(name, t)
+        fault = f.kind if f is not None else None
+        queue = self._delayed.get(name)
+        if fault != "delay" and queue:
+            out = [m for _, m in queue]         # the delay ended: the queue goes out at once
+            queue.clear()
+        else:
+            out = []
         if fault == "drop":
-            return None
+            return out
         if fault == "freeze_counter":
             # the alive counter stuck at the last value sent, CRC valid, data fresh
             frozen = self._frozen.get(name)
             if frozen is None:
                 frozen = self._frozen[name] = (self.codec.spec(name).tx_counter - 1) % 16
-            return self.codec.encode(name, values, counter=frozen)
+            return out + [self.codec.encode(name, values, counter=frozen)]
         self._frozen.pop(name, None)
         msg = self.codec.encode(name, values)
         if fault == "crc":
             data = bytearray(msg.data)
             data[0] ^= 0xFF
             msg.data = data
-        return msg
+        if fault == "delay":
+            q = self._delayed.setdefault(name, [])
+            q.append((self.k + f.delay_cycles, msg))
+            while q and q[0][0] <= self.k:
+                out.append(q.pop(0)[1])
+            return out
+        out.append(msg)
+        return out
 
     def sync_frame(self, k: int, runstate: int) -> can.Message:
         return self.codec.encode("HIL_Sync", {"RunMode": self.runmode, "RunState": runstate,
@@ -373,12 +395,11 @@ class PlantNode:
         for name in SENSOR_FRAMES:
             if name == "ECU_Engine2" and k % ENGINE2_EVERY:
                 continue
-            msg = self._encode(name, vals[name], t)
-            if msg is not None:
-                out.append(msg)
+            out.extend(self._encode(name, vals[name], t))
         runstate = RUNSTATE_INIT if k == 0 else RUNSTATE_RUN
         sync = self.sync_frame(k, runstate)
-        if self._bus_fault("HIL_Sync", t) != "drop":
+        sf = self._bus_fault("HIL_Sync", t)
+        if sf is None or sf.kind != "drop":
             out.append(sync)
         return out
 
@@ -404,6 +425,10 @@ class PlantNode:
     def _record(self, t: float) -> None:
         m = self.model
         d = m.driver
+        evs = getattr(m, "events", None)
+        if evs is not None and len(evs) > self._n_events:
+            self.clashes += sum(1 for ev in evs[self._n_events:] if getattr(ev, "kind", "") == "clash")
+            self._n_events = len(evs)
         row = (
             round(t, 3), m.omega_e * RPM_PER_RAD_S, m.omega_p * RPM_PER_RAD_S,
             m.omega_s * RPM_PER_RAD_S, float(m.T_e), float(m.T_e_driver), float(m.T_ACL),
@@ -412,7 +437,7 @@ class PlantNode:
             float(d.pedal), float(d.brake_pressure), float(d.grade),
             _state_code(m.acl_state, self.ranges.choices.get(("GBX_Actuators", "ACL_State"))),
             _state_code(m.cl_state, self.ranges.choices.get(("GBX_Actuators", "CL_State"))),
-            self.E_ACL, self.E_CL,
+            self.E_ACL, self.E_CL, self.clashes,
         )
         if self._truth_csv is not None:
             self._truth_csv.writerow(_truth_cells(row))
@@ -474,7 +499,8 @@ class PlantNode:
         long runs; write_truth() then closes it (the file's bytes are the same)."""
         out_dir = Path(out_dir)
         out_dir.mkdir(parents=True, exist_ok=True)
-        self._truth_file = open(out_dir / "plant.csv", "w", newline="")
+        # line-buffered: a process killed with SIGKILL loses at most the row being written
+        self._truth_file = open(out_dir / "plant.csv", "w", newline="", buffering=1)
         self._truth_csv = csv.writer(self._truth_file)
         self._truth_csv.writerow(TRUTH_COLUMNS)
         for row in self.truth:
