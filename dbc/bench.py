@@ -8,7 +8,6 @@ of whatever else runs on the machine) and the median batch.
 """
 from __future__ import annotations
 
-import argparse
 import sys
 import time
 from typing import Any
@@ -63,9 +62,10 @@ def measure(frames: int = 90, repeat: int = 300) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m dbc.bench")
-    parser.add_argument("--frames", type=int, default=90, help="frames per batch")
-    parser.add_argument("--repeat", type=int, default=300, help="batches")
+    from hil import cli                  # one-line argument errors, as every entry point
+    parser = cli.ArgumentParser(prog="python -m dbc.bench")
+    parser.add_argument("--frames", type=cli.positive_int, default=90, help="frames per batch")
+    parser.add_argument("--repeat", type=cli.positive_int, default=300, help="batches")
     parser.add_argument("--hub", action="store_true", help="also time the hub round trip")
     args = parser.parse_args(argv)
     r = measure(args.frames, args.repeat)

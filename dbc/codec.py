@@ -349,16 +349,21 @@ class Codec:
 
     def __init__(self, dbc_path: str | Path | None = None, *,
                  timeout_cycles: float = TIMEOUT_CYCLES,
-                 max_bad_counter: int = MAX_BAD_COUNTER) -> None:
-        self.db = load_database(dbc_path)
+                 max_bad_counter: int = MAX_BAD_COUNTER,
+                 check_contract: bool = True) -> None:
+        from . import contract
         self.timeout_cycles = timeout_cycles
         self.max_bad_counter = max_bad_counter
         self.messages: dict[str, MessageSpec] = {}
         self._by_id: dict[int, MessageSpec] = {}
-        for m in self.db.messages:
-            spec = self._compile(m)
-            self.messages[spec.name] = spec
-            self._by_id[spec.frame_id] = spec
+        with contract.reading(dbc_path):       # unreadable, unparsable: one CodecError naming the file
+            self.db = load_database(dbc_path)
+            for m in self.db.messages:
+                spec = self._compile(m)
+                self.messages[spec.name] = spec
+                self._by_id[spec.frame_id] = spec
+        if check_contract:                      # what the TCU, plant and HIL use: dbc/contract.py
+            contract.check(self, dbc_path)
         self.failures: dict[str, dict[Reason, int]] = {}
         """{message name: {Reason: count}}; only reasons that happened appear."""
         self.last_unknown_id: int | None = None

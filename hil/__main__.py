@@ -1,17 +1,22 @@
 """``python -m hil`` (console script ``hil``): one verb per job.
 
-    hil run [--scenario NAME|PATH] [--vehicle PATH] [--calibration PATH]
+    hil run [--scenario NAME|PATH] [--vehicle PATH] [--calibration PATH] [--dbc PATH]
             [--transport auto|socketcan|hub|virtual] [--realtime] [--out DIR]
-    hil compare [--out DIR] [--transport ...]
+    hil compare [--out DIR] [--transport ...] [--vehicle PATH] [--calibration PATH]
     hil report DIR              rebuild report.json, report.md and plot.png from a run's files
     hil scenarios               list the shipped scenarios
     hil hub [--port N]          a loopback hub in the foreground (127.0.0.1), for hand use
     hil vm-run ...              hil.vm.main(argv): a command in the SocketCAN micro-VM
+
+Exit codes (hil run; docs/hil.md): 0 done, 1 a file refused (one line: the file, the
+key, the reason), 2 a wrong argument (one line on stderr, ``hil.cli``) or a child died
+or hung, 3 transport, 4 ``--check`` and a target failed, 130 Ctrl-C.
 """
 from __future__ import annotations
 
-import argparse
 import sys
+
+from hil import cli
 
 
 def _add_run(sub) -> None:
@@ -19,13 +24,16 @@ def _add_run(sub) -> None:
     p.add_argument("--scenario", default=None, help="shipped name or TOML path (default full_acceleration)")
     p.add_argument("--vehicle", default=None, help="vehicle TOML (default the reference sedan)")
     p.add_argument("--calibration", default=None, help="TCU calibration TOML")
+    p.add_argument("--dbc", default=None, help="a DBC instead of dbc/aclamt.dbc, for both children "
+                   "(it must match the bus contract, dbc/contract.py)")
     p.add_argument("--strategy", choices=("acl", "amt", "mt"), default=None,
                    help="override the scenario's TCU strategy")
     p.add_argument("--transport", choices=("auto", "socketcan", "hub", "virtual"), default="auto",
                    help="auto: vcan0 if it exists, else the loopback hub; virtual: one process")
-    p.add_argument("--port", type=int, default=0, help="hub port on 127.0.0.1 (default: a free one)")
+    p.add_argument("--port", type=cli.port_or_free, default=0,
+                   help="hub port on 127.0.0.1 (default 0: a free one)")
     p.add_argument("--realtime", action="store_true", help="wall-clock paced instead of lockstep")
-    p.add_argument("--out", default=None, help="output directory (default hil-out/SCENARIO)")
+    p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/SCENARIO)")
     p.add_argument("--check", action="store_true", help="exit 4 if a target of the report fails")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
     p.set_defaults(func=_do_run)
@@ -36,7 +44,7 @@ def _do_run(args) -> int:
     res = runner.run(runner.RunOptions(
         scenario=args.scenario, vehicle=args.vehicle, calibration=args.calibration,
         strategy=args.strategy, transport=args.transport, realtime=args.realtime,
-        out=args.out, port=args.port, quiet=args.quiet))
+        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc))
     if res.code == 0 and args.check and res.report is not None:
         if not all(c["pass"] for c in res.report.get("targets", [])):
             return runner.EXIT_TARGETS
@@ -45,7 +53,7 @@ def _do_run(args) -> int:
 
 def _add_compare(sub) -> None:
     p = sub.add_parser("compare", help="full acceleration with ACL-AMT, AMT and MT: compare.png, compare.json")
-    p.add_argument("--out", default=None, help="output directory (default hil-out/compare)")
+    p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/compare)")
     p.add_argument("--transport", choices=("auto", "socketcan", "hub", "virtual"), default="auto")
     p.add_argument("--vehicle", default=None)
     p.add_argument("--calibration", default=None)
@@ -55,6 +63,13 @@ def _add_compare(sub) -> None:
 
 def _do_compare(args) -> int:
     from hil import runner
+    # the files once, before three runs each refuse them
+    try:
+        runner.validate_inputs(runner.RunOptions(scenario=runner.COMPARE_SCENARIOS[0][1],
+                                                 vehicle=args.vehicle, calibration=args.calibration))
+    except runner.RunError as e:
+        runner.say(str(e))
+        return e.code
     return runner.compare(args.out, transport=args.transport, quiet=args.quiet,
                           vehicle=args.vehicle, calibration=args.calibration)
 
@@ -105,7 +120,7 @@ def _do_scenarios(args) -> int:
 
 def _add_hub(sub) -> None:
     p = sub.add_parser("hub", help="run the python-can-remote loopback hub on 127.0.0.1 until Ctrl-C")
-    p.add_argument("--port", type=int, default=None, help="default 54701")
+    p.add_argument("--port", type=cli.port, default=None, help="default 54701")
     p.set_defaults(func=_do_hub)
 
 
@@ -131,8 +146,8 @@ def _do_hub(args) -> int:
         hub.stop()
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="hil", description="ACL-AMT HIL bench: plant and TCU on a CAN bus")
+def build_parser() -> cli.ArgumentParser:
+    p = cli.ArgumentParser(prog="hil", description="ACL-AMT HIL bench: plant and TCU on a CAN bus")
     sub = p.add_subparsers(dest="verb", metavar="VERB")
     _add_run(sub)
     _add_compare(sub)
@@ -149,10 +164,8 @@ def main(argv: list[str] | None = None) -> int:
         from hil import vm
         return vm.main(argv[1:]) or 0
     p = build_parser()
-    args = p.parse_args(argv)
-    if not getattr(args, "func", None):
-        p.print_help()
-        return 1
+    args = p.parse_args(argv)         # a wrong argument: one line, exit 2 (hil.cli)
+    p.require_verb(args)
     try:
         return args.func(args)
     except KeyboardInterrupt:

@@ -110,12 +110,12 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m hil.inproc [SCENARIO] [--repeat N] [--out DIR]``: run the closed loop
     in one process and print simulated time over wall time (a benchmark of plant, codec
     and TCU together, without any transport)."""
-    import argparse
+    from hil import cli
     from hil import scenario as scn
-    ap = argparse.ArgumentParser(prog="python -m hil.inproc", description=main.__doc__)
+    ap = cli.ArgumentParser(prog="python -m hil.inproc", description=main.__doc__)
     ap.add_argument("scenario", nargs="?", default=None)
-    ap.add_argument("--repeat", type=int, default=3)
-    ap.add_argument("--out", default=None, help="also write trace.log, plant.csv, events.json")
+    ap.add_argument("--repeat", type=cli.positive_int, default=3)
+    ap.add_argument("--out", type=cli.out_dir, default=None, help="also write trace.log, plant.csv, events.json")
     ap.add_argument("--bus", choices=("virtual", "local"), default="local",
                     help="python-can virtual (default) or dbc.bus.LocalBus")
     args = ap.parse_args(argv)
@@ -125,7 +125,7 @@ def main(argv: list[str] | None = None) -> int:
         print(f"hil.inproc: refused: {e}")
         return 1
     walls = []
-    for i in range(max(1, args.repeat)):
+    for i in range(args.repeat):
         res = run(sc, out=args.out if i == 0 else None, bus=args.bus)
         walls.append(res.wall_time_s)
     best = min(walls)

@@ -3,17 +3,20 @@
     python -m plant --scenario full_acceleration --interface socketcan --channel vcan0
     CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ python -m plant
 
-Exit codes: 0 done, 1 bad scenario / vehicle / arguments, 2 the TCU did not answer
-(lockstep), 3 the bus could not be opened or failed, 130 interrupted (Ctrl-C), 143
-terminated. The truth files in --out are written in every case.
+Exit codes: 0 done, 1 a bad scenario / vehicle / DBC file (one line naming the file,
+the key and the reason), 2 a wrong argument (one line on stderr, ``hil.cli``) or the
+TCU did not answer (lockstep), 3 the bus could not be opened or failed, 130
+interrupted (Ctrl-C), 143 terminated. The truth files in --out are written in every
+case once the run has started.
 """
 from __future__ import annotations
 
-import argparse
 import signal
 import sys
 import time
 from pathlib import Path
+
+from hil import cli
 
 EXIT_OK, EXIT_CONFIG, EXIT_PEER, EXIT_BUS, EXIT_INT, EXIT_TERM = 0, 1, 2, 3, 130, 143
 
@@ -22,18 +25,20 @@ def _say(text: str) -> None:
     print(f"plant: {text}", flush=True)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="plant", description="ACL-AMT driveline plant (restbus) on CAN")
+def build_parser() -> cli.ArgumentParser:
+    p = cli.ArgumentParser(prog="plant", description="ACL-AMT driveline plant (restbus) on CAN")
     p.add_argument("--scenario", default=None, help="shipped scenario name or a TOML path "
                    "(default full_acceleration)")
     p.add_argument("--vehicle", default=None, help="vehicle TOML (default the reference sedan)")
+    p.add_argument("--dbc", default=None, help="DBC file (default dbc/aclamt.dbc; it must match the "
+                   "bus contract, dbc/contract.py)")
     p.add_argument("--interface", default=None, help="python-can interface (else $CAN_INTERFACE)")
     p.add_argument("--channel", default=None, help="python-can channel (else $CAN_CHANNEL)")
     p.add_argument("--realtime", action="store_true", help="pace on the wall clock instead of lockstep")
-    p.add_argument("--out", default=None, help="directory for plant.csv and events.json")
-    p.add_argument("--echo-timeout", type=float, default=None,
+    p.add_argument("--out", type=cli.out_dir, default=None, help="directory for plant.csv and events.json")
+    p.add_argument("--echo-timeout", type=cli.positive_float, default=None,
                    help="lockstep: seconds to wait for the TCU's answer to a cycle (default 5)")
-    p.add_argument("--startup-timeout", type=float, default=None,
+    p.add_argument("--startup-timeout", type=cli.positive_float, default=None,
                    help="lockstep: seconds to wait for the TCU at the start (default 60)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     return p
@@ -53,18 +58,22 @@ def main(argv: list[str] | None = None) -> int:
     except scn.ScenarioError as e:
         _say(f"refused: {e}")
         return EXIT_CONFIG
+    from plant import params
     try:
-        from plant import params
         vehicle = params.load_vehicle(args.vehicle)
-    except ImportError as e:
-        _say(f"the plant model is not available ({e})")
+    except params.VehicleFileError as e:
+        _say(f"refused vehicle {args.vehicle or params.DEFAULT_VEHICLE_PATH}: {e}")     # hil run's words (hil.runner)
         return EXIT_CONFIG
-    except Exception as e:
-        _say(f"refused vehicle file {args.vehicle}: {e}")
+    from dbc import DBC_PATH
+    from dbc.codec import Codec, CodecError
+    try:
+        codec = Codec(args.dbc)
+    except CodecError as e:
+        _say(f"refused DBC {args.dbc or DBC_PATH}: {e}")
         return EXIT_CONFIG
     from plant import restbus
     try:
-        node = restbus.PlantNode(sc, vehicle=vehicle,
+        node = restbus.PlantNode(sc, vehicle=vehicle, codec=codec,
                                  runmode=restbus.RUNMODE_REALTIME if args.realtime else restbus.RUNMODE_LOCKSTEP)
     except ValueError as e:
         _say(f"refused: {e}")

@@ -298,6 +298,12 @@ def load_vehicle(path: str | Path | None = None) -> Vehicle:
             data = tomllib.load(f)
     except FileNotFoundError:
         raise VehicleFileError("<file>", "no such vehicle file", str(p)) from None
+    except IsADirectoryError:
+        raise VehicleFileError("<file>", "is a directory, not a vehicle file", str(p)) from None
+    except OSError as exc:
+        raise VehicleFileError("<file>", f"cannot read ({exc.strerror or exc})", str(p)) from None
+    except UnicodeDecodeError as exc:
+        raise VehicleFileError("<file>", f"not UTF-8 text ({exc.reason} at byte {exc.start})", str(p)) from None
     except tomllib.TOMLDecodeError as exc:
         raise VehicleFileError("<file>", f"not valid TOML ({exc})", str(p)) from None
     return vehicle_from_dict(data, source=str(p))

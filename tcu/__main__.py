@@ -6,15 +6,18 @@
 It follows the plant's HIL_Sync (lockstep, default) or runs its own 10 ms clock
 (--realtime), and ends when the plant sends HIL_Sync RunState=STOP.
 
-Exit codes: 0 the plant ended the run, 1 bad calibration / arguments, 2 the plant went
-silent, 3 the bus could not be opened or failed, 130 interrupted (Ctrl-C), 143 terminated.
+Exit codes: 0 the plant ended the run, 1 a bad calibration / DBC file (one line naming
+the file, the key and the reason), 2 a wrong argument (one line on stderr, ``hil.cli``)
+or the plant went silent, 3 the bus could not be opened or failed, 130 interrupted
+(Ctrl-C), 143 terminated.
 """
 from __future__ import annotations
 
-import argparse
 import signal
 import sys
 import time
+
+from hil import cli
 
 EXIT_OK, EXIT_CONFIG, EXIT_PEER, EXIT_BUS, EXIT_INT, EXIT_TERM = 0, 1, 2, 3, 130, 143
 READY_LINE = "tcu: ready"
@@ -24,19 +27,21 @@ def _say(text: str) -> None:
     print(f"tcu: {text}", flush=True)
 
 
-def build_parser() -> argparse.ArgumentParser:
-    p = argparse.ArgumentParser(prog="tcu", description="ACL-AMT transmission control unit on CAN")
+def build_parser() -> cli.ArgumentParser:
+    p = cli.ArgumentParser(prog="tcu", description="ACL-AMT transmission control unit on CAN")
     p.add_argument("--calibration", default=None, help="calibration TOML (default tcu/data/calibration.toml)")
+    p.add_argument("--dbc", default=None, help="DBC file (default dbc/aclamt.dbc; it must match the "
+                   "bus contract, dbc/contract.py)")
     p.add_argument("--strategy", choices=("acl", "amt", "mt"), default=None,
                    help="override the calibration's shift strategy")
     p.add_argument("--interface", default=None, help="python-can interface (else $CAN_INTERFACE)")
     p.add_argument("--channel", default=None, help="python-can channel (else $CAN_CHANNEL)")
     p.add_argument("--realtime", action="store_true", help="own 10 ms wall-clock cycle instead of lockstep")
-    p.add_argument("--peer-timeout", type=float, default=None,
+    p.add_argument("--peer-timeout", type=cli.positive_float, default=None,
                    help="seconds without the plant before giving up (default 10)")
     p.add_argument("--timing-out", default=None, metavar="FILE",
                    help="real time: write each cycle's wake-up time (monotonic s) to FILE, one a line")
-    p.add_argument("--first-timeout", type=float, default=None,
+    p.add_argument("--first-timeout", type=cli.positive_float, default=None,
                    help="seconds to wait for the plant at the start (default 120)")
     return p
 
@@ -49,18 +54,22 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _on_term)
     from hil.transport import TransportError, open_bus
+    from tcu import calibration as tcal
     try:
-        from tcu import calibration as tcal
         cal = tcal.load_calibration(args.calibration)
-    except ImportError as e:
-        _say(f"the controller is not available ({e})")
+    except tcal.CalibrationError as e:
+        _say(f"refused calibration {args.calibration or tcal.DEFAULT_PATH}: {e}")     # hil run's words (hil.runner)
         return EXIT_CONFIG
-    except Exception as e:
-        _say(f"refused calibration file {args.calibration}: {e}")
+    from dbc import DBC_PATH
+    from dbc.codec import Codec, CodecError
+    try:
+        codec = Codec(args.dbc)
+    except CodecError as e:
+        _say(f"refused DBC {args.dbc or DBC_PATH}: {e}")
         return EXIT_CONFIG
     from tcu import node as tnode
     try:
-        node = tnode.TcuNode(cal, strategy=args.strategy)
+        node = tnode.TcuNode(cal, strategy=args.strategy, codec=codec)
     except Exception as e:
         _say(f"cannot build the TCU: {type(e).__name__}: {e}")
         return EXIT_CONFIG

@@ -378,9 +378,13 @@ def load_calibration(path: str | Path | None = None,
         with open(p, "rb") as f:
             raw = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
-        raise CalibrationError("<file>", f"{p.name} is not valid TOML: {e}") from e
+        raise CalibrationError("<file>", f"{p.name} is not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise CalibrationError("<file>", f"{p.name} is not UTF-8 text ({e.reason} at byte {e.start})") from None
+    except IsADirectoryError:
+        raise CalibrationError("<file>", f"cannot read {p}: it is a directory, not a calibration file") from None
     except OSError as e:
-        raise CalibrationError("<file>", f"cannot read {p}: {e.strerror}") from e
+        raise CalibrationError("<file>", f"cannot read {p}: {e.strerror or e}") from None
     return validate(_apply_overrides(raw, overrides), source=str(p))
 
 

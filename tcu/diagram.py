@@ -58,8 +58,17 @@ def write(doc: Path = DOC) -> None:
     doc.write_text(text[:a] + generated() + text[b:])
 
 
-if __name__ == "__main__":
-    if "--write" in sys.argv[1:]:
+def main(argv: list[str] | None = None) -> int:
+    from hil import cli                  # one-line argument errors, as every entry point
+    ap = cli.ArgumentParser(prog="python -m tcu.diagram", description=__doc__.splitlines()[0])
+    ap.add_argument("--write", action="store_true", help="refresh the generated part of docs/tcu.md")
+    args = ap.parse_args(argv)
+    if args.write:
         write()
     else:
         print(generated())
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(main())

@@ -53,6 +53,8 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
+from hil import cli
+
 ROOT = Path(__file__).resolve().parent.parent
 CYCLE_S = 0.010
 GOALS = {"lockstep_hub_rt": 10.0, "lockstep_inproc_rt": 30.0, "plant_only_rt": 100.0,
@@ -1279,10 +1281,10 @@ def _child_sink(channel: str) -> int:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m tools.bench", description=__doc__.splitlines()[0])
+    ap = cli.ArgumentParser(prog="python -m tools.bench", description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="shorter runs, fewer repeats (~2 min)")
     ap.add_argument("--tiny", action="store_true", help=argparse.SUPPRESS)   # tests: seconds
-    ap.add_argument("--out", default="hil-out/bench", help="directory for bench.json (default hil-out/bench)")
+    ap.add_argument("--out", default="hil-out/bench", type=cli.out_dir, help="directory for bench.json (default hil-out/bench)")
     ap.add_argument("--only", default=None, help="comma-separated: plant_only, lockstep_inproc, "
                     "lockstep_hub, round_trip, realtime, rss, rss_hub, runner_check")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
@@ -1294,7 +1296,7 @@ def main(argv: list[str] | None = None) -> int:
                     "SimpleQueue (what the hub's per-frame cost is made of); the real-time "
                     "run with the TCU at SCHED_FIFO priority")
     ap.add_argument("--fifo", action="store_true", help=argparse.SUPPRESS)
-    ap.add_argument("--seconds", type=float, default=10.0, help=argparse.SUPPRESS)
+    ap.add_argument("--seconds", type=cli.positive_float, default=10.0, help=argparse.SUPPRESS)
     ap.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
     args = ap.parse_args(argv)
     if args.rest and args.rest[0] == "--":

@@ -6,10 +6,10 @@ Runs the scripted 60 s drive of plant.drive (launch by clutch slip, three ACL up
 cruise, coast, braking to standstill; commands updated every 10 ms as a TCU would) N
 times and reports the median real-time factor and microseconds per plant step, plus
 the same for a steady cruise (commands constant). One process, one core. Not a test.
+Exit codes: 0 done, 1 a bad vehicle file, 2 a wrong argument (one line, ``hil.cli``).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import statistics
 import sys
@@ -17,7 +17,8 @@ import time
 
 from plant.drive import ScriptedDrive
 from plant.model import Plant
-from plant.params import load_vehicle
+from hil import cli
+from plant.params import VehicleFileError, load_vehicle
 
 
 def bench_drive(vehicle, duration: float, dt: float = 0.001) -> float:
@@ -39,13 +40,17 @@ def bench_cruise(vehicle, duration: float, dt: float = 0.001) -> float:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m tools.bench_plant", description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=int, default=7)
-    ap.add_argument("--duration", type=float, default=60.0)
+    ap = cli.ArgumentParser(prog="python -m tools.bench_plant", description=__doc__.splitlines()[0])
+    ap.add_argument("--repeat", type=cli.positive_int, default=7)
+    ap.add_argument("--duration", type=cli.positive_float, default=60.0)
     ap.add_argument("--vehicle", default=None)
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
-    vehicle = load_vehicle(args.vehicle)
+    try:
+        vehicle = load_vehicle(args.vehicle)
+    except VehicleFileError as e:
+        print(f"bench_plant: refused vehicle {args.vehicle}: {e}", file=sys.stderr)
+        return 1
     steps = args.duration / 0.001
     res = {}
     for name, fn in (("drive", bench_drive), ("cruise", bench_cruise)):

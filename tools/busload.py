@@ -10,11 +10,11 @@ with s data bytes and g = 34 (11-bit ID) or 54 (29-bit ID) stuffable bits of
 overhead; the 13 unstuffed bits are the CRC delimiter, ACK, end of frame and the
 3-bit interframe space. An 8-byte standard frame is 135 bits worst case (111 without
 stuffing). Load = sum over messages of bits / cycle time, over the bit rate.
-Exit status 1 if the total is above ``--limit`` (default 35 %).
+Exit status 1 if the total is above ``--limit`` (default 35 %), 2 for a DBC that cannot
+be read or a wrong argument (one line each).
 """
 from __future__ import annotations
 
-import argparse
 import sys
 from dataclasses import dataclass
 from pathlib import Path
@@ -77,18 +77,21 @@ def format_table(rows: list[MessageLoad], total: float, bitrate: int) -> str:
 
 
 def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m tools.busload",
+    import cantools
+
+    from hil import cli
+    parser = cli.ArgumentParser(prog="python -m tools.busload",
                                      description="Worst-case CAN bus load of a DBC.")
     parser.add_argument("dbc", nargs="?", default=None,
                         help="DBC file (default: dbc/aclamt.dbc)")
-    parser.add_argument("--bitrate", type=int, default=DEFAULT_BITRATE)
-    parser.add_argument("--limit", type=float, default=DEFAULT_LIMIT_PCT,
+    parser.add_argument("--bitrate", type=cli.positive_int, default=DEFAULT_BITRATE)
+    parser.add_argument("--limit", type=cli.nonneg_float, default=DEFAULT_LIMIT_PCT,
                         help="fail (exit 1) above this total load [%%]")
     args = parser.parse_args(argv)
     try:
         rows, total = bus_load(args.dbc, args.bitrate)
-    except (OSError, ValueError) as exc:
-        print(f"busload: {exc}", file=sys.stderr)
+    except (OSError, ValueError, cantools.Error) as exc:
+        print(f"busload: {args.dbc or 'dbc/aclamt.dbc'}: {cli.one_line(exc)}", file=sys.stderr)
         return 2
     print(format_table(rows, total, args.bitrate))
     if total > args.limit:

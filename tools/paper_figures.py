@@ -7,11 +7,11 @@ we compute", with the plant's simulated value beside the closed form).
 """
 from __future__ import annotations
 
-import argparse
 import json
 import sys
 from pathlib import Path
 
+from hil import cli
 from plant import analysis as an
 from plant.experiments import simulate_acl_upshift
 from plant.params import VehicleFileError, load_vehicle
@@ -159,14 +159,14 @@ def claims_md(c: dict) -> str:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m tools.paper_figures", description=__doc__.splitlines()[0])
+    ap = cli.ArgumentParser(prog="python -m tools.paper_figures", description=__doc__.splitlines()[0])
     ap.add_argument("--vehicle", default=None, help="vehicle TOML file (default: the reference sedan)")
-    ap.add_argument("--out", required=True, help="output directory")
+    ap.add_argument("--out", required=True, type=cli.out_dir, help="output directory")
     args = ap.parse_args(argv)
     try:
         vehicle = load_vehicle(args.vehicle)
     except VehicleFileError as exc:
-        print(f"error: {exc}", file=sys.stderr)
+        print(f"paper_figures: refused vehicle {args.vehicle}: {exc}", file=sys.stderr)
         return 2
     import matplotlib
     matplotlib.use("Agg")

@@ -22,7 +22,6 @@ DBC, has valid CRCs and continuous counters, and matches the trace frame by fram
 """
 from __future__ import annotations
 
-import argparse
 import json
 import os
 import random
@@ -157,18 +156,20 @@ def verify(out: Path, bus_log: str = "candump.log") -> list[str]:
 
 
 def main(argv=None) -> int:
-    ap = argparse.ArgumentParser(prog="vm_smoke", description=__doc__.split("\n")[0])
-    sub = ap.add_subparsers(dest="cmd", required=True)
+    from hil import cli
+    ap = cli.ArgumentParser(prog="python -m tools.vm_smoke", description=__doc__.split("\n")[0])
+    sub = ap.add_subparsers(dest="cmd", metavar="run|verify")
     r = sub.add_parser("run", help="send and receive DBC frames on a CAN channel")
     r.add_argument("--out", required=True)
-    r.add_argument("--frames", type=int, default=200)
+    r.add_argument("--frames", type=cli.positive_int, default=200)
     r.add_argument("--interface", default=os.environ.get("CAN_INTERFACE", "socketcan"))
     r.add_argument("--channel", default=os.environ.get("CAN_CHANNEL", "vcan0"))
-    r.add_argument("--timeout", type=float, default=5.0, help="receive timeout per frame [s]")
+    r.add_argument("--timeout", type=cli.positive_float, default=5.0, help="receive timeout per frame [s]")
     v = sub.add_parser("verify", help="check OUT/candump.log against the DBC and the trace")
     v.add_argument("out")
     v.add_argument("--bus-log", default="candump.log")
     args = ap.parse_args(argv)
+    ap.require_verb(args, "cmd")
     if args.cmd == "run":
         return run(Path(args.out), args.frames, args.interface, args.channel, args.timeout)
     errors = verify(Path(args.out), args.bus_log)

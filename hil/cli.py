@@ -1,0 +1,141 @@
+"""Command-line plumbing shared by every entry point (``hil``, ``plant``, ``tcu``, the
+tools): argument errors are ONE line, and numeric options are checked when parsed.
+
+    from hil import cli
+    p = cli.ArgumentParser(prog="plant", description="...")
+    p.add_argument("--echo-timeout", type=cli.positive_float)
+    args = p.parse_args(argv)          # a wrong argument: one line on stderr, exit 2
+
+A wrong argument (unknown option or verb, bad choice, a value of the wrong kind or
+range, a missing value or verb) prints
+
+    hil run: error: argument --transport: invalid choice: 'cann' (choose from auto, socketcan, hub, virtual); see hil run --help
+
+on stderr and exits with ``EXIT_USAGE`` = 2 (argparse's convention), never a usage
+block. Subparsers inherit the class (``add_subparsers`` passes ``parser_class``).
+Standard library only: the entry points import it before anything heavy.
+"""
+from __future__ import annotations
+
+import argparse
+import re
+import sys
+from pathlib import Path
+from typing import NoReturn, Sequence
+
+EXIT_USAGE = 2
+
+
+def one_line(text: str, limit: int = 400) -> str:
+    """``text`` with every run of whitespace (newlines too) made one space, and cut to
+    ``limit`` characters: a message that always fits one line."""
+    flat = " ".join(str(text).split())
+    return flat if len(flat) <= limit else flat[:limit - 3] + "..."
+
+
+def _unquote_choices(message: str) -> str:
+    # argparse 3.11 writes "(choose from 'a', 'b')"; the names read better bare
+    return re.sub(r"\(choose from ([^)]*)\)",
+                  lambda m: "(choose from " + m.group(1).replace("'", "") + ")", message)
+
+
+class ArgumentParser(argparse.ArgumentParser):
+    """argparse.ArgumentParser whose errors are one line naming the problem and the
+    --help to read, on stderr, exit status 2."""
+
+    def error(self, message: str) -> NoReturn:
+        text = one_line(_unquote_choices(message))
+        self.exit(EXIT_USAGE, f"{self.prog}: error: {text}; see {self.prog} --help\n")
+
+    def add_subparsers(self, **kwargs):
+        kwargs.setdefault("parser_class", type(self))
+        return super().add_subparsers(**kwargs)
+
+    def parse_args(self, args: Sequence[str] | None = None, namespace=None):
+        # argparse reports an unknown option of a verb from the top parser ("hil: error:
+        # unrecognized arguments"); name the verb whose options they are instead
+        argv = list(sys.argv[1:] if args is None else args)
+        ns, extras = self.parse_known_args(argv, namespace)
+        if extras:
+            self._owner(ns, argv, extras[0]).error("unrecognized arguments: " + " ".join(extras))
+        return ns
+
+    def _owner(self, ns, argv: list[str], extra: str) -> "ArgumentParser":
+        """The parser whose arguments ``extra`` is among: the deepest verb given before it."""
+        for action in self._actions:
+            if isinstance(action, argparse._SubParsersAction):
+                name = getattr(ns, action.dest, None) if action.dest != argparse.SUPPRESS else None
+                sub = action.choices.get(name) if name is not None else None
+                if isinstance(sub, ArgumentParser) and name in argv:
+                    rest = argv[argv.index(name) + 1:]
+                    if extra in rest:
+                        return sub._owner(ns, rest, extra)
+        return self
+
+    def require_verb(self, ns, dest: str = "verb") -> None:
+        """One-line error when no verb was given (argparse's own text is poor)."""
+        if getattr(ns, dest, None) is None:
+            verbs = []
+            for action in self._actions:
+                if isinstance(action, argparse._SubParsersAction):
+                    verbs = list(action.choices)
+            self.error("a verb is required (" + ", ".join(verbs) + ")")
+
+
+# ------------------------------------------------------------------ option types
+# argparse turns ArgumentTypeError into "argument --x: <message>"
+def _number(text: str, kind: type, what: str):
+    try:
+        return kind(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"{text!r} is not {what}") from None
+
+
+def positive_float(text: str) -> float:
+    """A finite number > 0 (a timeout, a duration)."""
+    v = _number(text, float, "a number")
+    if not v > 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number > 0")
+    return v
+
+
+def nonneg_float(text: str) -> float:
+    """A finite number >= 0."""
+    v = _number(text, float, "a number")
+    if not v >= 0 or v == float("inf"):
+        raise argparse.ArgumentTypeError(f"{text!r} must be a finite number >= 0")
+    return v
+
+
+def positive_int(text: str) -> int:
+    """An integer >= 1 (a count)."""
+    v = _number(text, int, "an integer")
+    if v < 1:
+        raise argparse.ArgumentTypeError(f"{v} must be an integer >= 1")
+    return v
+
+
+def port(text: str) -> int:
+    """A TCP port 1..65535."""
+    v = _number(text, int, "a port number")
+    if not 1 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"{v} is not a port (1..65535)")
+    return v
+
+
+def port_or_free(text: str) -> int:
+    """A TCP port 1..65535, or 0 for a free one."""
+    v = _number(text, int, "a port number")
+    if not 0 <= v <= 65535:
+        raise argparse.ArgumentTypeError(f"{v} is not a port (1..65535, or 0 for a free one)")
+    return v
+
+
+def out_dir(text: str) -> str:
+    """An output directory: it may not exist yet, but it must not be a file."""
+    if not text:
+        raise argparse.ArgumentTypeError("empty path")
+    p = Path(text)
+    if p.exists() and not p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} exists and is not a directory")
+    return text
