@@ -964,12 +964,26 @@ def o_abort(c: Ctx, o: Out) -> None:
 
 def o_limp(c: Ctx, o: Out) -> None:
     """Limp: no ACL, no torque interventions, hold the engaged gear 1-4 with the clutch
-    closed while the engine is fast enough, else neutral with the clutch open."""
+    closed while the engine is fast enough, else neutral with the clutch open. Speeds
+    come from messages that are OK only (primary speed, else the vehicle speed through
+    the gear). A clutch that is not closed yet (limp entered in a launch) is only closed
+    when the engine and the primary shaft, the engine's speed once it is closed, are
+    both known to be fast enough: closing it at walking pace stalls the engine (found
+    by tools/fuzz.py)."""
     cal, inp = c.cal, c.inp
     g = c.sig.gear_meas if 1 <= c.sig.gear_meas <= 4 else 0
-    w = inp.omega_e if inp.st_ecu_engine1 == MsgStatus.OK else inp.omega_p
     o.rails(rails_for(g), cal.sleeve.F_hold)
-    if g and c.sig.engine_running and w >= cal.launch.open_rpm * RPM:
+    v, ok = cal.vehicle, MsgStatus.OK
+    w_veh = (inp.v_veh / v.wheel_radius * v.final_ratio * cal.tau(g)
+             if g and inp.st_veh_dynamics == ok else None)
+    w_p = inp.omega_p if inp.st_gbx_speeds == ok else w_veh
+    w_e = inp.omega_e if inp.st_ecu_engine1 == ok else w_p
+    w_open = cal.launch.open_rpm * RPM
+    if c.s.prev_T_CL_req >= cal.clutch.T_full:      # closed: engine and primary turn together
+        fast = w_e is None or w_e >= w_open
+    else:
+        fast = w_e is not None and w_p is not None and min(w_e, w_p) >= w_open
+    if g and c.sig.engine_running and fast:
         o.T_CL = cal.clutch.T_full
     else:
         o.T_CL = 0.0
