@@ -132,10 +132,16 @@ def port_or_free(text: str) -> int:
 
 
 def out_dir(text: str) -> str:
-    """An output directory: it may not exist yet, but it must not be a file."""
+    """An output directory: it may not exist yet, but neither it nor the nearest of its
+    parents that exists may be a file (it could never be made)."""
     if not text:
         raise argparse.ArgumentTypeError("empty path")
     p = Path(text)
     if p.exists() and not p.is_dir():
         raise argparse.ArgumentTypeError(f"{text} exists and is not a directory")
+    for parent in p.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise argparse.ArgumentTypeError(f"{text}: {parent} is a file, not a directory")
+            break
     return text

@@ -290,6 +290,7 @@ ARG_CASES = [
     ("hil", ["run", "--bogus"], "hil run", ["unrecognized arguments: --bogus"]),
     ("hil", ["run", "--scenario"], "hil run", ["argument --scenario: expected one argument"]),
     ("hil", ["run", "--out", "README.md"], "hil run", ["argument --out", "README.md exists and is not a directory"]),
+    ("hil", ["run", "--out", "README.md/run1"], "hil run", ["argument --out", "README.md is a file, not a directory"]),
     ("hil", ["run", "--realtime=yes"], "hil run", ["--realtime", "ignored explicit argument 'yes'"]),
     ("hil", ["compare", "--transport", "x"], "hil compare", ["argument --transport", "invalid choice: 'x'"]),
     ("hil", ["report"], "hil report", ["required: dir"]),
