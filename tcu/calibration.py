@@ -182,6 +182,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "plaus_cycles": ("int", 1, 1000, "cycles of disagreement before SPEED_IMPLAUSIBLE"),
         "tq_tol": ("float", 1.0, 500.0, "Nm, engine torque deviation from its expected response"),
         "tq_time": ("float", 0.01, 10.0, "s, ... for this long: TORQUE_INTERVENTION_IGNORED"),
+        "ack_time": ("float", 0.01, 10.0, "s, the ECU's TqIntervState not acknowledging an EXACT "
+                     "request for this long: TORQUE_INTERVENTION_IGNORED"),
         "acl_tol": ("float", 1.0, 400.0, "Nm, ACL deviation from its expected response"),
         "acl_time": ("float", 0.01, 10.0, "s, ... for this long: ACL_NOT_FOLLOWING"),
         "acl_response_time": ("float", 0.001, 1.0, "s, first-order model of the ACL pressure response"),

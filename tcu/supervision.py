@@ -29,22 +29,23 @@ def bit(code: int) -> int:
 
 LIMP, ABORT, FALLBACK, NEUTRAL = "LIMP", "ABORT", "FALLBACK", "NEUTRAL"
 
+HEAL = "message OK for t_heal in gear, clutch locked: DRIVE; else standstill"
 # fault -> (reaction class, how it clears, what the TCU does)
 REACTION: dict[int, tuple[str, str, str]] = {
-    F.TIMEOUT_ECU_ENGINE1: (LIMP, "message OK again, then standstill",
+    F.TIMEOUT_ECU_ENGINE1: (LIMP, HEAL,
                             "engine speed/torque unknown: no interventions, hold gear"),
-    F.TIMEOUT_ECU_ENGINE2: (LIMP, "message OK again, then standstill",
+    F.TIMEOUT_ECU_ENGINE2: (LIMP, HEAL,
                             "pedal and engine limits unknown: hold gear, calibration limits"),
-    F.TIMEOUT_GBX_SPEEDS: (LIMP, "message OK again, then standstill",
+    F.TIMEOUT_GBX_SPEEDS: (LIMP, HEAL,
                            "no synchronisation possible: abort shift, hold gear"),
-    F.TIMEOUT_GBX_ACTUATORS: (LIMP, "message OK again, then standstill",
+    F.TIMEOUT_GBX_ACTUATORS: (LIMP, HEAL,
                               "sleeve positions unknown: ACL released, hold gear"),
     F.TIMEOUT_VEH_DYNAMICS: (ABORT, "message OK again",
                              "vehicle speed/brake unknown: abort shift, no new shifts"),
-    F.E2E_ECU_ENGINE1: (LIMP, "message OK again, then standstill", "as TIMEOUT_ECU_ENGINE1"),
-    F.E2E_ECU_ENGINE2: (LIMP, "message OK again, then standstill", "as TIMEOUT_ECU_ENGINE2"),
-    F.E2E_GBX_SPEEDS: (LIMP, "message OK again, then standstill", "as TIMEOUT_GBX_SPEEDS"),
-    F.E2E_GBX_ACTUATORS: (LIMP, "message OK again, then standstill", "as TIMEOUT_GBX_ACTUATORS"),
+    F.E2E_ECU_ENGINE1: (LIMP, HEAL, "as TIMEOUT_ECU_ENGINE1"),
+    F.E2E_ECU_ENGINE2: (LIMP, HEAL, "as TIMEOUT_ECU_ENGINE2"),
+    F.E2E_GBX_SPEEDS: (LIMP, HEAL, "as TIMEOUT_GBX_SPEEDS"),
+    F.E2E_GBX_ACTUATORS: (LIMP, HEAL, "as TIMEOUT_GBX_ACTUATORS"),
     F.E2E_VEH_DYNAMICS: (ABORT, "message OK again", "as TIMEOUT_VEH_DYNAMICS"),
     F.SLEEVE_NOT_MOVING: (ABORT, "next completed shift", "abort: back to the old gear"),
     F.SLEEVE_NOT_NEUTRAL: (ABORT, "next completed shift", "abort: back to the old gear"),
@@ -148,6 +149,14 @@ def evaluate(c) -> None:
         if s.prev_tq_type == Q.NONE:
             s.T_e_expected = inp.T_e
         if s.tq_dev_time >= sv.tq_time:
+            new |= bit(F.TORQUE_INTERVENTION_IGNORED)
+        # the ECU's own word: an EXACT request is always acknowledged in TqIntervState
+        # (LIMIT_DOWN and RAISE only while they bite, so they are judged by the torque)
+        if s.prev_tq_type == Q.EXACT and inp.interv_state == Q.NONE:
+            s.ack_miss_time += dt
+        else:
+            s.ack_miss_time = 0.0
+        if s.ack_miss_time >= sv.ack_time:
             new |= bit(F.TORQUE_INTERVENTION_IGNORED)
     # ACL follows its request?
     a = dt / (sv.acl_response_time + dt)

@@ -123,6 +123,7 @@ class TcuState:
     limp_soft: bool = False         # LIMP entered for live message faults only (may heal rolling)
     plaus_count: int = 0            # cycles of implausible speeds
     tq_dev_time: float = 0.0        # s the engine torque deviates from its request
+    ack_miss_time: float = 0.0      # s an EXACT request without the ECU's acknowledgement
     T_e_expected: float = 0.0       # Nm first-order model of the engine's response
     acl_dev_time: float = 0.0       # s the ACL deviates from its request
     T_ACL_expected: float = 0.0     # Nm first-order model of the ACL response

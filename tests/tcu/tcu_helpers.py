@@ -6,6 +6,7 @@ from dataclasses import replace
 
 from tcu import core
 from tcu.types import ClutchState as CS, EngineState, MsgStatus, ShiftKind as K, TcuInputs, TcuState
+from tcu.types import TqReqType
 
 RPM = math.pi / 30.0
 MM = 1.0e-3
@@ -40,7 +41,8 @@ def driving(cal, gear: int = 2, rpm: float = 2500.0, pedal: float = 0.5, **kw) -
                 T_e_max=250.0, T_e_min=-30.0, pedal=pedal, x_12=x12 * MM, x_34=x34 * MM,
                 T_ACL_act=cal.acl.T_lock if gear == 5 else 0.0,
                 acl_state=CS.LOCKED if gear == 5 else CS.OPEN, cl_state=CS.LOCKED,
-                T_CL_cap=cal.clutch.T_full, v_veh=v, a_x=0.0, engine_state=EngineState.RUNNING)
+                T_CL_cap=cal.clutch.T_full, v_veh=v, a_x=0.0, engine_state=EngineState.RUNNING,
+                interv_state=TqReqType.EXACT)   # a cooperative ECU: it acknowledges EXACT
     base.update(kw)
     return TcuInputs(**base)
 
@@ -50,7 +52,7 @@ def standstill(cal, gear: int = 1, **kw) -> TcuInputs:
     base = dict(omega_e=800 * RPM, omega_p=0.0, omega_s=0.0, T_e=15.0, T_driver=15.0,
                 pedal=0.0, x_12=x12 * MM, x_34=x34 * MM, cl_state=CS.OPEN, T_CL_cap=0.0,
                 v_veh=0.0, engine_state=EngineState.IDLE_CONTROL, brake_pressure=10.0,
-                brake_switch=1)
+                brake_switch=1, interv_state=TqReqType.EXACT)
     base.update(kw)
     return TcuInputs(**base)
 
