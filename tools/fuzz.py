@@ -33,11 +33,12 @@ own_id           the receiver's own transmit identifiers and HIL_Sync (copies of
                  real frames, forged with valid CRC, random bytes)
 ===============  ====================================================================
 
-and, in storms, ``drop`` (not a frame: a receive message withheld for 1..8 cycles, so
-that it goes STALE and the next frame resynchronises its counter). Time is cut in
-windows of ``WINDOW_CYCLES``: a quiet window sends only kinds that fail before the E2E
-checks (they must change nothing at all), a storm window (``STORM_SHARE`` of them)
-sends every kind.
+and, in storms, ``drop`` (not a frame: a receive message withheld for 2..12 cycles, so
+that it may go STALE and the next frame resynchronises its counter). Time is cut in
+windows of ``WINDOW_CYCLES`` (``MODES``): a quiet window sends only kinds that fail
+before the E2E checks (they must change nothing at all), a light one adds a few CRC
+failures and replays (fewer than the leaky bucket absorbs: the TCU keeps shifting), a
+storm every kind for ``STORM_CYCLES`` (E2E faults, LIMP, aborts).
 
 Checks, on every frame and every step; a failed check is a violation (exit 1):
 
@@ -70,7 +71,6 @@ from __future__ import annotations
 import argparse
 import math
 import random
-import sys
 import time
 from collections import Counter, deque
 from dataclasses import dataclass, field, fields
@@ -91,7 +91,7 @@ from tcu.types import (FaultCode, Gear, MsgStatus, RX_MESSAGES, ShiftPhase as P,
 
 CYCLE_S = 0.010
 DEFAULT_FRAMES = 100_000
-DEFAULT_SEED = 8
+DEFAULT_SEED = 3
 DEFAULT_RATE = 12.0
 """Mean fuzz frames per 10 ms cycle sent to the TCU."""
 DEFAULT_PLANT_SHARE = 0.1
@@ -111,16 +111,19 @@ KINDS = ("random_payload", "bitflip", "bitflip_crc", "forged", "wrong_length", "
 QUIET_WEIGHTS = {"wrong_length": 3, "unknown_id": 3, "extended_id": 1, "remote": 1,
                  "error_frame": 1, "fd": 1, "own_id": 2}
 """Kinds that fail before the E2E checks (or are not receive messages at all)."""
-LIGHT_WEIGHTS = {**QUIET_WEIGHTS, "bitflip": 0.3, "random_payload": 0.15, "replay": 0.1}
+LIGHT_WEIGHTS = {**QUIET_WEIGHTS, "bitflip": 0.5, "random_payload": 0.25, "replay": 0.1}
 """Quiet kinds and a few E2E failures (fewer than the leaky bucket absorbs); nothing
 forged: only a replay can pass, with values its sender once sent."""
 STORM_WEIGHTS = {"random_payload": 2, "bitflip": 3, "bitflip_crc": 3, "forged": 2,
                  "wrong_length": 2, "unknown_id": 2, "extended_id": 1, "remote": 1,
                  "error_frame": 1, "fd": 1, "burst": 0.3, "replay": 3, "own_id": 1,
-                 "drop": 0.1}
+                 "drop": 0.5}
 MODES = (("quiet", 0.5, QUIET_WEIGHTS), ("light", 0.4, LIGHT_WEIGHTS),
          ("storm", 0.1, STORM_WEIGHTS))
 """Window modes: name, share of the windows, kind weights."""
+STORM_CYCLES = 15
+"""A storm window is a storm for its first cycles only, then light (a longer storm
+always ends in LIMP: the fuzz would then only see LIMP)."""
 DROP_CYCLES = (2, 12)
 """A withheld message stays away this many cycles (over 5: it goes STALE)."""
 REASONS = ("OK", "UNKNOWN_ID", "LENGTH", "CRC", "COUNTER", "RANGE")
@@ -768,13 +771,15 @@ class Fuzz:
         rep, rng = self.report, self.rng
         ep = _Episode(sc, rng, self.make_tcu)
         rep.episodes.append(sc.name)
-        weights = QUIET_WEIGHTS
+        weights = window = QUIET_WEIGHTS
         k = 0
         for k in range(sc.n_cycles + 1):
             if rep.frames >= self.target and rep.plant_frames >= self.plant_target:
                 break
             if k % WINDOW_CYCLES == 0:
-                weights = rng.choices([m[2] for m in MODES], [m[1] for m in MODES])[0]
+                weights = window = rng.choices([m[2] for m in MODES], [m[1] for m in MODES])[0]
+            elif window is STORM_WEIGHTS and k % WINDOW_CYCLES == STORM_CYCLES:
+                weights = LIGHT_WEIGHTS
             now = k * CYCLE_S
             try:
                 valid = ep.plant.frames(k)
