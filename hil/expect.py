@@ -163,6 +163,7 @@ def evaluate(scenario: dict[str, Any], trace: DecodedTrace, truth: dict[str, np.
                 what += ", no torque request, ACL released"
             measured["t_safe_s"] = t_safe
             if t_safe is not None:
+                measured["safe_gear"] = int(st["CurrentGear"][idx[0]])
                 measured["safe_s"] = round(t_safe - start, 4)
             checks.append(_check(f"safe state {what} within {lim * 1e3:.0f} ms of the detection",
                                  measured.get("safe_s"), t_safe is not None and t_safe - start <= lim + EPS))
@@ -222,6 +223,18 @@ def evaluate(scenario: dict[str, Any], trace: DecodedTrace, truth: dict[str, np.
                              f"{lim * 1e3:.0f} ms, for good", measured["acl_release_s"],
                              t_rel is not None and t_rel - t_ref <= lim + EPS))
 
+    if kill is not None and kill["node"] == "tcu" and t_ref is not None and truth is not None:
+        # the rest of the actuators' unpowered state: the clutch spring closes the main
+        # clutch, the sleeves stay in their detents (no shift force)
+        tp = truth["t_s"]
+        cap = truth["T_CL_cap_Nm"]
+        closed = float(cap[-1]) >= 0.9 * float(np.max(cap)) - EPS
+        checks.append(_check("main clutch closed by its spring at the end (capacity, Nm)",
+                             float(cap[-1]), closed))
+        late = tp >= t_ref + 0.1 - EPS
+        if np.any(late):
+            moved = max(float(np.ptp(truth["x_12_mm"][late])), float(np.ptp(truth["x_34_mm"][late])))
+            checks.append(_check("sleeves stay where they are (mm moved)", moved, moved < 0.5))
     checks += _common(scenario, trace, truth, events, kill, killed)
     return checks, measured
 

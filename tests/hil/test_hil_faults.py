@@ -1,0 +1,68 @@
+"""Every fault scenario (hil/scenarios/fault_*.toml) through the real processes: the TCU
+and the plant as child processes on the loopback hub, lockstep; a kill is a real SIGKILL
+of the child. Each run must show the reaction its [expect] table states (hil/expect.py)
+and the checks of every fault run (no clash, never two gears, nothing in the log lost),
+and docs/faults.md must say what the run measured."""
+from __future__ import annotations
+
+import re
+import signal
+
+import pytest
+
+from hil import runner, scenario as scn
+from tools import fault_table
+
+FAULT_SCENARIOS = fault_table.fault_scenarios()
+
+
+def test_every_fault_the_issue_names_has_a_scenario():
+    kinds = {}
+    for n in FAULT_SCENARIOS:
+        for f in scn.load(n).faults:
+            kinds.setdefault(f.kind, set()).add(f.name or f.node or ",".join(f.messages))
+    assert {"drop", "delay", "freeze_counter", "crc", "kill", "plant"} <= set(kinds)
+    assert kinds["kill"] == {"tcu", "plant"}
+    assert {"sleeve_stuck_12", "synchro_glazed_12", "acl_no_pressure",
+            "engine_ignores_intervention"} <= kinds["plant"]
+    # a burst of every sensor message at once
+    assert any(len(scn.load(n).faults[0].messages) == 5 for n in FAULT_SCENARIOS)
+
+
+def _doc_rows() -> dict[str, str]:
+    text = fault_table.DOC.read_text()
+    table = text[text.index(fault_table.BEGIN):text.index(fault_table.END)]
+    return {m.group(1): line for line in table.splitlines()
+            if (m := re.match(r"\| `([a-z0-9_]+)` \|", line))}
+
+
+def test_the_doc_table_has_one_row_per_fault_scenario():
+    assert sorted(_doc_rows()) == sorted(FAULT_SCENARIOS)
+
+
+@pytest.mark.parametrize("name", FAULT_SCENARIOS)
+def test_fault_scenario_reaction(name, tmp_path):
+    sc = scn.load(name)
+    res = runner.run(runner.RunOptions(scenario=name, transport="hub", out=str(tmp_path), quiet=True))
+    assert res.report is not None, res.message
+    checks = [c for c in res.report["targets"] if c["shift"] == "fault"]
+    failed = [f"{c['target']}: {c['value']}" for c in checks if not c["pass"]]
+    assert checks and not failed, f"{name}: " + "; ".join(failed)
+    assert res.code == 0, res.message
+    m = res.report["fault_reaction"]
+    if sc.kills:
+        k = sc.kills[0]
+        victim = k.node
+        assert res.report["exit_codes"][victim] == -signal.SIGKILL      # really killed
+        assert res.report["killed"]["phase"] == k.at_phase
+    # the doc's row says what this run measured (lockstep: the same to the cycle)
+    row = _doc_rows()[name]
+    rerow = fault_table.table([{
+        "scenario": name, "description": sc.description, "expect": sc.expect.to_dict(),
+        "kill": sc.kills[0].to_dict() if sc.kills else None, "measured": m,
+        "checks": len(checks), "failed": [], "ok": True}]).splitlines()[-1]
+    cells, recells = row.split(" | "), rerow.split(" | ")
+    # scenario, fault, rule, detected as, detection time, reaction; recovery may differ
+    # in a kill run by when the kill landed (the phase is the same, the cycle may not be)
+    n = 6 if not sc.kills else 5
+    assert cells[:n] == recells[:n], f"docs/faults.md is stale for {name}: run python -m tools.fault_table --write"
