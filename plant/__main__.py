@@ -5,7 +5,8 @@
 
 Exit codes: 0 done, 1 a bad scenario / vehicle / DBC file (one line naming the file,
 the key and the reason), 2 a wrong argument (one line on stderr, ``hil.cli``) or the
-TCU did not answer (lockstep), 3 the bus could not be opened or failed, 130
+TCU did not answer (lockstep: at the start, or mid-run, after which the plant ran the
+scenario to its end without it), 3 the bus could not be opened or failed, 130
 interrupted (Ctrl-C), 143 terminated. The truth files in --out are written in every
 case once the run has started.
 """
@@ -37,7 +38,7 @@ def build_parser() -> cli.ArgumentParser:
     p.add_argument("--realtime", action="store_true", help="pace on the wall clock instead of lockstep")
     p.add_argument("--out", type=cli.out_dir, default=None, help="directory for plant.csv and events.json")
     p.add_argument("--echo-timeout", type=cli.positive_float, default=None,
-                   help="lockstep: seconds to wait for the TCU's answer to a cycle (default 5)")
+                   help="lockstep: seconds to wait for the TCU's answer to a cycle before running on without it (default 2)")
     p.add_argument("--startup-timeout", type=cli.positive_float, default=None,
                    help="lockstep: seconds to wait for the TCU at the start (default 60)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
