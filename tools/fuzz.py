@@ -20,6 +20,7 @@ bitflip_crc      bits flipped (payload and sometimes the counter) and the CRC re
                  (``dbc.e2e.crc_profile2``), so that it reaches the COUNTER and RANGE checks
 forged           random payload with the counter the receiver expects next and a correct
                  CRC, sent just before the genuine frame: reaches RANGE or is accepted
+forged_range     the same with the genuine frame's values but one out of its range
 wrong_length     a known identifier with 0..7 bytes, 8 bytes but another DLC, or 9..64
                  bytes (every message of the DBC is 8 bytes long)
 unknown_id       an 11-bit identifier that is not in the DBC
@@ -91,7 +92,7 @@ from tcu.types import (FaultCode, Gear, MsgStatus, RX_MESSAGES, ShiftPhase as P,
 
 CYCLE_S = 0.010
 DEFAULT_FRAMES = 100_000
-DEFAULT_SEED = 3
+DEFAULT_SEED = 1
 DEFAULT_RATE = 12.0
 """Mean fuzz frames per 10 ms cycle sent to the TCU."""
 DEFAULT_PLANT_SHARE = 0.1
@@ -106,15 +107,16 @@ MAX_REPORTED = 25
 REPLAY_DEPTH = 500
 """Cycles of valid frames kept for replays."""
 
-KINDS = ("random_payload", "bitflip", "bitflip_crc", "forged", "wrong_length", "unknown_id",
+KINDS = ("random_payload", "bitflip", "bitflip_crc", "forged", "forged_range", "wrong_length", "unknown_id",
          "extended_id", "remote", "error_frame", "fd", "burst", "replay", "own_id")
 QUIET_WEIGHTS = {"wrong_length": 3, "unknown_id": 3, "extended_id": 1, "remote": 1,
                  "error_frame": 1, "fd": 1, "own_id": 2}
 """Kinds that fail before the E2E checks (or are not receive messages at all)."""
-LIGHT_WEIGHTS = {**QUIET_WEIGHTS, "bitflip": 0.5, "random_payload": 0.25, "replay": 0.1}
+LIGHT_WEIGHTS = {**QUIET_WEIGHTS, "bitflip": 0.5, "random_payload": 0.25, "replay": 0.1,
+                 "forged_range": 0.1, "drop": 0.005}
 """Quiet kinds and a few E2E failures (fewer than the leaky bucket absorbs); nothing
 forged: only a replay can pass, with values its sender once sent."""
-STORM_WEIGHTS = {"random_payload": 2, "bitflip": 3, "bitflip_crc": 3, "forged": 2,
+STORM_WEIGHTS = {"random_payload": 2, "bitflip": 3, "bitflip_crc": 3, "forged": 2, "forged_range": 0.5,
                  "wrong_length": 2, "unknown_id": 2, "extended_id": 1, "remote": 1,
                  "error_frame": 1, "fd": 1, "burst": 0.3, "replay": 3, "own_id": 1,
                  "drop": 0.5}
@@ -124,6 +126,9 @@ MODES = (("quiet", 0.5, QUIET_WEIGHTS), ("light", 0.4, LIGHT_WEIGHTS),
 STORM_CYCLES = 15
 """A storm window is a storm for its first cycles only, then light (a longer storm
 always ends in LIMP: the fuzz would then only see LIMP)."""
+HARMLESS_EXTRA = {"forged": 0.3, "bitflip_crc": 0.3}
+"""Added to every window's weights of a harmless fuzzer: its forged frames are always
+rejected (RANGE or COUNTER), so they may come in any window."""
 DROP_CYCLES = (2, 12)
 """A withheld message stays away this many cycles (over 5: it goes STALE)."""
 REASONS = ("OK", "UNKNOWN_ID", "LENGTH", "CRC", "COUNTER", "RANGE")
@@ -319,6 +324,8 @@ class FrameFuzzer:
         self.known = frozenset(self.ids.values())
         self.unknown = tuple(i for i in range(0x800) if i not in self.known)
         self.history: dict[str, deque] = {n: deque(maxlen=REPLAY_DEPTH) for n in self.rx}
+        self.rangeable = tuple(n for n in self.rx if self._spare(n))
+        """Receive messages with a signal that can be out of range (GBX_Speeds cannot)."""
         self.latest_own: dict[str, can.Message] = {}
         self.dropping: dict[str, int] = {}       # name -> last cycle withheld
         self.drops = 0
@@ -337,13 +344,15 @@ class FrameFuzzer:
         return {s.name: s.to_physical(self.rng.randint(s.raw_min, s.raw_max))
                 for s in self.gen.spec(name).signals}
 
+    def _spare(self, name: str) -> list:
+        """Signals of ``name`` whose bits can hold a raw value outside their range."""
+        return [(sig, start, mask, sign) for sig, _, _, _, _, _, lo, hi, start, mask, sign
+                in self.gen.spec(name).layout if lo > (-(mask + 1) // 2 if sign else 0)
+                or hi < (mask // 2 if sign else mask)]
+
     def _out_of_range(self, name: str, base: can.Message) -> bytearray:
         """The genuine frame's bytes with one signal set to a raw value outside its range."""
-        spec = self.gen.spec(name)
-        spare = [(sig, start, mask, sign) for sig, _, _, _, _, _, lo, hi, start, mask, sign
-                 in spec.layout if lo > (-(mask + 1) // 2 if sign else 0)
-                 or hi < (mask // 2 if sign else mask)]
-        sig, start, mask, sign = self.rng.choice(spare)
+        sig, start, mask, sign = self.rng.choice(self._spare(name))
         lo_bits, hi_bits = (-(mask + 1) // 2, mask // 2) if sign else (0, mask)
         choices = ([self.rng.randint(sig.raw_max + 1, hi_bits)] if sig.raw_max < hi_bits else []) \
             + ([self.rng.randint(lo_bits, sig.raw_min - 1)] if sig.raw_min > lo_bits else [])
@@ -364,13 +373,16 @@ class FrameFuzzer:
         """Frames of ``kind`` and the receive message they derive from (placed right
         before its genuine frame when ``forged``/``bitflip_crc`` says so, or replacing it)."""
         rng = self.rng
-        name = rng.choice(self.rx)
+        name = rng.choice(self.rangeable if kind == "forged_range" or
+                          (kind == "forged" and self.harmless) else self.rx)
         base = valid.get(name)
         if kind == "random_payload":
             return [_msg(self.ids[name], rng.randbytes(8))], None
         if kind in ("bitflip", "bitflip_crc"):
-            if base is None:
-                return [_msg(self.ids[name], rng.randbytes(8))], None
+            derived = name if base is not None else None
+            if base is None:                     # not sent this cycle: flip its last frame
+                hist = self.history[name]
+                base = hist[-1][1] if hist else _msg(self.ids[name], rng.randbytes(8))
             data = self._flip(bytearray(base.data), rng.randint(1, 4),
                               counter_too=kind == "bitflip_crc" and rng.random() < 0.3)
             if kind == "bitflip_crc" and self.harmless:
@@ -380,11 +392,12 @@ class FrameFuzzer:
                 data[0] = e2e.crc_profile2(data, self.gen.spec(name).data_id)
             elif data[0] == e2e.crc_profile2(data, self.gen.spec(name).data_id):
                 data[0] ^= 0x01                  # the flips happened to keep the CRC valid
-            return [_msg(base.arbitration_id, data)], name
-        if kind == "forged":
+            return [_msg(base.arbitration_id, data)], derived
+        if kind in ("forged", "forged_range"):
             if base is None:
                 return [_msg(self.ids[name], rng.randbytes(8))], None
-            data = bytearray(rng.randbytes(8)) if not self.harmless else self._out_of_range(name, base)
+            data = (self._out_of_range(name, base) if self.harmless or kind == "forged_range"
+                    else bytearray(rng.randbytes(8)))
             e2e.protect(data, self.gen.spec(name).data_id, e2e.counter_of(base.data))
             return [_msg(base.arbitration_id, data)], name
         if kind == "wrong_length":
@@ -468,6 +481,8 @@ class FrameFuzzer:
                 continue
             seq.append((None, m))
             by_name[name] = m
+        if self.harmless:
+            weights = {**weights, **HARMLESS_EXTRA}
         kinds, w = list(weights), list(weights.values())
         n = min(_poisson(rng, rate), budget)
         sent = 0
@@ -492,7 +507,7 @@ class FrameFuzzer:
                     if kind == "bitflip" and r < 0.3:
                         seq[genuine:genuine + 1] = items      # corrupted in transit
                         continue
-                    if kind != "bitflip" and r < 0.6:
+                    if kind != "bitflip" and (r < 0.6 or self.harmless):
                         pos = genuine                          # just before the genuine frame
             seq[pos:pos] = items
         return seq
@@ -674,7 +689,7 @@ class Fuzz:
             else:
                 rep.violation("replay accepted out of window",
                               f"{msg}: counter delta {expected.delta}")
-        elif kind in ("forged", "bitflip_crc") and res.name in RX_MESSAGES:
+        elif kind in ("forged", "forged_range", "bitflip_crc") and res.name in RX_MESSAGES:
             rep.forged_accepted += 1
 
     def _step(self, ep: _Episode, k: int, now: float) -> list[can.Message]:
