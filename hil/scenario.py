@@ -276,6 +276,8 @@ def load(name_or_path: str | Path | None = None) -> Scenario:
             data = tomllib.load(f)
     except tomllib.TOMLDecodeError as e:
         raise ScenarioError(source, "<file>", f"not valid TOML: {e}") from None
+    except UnicodeDecodeError as e:
+        raise ScenarioError(source, "<file>", f"not a text file (not UTF-8 at byte {e.start})") from None
     except OSError as e:
         raise ScenarioError(source, "<file>", f"cannot read: {e.strerror}") from None
     return from_dict(data, source=source)
