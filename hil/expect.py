@@ -183,6 +183,16 @@ def evaluate(scenario: dict[str, Any], trace: DecodedTrace, truth: dict[str, np.
                 win = (tt >= t_safe - EPS) & (tt < t_clear - EPS)
                 held = bool(np.all(ok_ph[win]))
                 checks.append(_check(f"{'/'.join(phases)} held while {fault_name} is raised", held, held))
+                if expect.get("recover_within_s") is not None:
+                    lim = expect["recover_within_s"]
+                    t_drive = None
+                    if len(cleared):
+                        back = np.nonzero((tt >= t_clear - EPS) & (ph == int(ShiftPhase.DRIVE)))[0]
+                        t_drive = float(tt[back[0]]) if len(back) else None
+                    measured["recovery_s"] = None if t_drive is None else round(t_drive - t_clear, 4)
+                    checks.append(_check(f"back in DRIVE within {lim:g} s of the fault clearing",
+                                         measured["recovery_s"],
+                                         t_drive is not None and t_drive - t_clear <= lim + EPS))
         if expect.get("strategy") is not None:
             names = {0: "acl", 1: "amt", 2: "mt"}
             end = names.get(int(st["Strategy"][-1]))

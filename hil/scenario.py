@@ -52,6 +52,7 @@ File format (all keys but ``name`` and ``duration_s`` optional)::
     strategy = "amt"              # strategy in effect after the reaction (ACL fallback)
     quiet_until_s = 6.0           # no fault code before this time
     upshifts_min = 1              # completed upshifts the run must still have
+    recover_within_s = 1.5        # LIMP: back in DRIVE this long after the fault code cleared
     ecu_release_within_s = 0.08   # a killed TCU: engine back to the driver's demand ...
     acl_release_within_s = 0.3    # ... and ACL capacity under 2 Nm, from its last frame
 """
@@ -93,7 +94,7 @@ _INITIAL_KEYS = {"speed_kph", "gear"}
 _DRIVER_KEYS = {"pedal_pct", "brake_bar", "grade_pct"}
 _FAULT_KEYS = {"kind", "message", "name", "t_start_s", "duration_s", "params", "node", "at_phase"}
 _EXPECT_NUMBERS = ("detect_within_s", "safe_within_s", "quiet_until_s", "ecu_release_within_s",
-                   "acl_release_within_s")
+                   "acl_release_within_s", "recover_within_s")
 _EXPECT_KEYS = set(_EXPECT_NUMBERS) | {"fault", "detect_from_fault", "detect_from_phase", "phase",
                                        "limp", "strategy", "upshifts_min"}
 
@@ -183,6 +184,7 @@ class Expect:
     upshifts_min: int | None = None
     ecu_release_within_s: float | None = None
     acl_release_within_s: float | None = None
+    recover_within_s: float | None = None  # back in DRIVE this long after the fault cleared
 
     def to_dict(self) -> dict[str, Any]:
         d = {k: v for k, v in self.__dict__.items() if v is not None and v != ()}
@@ -509,6 +511,8 @@ def _expect(raw: Any, faults: list[Fault], err, number, unknown) -> Expect:
     if (e.ecu_release_within_s is not None or e.acl_release_within_s is not None) and \
             not any(f.kind == "kill" and f.node == "tcu" for f in faults):
         raise err("expect", "ecu_release_within_s and acl_release_within_s need a kill of the tcu")
+    if e.recover_within_s is not None and "LIMP" not in e.phase:
+        raise err("expect.recover_within_s", "only with phase = \"LIMP\" (recovery from a healed message fault)")
     if e.detect_within_s is not None and not faults:
         raise err("expect.detect_within_s", "needs a [[faults]] entry to start the clock")
     return e

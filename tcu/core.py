@@ -447,6 +447,21 @@ def g_limp_healed(c: Ctx) -> bool:
             and abs(c.sig.slip_cl) <= c.cal.clutch.lock_slip_rpm * RPM)
 
 
+def g_limp_healed_neutral(c: Ctx) -> bool:
+    """A LIMP entered in the middle of a shift left the car rolling in neutral (or in
+    gear with the clutch open): once the message faults have been healed for t_heal, the
+    NEUTRAL phase re-engages the gear for the speed, as after an abort."""
+    return (c.s.limp_soft and c.s.heal_time >= c.cal.supervision.t_heal
+            and not c.s.faults_latched & supervision.LIMP_MASK
+            and _rolling(c) and (c.sig.gear_meas == 0 or c.sig.clutch_open))
+
+
+def a_limp_healed_neutral(c: Ctx) -> None:
+    c.s.consecutive_aborts = 0
+    c.s.kind = K.NONE
+    c.s.current_gear = c.s.target_gear = c.sig.gear_meas if 1 <= c.sig.gear_meas <= 4 else 0
+
+
 def a_limp_healed(c: Ctx) -> None:
     a_adopt_gear(c)
     c.s.consecutive_aborts = 0
@@ -627,6 +642,8 @@ TRANSITIONS: tuple[Transition, ...] = (
     T(P.ABORT, P.DRIVE, "settled in gear", g_abort_settled_in_gear, a_adopt_gear),
     T(P.ABORT, P.NEUTRAL, "settled in neutral", g_abort_settled_neutral),
     T(P.LIMP, P.DRIVE, "message faults healed while rolling", g_limp_healed, a_limp_healed),
+    T(P.LIMP, P.NEUTRAL, "message faults healed while rolling in neutral", g_limp_healed_neutral,
+      a_limp_healed_neutral),
     T(P.LIMP, P.NEUTRAL, "faults cleared at standstill", g_limp_recovered, a_limp_clear),
 )
 del T

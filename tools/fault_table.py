@@ -114,6 +114,8 @@ def _recovery(row: dict) -> str:
     s = f"left the safe state at {t_rec:.2f} s"
     if t_clr is not None:
         s += f" (fault cleared at {t_clr:.2f} s)"
+    if m.get("recovery_s") is not None:
+        s += f"; DRIVE {_ms(m['recovery_s'])} after the clearing"
     return s + f"; {end}"
 
 

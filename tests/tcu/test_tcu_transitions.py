@@ -594,6 +594,37 @@ def test_limp_for_a_lost_message_heals_while_rolling(cal):
     assert out.limp == 0 and s.current_gear == 3 and out.fault_code == F.NONE
 
 
+@covers("LIMP->NEUTRAL:message faults healed while rolling in neutral")
+def test_limp_in_neutral_mid_shift_heals_into_a_reengagement(cal):
+    """A message fault during the synchronisation leaves the car rolling in neutral in
+    LIMP; healed for t_heal, NEUTRAL re-engages the gear for the speed."""
+    s = shifting(P.SYNC, frm=1, to=2, prev_tq_type=Q.EXACT)
+    bad = driving(cal, 0, 3000, 1.0, x_12=0.0, omega_s=3000 * RPM / cal.tau(2),
+                  st_ecu_engine1=MsgStatus.E2E)
+    out, s = step(bad, s, cal)
+    out, s = step(bad, s, cal)
+    assert out.phase == P.LIMP and s.limp_soft and out.limp == 1
+    good = replace(bad, st_ecu_engine1=MsgStatus.OK)
+    n = round(cal.supervision.t_heal / cal.cycle_time)
+    for _ in range(n - 1):
+        out, s = step(good, s, cal)
+        assert out.phase == P.LIMP
+    out, s = go(good, s, cal, "LIMP->NEUTRAL:message faults healed while rolling in neutral")
+    assert out.limp == 0 and s.consecutive_aborts == 0 and s.current_gear == 0
+    out, s = go(good, s, cal, "NEUTRAL->SYNCHRONISER:rolling in neutral")
+    assert s.target_gear in (2, 3) and out.fault_code == F.NONE
+
+
+def test_limp_in_neutral_does_not_heal_at_a_crawl(cal):
+    """Below creep speed LIMP waits for standstill (closing a clutch at walking pace
+    would stall the engine)."""
+    s = state(P.LIMP, limp_soft=True, heal_time=10.0)
+    crawl = driving(cal, 0, 900, 1.0, x_12=0.0, v_veh=0.5 * cal.launch.creep_speed_max,
+                    omega_s=0.2, omega_p=0.2 * cal.tau(1))
+    out, s = step(crawl, s, cal)
+    assert out.phase == P.LIMP
+
+
 def test_limp_for_a_latched_fault_does_not_heal(cal):
     s = state(P.DRIVE, current_gear=3, faults_latched=1 << F.SPEED_IMPLAUSIBLE)
     out, s = step(driving(cal, 3, 2500, 0.5), s, cal)
