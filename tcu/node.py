@@ -172,6 +172,13 @@ class LockstepFollower:
             return False             # same cycle, other bytes: not ours to answer twice
         if state == RUNSTATE_INIT and self.last_k is not None:
             self.node.reset()        # a new run of the plant against this TCU
+        self._step(k)
+        self.last_sync_data = bytes(msg.data)
+        return True
+
+    def _step(self, k: int) -> None:
+        """Cycle k: decode the frames buffered since the last cycle at t = k x 10 ms,
+        step, send the three frames."""
         now = k * CYCLE_S
         for m in self.buffer:
             self.node.receive(m, now)
@@ -180,8 +187,6 @@ class LockstepFollower:
         for f in frames:
             self.bus.send(f)
         self.last_k, self.last_frames = k, frames
-        self.last_sync_data = bytes(msg.data)
-        return True
 
     def pump(self, timeout: float) -> bool:
         """Receive and process for at most ``timeout`` s; True if any frame came."""
@@ -243,15 +248,7 @@ class LockstepFollower:
                         self.buffer.append(msg)
                 if wait <= 0.0:
                     break
-            k = k0 + i
-            now = k * CYCLE_S
-            for m in self.buffer:
-                self.node.receive(m, now)
-            self.buffer.clear()
-            frames = self.node.step(now, k)
-            for f in frames:
-                self.bus.send(f)
-            self.last_k, self.last_frames = k, frames
+            self._step(k0 + i)
 
 
 def _enum_name(table: str, v) -> str:

@@ -133,8 +133,7 @@ FILES: dict[str, dict[str, tuple]] = {
 OPTION = {"scenario": "--scenario", "vehicle": "--vehicle", "calibration": "--calibration", "dbc": "--dbc"}
 READERS = {"scenario": ("hil run", "plant"), "vehicle": ("hil run", "plant", "hil compare"),
            "calibration": ("hil run", "tcu", "hil compare"), "dbc": ("hil run", "plant", "tcu")}
-# cases whose bug is in hil/scenario.py (owned elsewhere): a non-UTF-8 scenario is not
-# caught by scenario.load (UnicodeDecodeError escapes): reported, see the xfail below
+# a non-UTF-8 scenario file (scenario.load refuses it in one line since 8421cfe)
 SCENARIO_BINARY = (BINARY, ["not UTF-8"])
 
 
@@ -262,9 +261,6 @@ def test_bad_file_is_one_line_through_the_interpreter(cli, kind, case, files, tm
     _check_refusal(cli, kind, path, FILES[kind][case][1], r.returncode, r.stdout + r.stderr, out)
 
 
-@pytest.mark.xfail(strict=True, raises=UnicodeDecodeError,
-                   reason="hil/scenario.py load() lets UnicodeDecodeError of a non-UTF-8 file escape "
-                          "(owned by the scenario work; fix: catch it beside TOMLDecodeError)")
 @pytest.mark.parametrize("cli", READERS["scenario"])
 def test_binary_scenario_is_one_line(cli, files, tmp_path, capsys, keep_signals):
     path = files[("scenario", "binary")]
