@@ -245,7 +245,7 @@ def evaluate(scenario: dict[str, Any], trace: DecodedTrace, truth: dict[str, np.
         if np.any(late):
             moved = max(float(np.ptp(truth["x_12_mm"][late])), float(np.ptp(truth["x_34_mm"][late])))
             checks.append(_check("sleeves stay where they are (mm moved)", moved, moved < 0.5))
-    checks += _common(scenario, trace, truth, events, kill, killed)
+    checks += _common(scenario, trace, truth, events, kill, killed, realtime)
     return checks, measured
 
 
@@ -265,7 +265,8 @@ def _tcu_released_at(trace: DecodedTrace, tt: np.ndarray, times) -> np.ndarray:
 
 
 def _common(scenario: dict[str, Any], trace: DecodedTrace, truth: dict[str, np.ndarray] | None,
-            events: dict[str, Any], kill: dict | None, killed: dict | None) -> list[dict[str, Any]]:
+            events: dict[str, Any], kill: dict | None, killed: dict | None,
+            realtime: bool = False) -> list[dict[str, Any]]:
     checks = []
     # no clash
     clashes = None
@@ -294,8 +295,17 @@ def _common(scenario: dict[str, Any], trace: DecodedTrace, truth: dict[str, np.n
     dropped_sync = _fault_cycles(scenario, "HIL_Sync", k_last)
     missing_sync = sorted(set(range(k_last + 1)) - set(run.tolist()) - dropped_sync)
     checks.append(_check(f"HIL_Sync counts every cycle 0..{k_last}", len(missing_sync), not missing_sync))
-    # the TCU answers every cycle up to its last (a killed TCU: up to its death)
-    for name in TCU_MESSAGES:
+    # the TCU answers every cycle up to its last (a killed TCU: up to its death); in real
+    # time it echoes the latest HIL_Sync it saw, so count its frames on the wall clock
+    for name in TCU_MESSAGES if realtime else ():
+        s = trace.get(name)
+        n = len(s) if s is not None else 0
+        span = float(s.wall[-1] - s.wall[0]) if n > 1 else 0.0
+        want = int(span / CYCLE_S) + 1
+        checks.append(_check(f"{name} every 10 ms of its {span:.2f} s on the bus (frames / cycles, "
+                             f"real time: >= 95 %)", round(n / want, 3) if want else 0.0,
+                             n >= 0.95 * want and n > 0))
+    for name in TCU_MESSAGES if not realtime else ():
         s = trace.get(name)
         got = set(np.round(s.t / CYCLE_S).astype(int).tolist()) if s is not None else set()
         last = max(got) if got else -1

@@ -467,7 +467,7 @@ class PlantNode:
             c.F_shift = float(_num(v["ShiftForceReq"]))
         return res.name, int(_num(v.get("SyncEcho", -1)))
 
-    def command_watchdog(self, now: float) -> None:
+    def command_watchdog(self, now: float, t_sim: float | None = None) -> None:
         """The other ECUs' own command timeouts (the codec's: 5 cycle times of the
         message). Once a TCU frame has been heard and then goes stale or invalid:
 
@@ -478,17 +478,19 @@ class PlantNode:
           main clutch's release actuator vents (the diaphragm spring closes the clutch),
           the shift force is 0 (the sleeves stay in their detents).
 
-        Before the first TCU frame nothing is overridden (the initial state stands)."""
+        Before the first TCU frame nothing is overridden (the initial state stands).
+        ``now`` is the codec's clock; ``cmd_lost`` records ``t_sim`` (default ``now``)."""
+        t_rec = round(now if t_sim is None else t_sim, 3)
         c = self.model.cmd
         st = self.codec.status("TCU_EngineTorqueReq", now)
         if st in _LOST:
             if c.tq_req_type != 0 and "TCU_EngineTorqueReq" not in self.cmd_lost:
-                self.cmd_lost["TCU_EngineTorqueReq"] = round(now, 3)
+                self.cmd_lost["TCU_EngineTorqueReq"] = t_rec
             c.tq_req_type = 0
         st = self.codec.status("TCU_ActuatorReq", now)
         if st in _LOST:
             if "TCU_ActuatorReq" not in self.cmd_lost:
-                self.cmd_lost["TCU_ActuatorReq"] = round(now, 3)
+                self.cmd_lost["TCU_ActuatorReq"] = t_rec
             c.T_ACL_req = 0.0
             c.T_CL_req = self.T_CL_unpowered
             c.F_shift = 0.0
@@ -652,7 +654,7 @@ class RealtimePlant:
             if late > CYCLE_S:
                 self.overruns += 1
             self.max_late_s = max(self.max_late_s, late)
-            self.node.command_watchdog(self.clock())
+            self.node.command_watchdog(self.clock(), t_sim=k * CYCLE_S)
             for f in self.node.frames(k):
                 self.bus.send(f)
             # drain what arrived while integrating
@@ -663,3 +665,11 @@ class RealtimePlant:
             if self.progress is not None:
                 self.progress(k, self.node)
         self.bus.send(self.node.stop_frame())
+        nd = self.node
+        stale = [n for n in TCU_FRAMES if nd.codec.status(n, self.clock()) in _LOST]
+        if stale and nd.cmd_lost:
+            # the TCU went silent: the ECUs' timeouts acted (cmd_lost), the run went on
+            t_lost = min(nd.cmd_lost.values())
+            nd.tcu_lost = {"k": None, "t_s": t_lost, "missing": sorted(stale)}
+            raise TcuLost(f"TCU silent at the end (no valid {', '.join(sorted(stale))}; its commands "
+                          f"timed out at t={t_lost:.2f} s); ran the scenario to its end without it")

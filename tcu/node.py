@@ -320,5 +320,8 @@ class RealtimeTcu:
             for f in self.node.step(now, self.last_k):
                 self.bus.send(f)
             if now - self.last_rx > self.peer_timeout_s:
-                raise PeerLost(f"no valid frame from the plant for {self.peer_timeout_s:.1f} s")
+                out = self.node.outputs
+                raise PeerLost(f"no valid frame from the plant for {self.peer_timeout_s:.1f} s; phase "
+                               f"{_enum_name('ShiftPhase', out.phase)}, fault "
+                               f"{_enum_name('FaultCode', out.fault_code)}")
             i += 1

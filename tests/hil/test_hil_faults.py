@@ -66,3 +66,24 @@ def test_fault_scenario_reaction(name, tmp_path):
     # in a kill run by when the kill landed (the phase is the same, the cycle may not be)
     n = 6 if not sc.kills else 5
     assert cells[:n] == recells[:n], f"docs/faults.md is stale for {name}: run python -m tools.fault_table --write"
+
+
+@pytest.mark.parametrize("name", ["fault_kill_plant", "fault_kill_tcu"])
+def test_a_kill_in_real_time(name, tmp_path):
+    """The same kills with both processes on their own wall clocks (--realtime): the
+    survivor notices by its own timeouts and reaches its safe state. The times are wall
+    times on a shared machine, so here only what does not depend on the machine's load is
+    asserted (the lockstep runs above assert the times)."""
+    res = runner.run(runner.RunOptions(scenario=name, transport="hub", realtime=True,
+                                       out=str(tmp_path), quiet=True))
+    assert res.report is not None, res.message
+    assert res.code == 0, res.message
+    checks = [c for c in res.report["targets"] if c["shift"] == "fault"]
+    timed = [c for c in checks if "within" in c["target"] or "every 10 ms" in c["target"]]
+    failed = [f"{c['target']}: {c['value']}" for c in checks if not c["pass"] and c not in timed]
+    assert len(checks) - len(timed) >= 8 and not failed, "; ".join(failed)
+    m = res.report["fault_reaction"]
+    if name == "fault_kill_plant":
+        assert m.get("t_detect_s") is not None and m.get("t_safe_s") is not None
+    else:
+        assert m.get("ecu_release_s") is not None and m.get("acl_release_s") is not None
