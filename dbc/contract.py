@@ -105,7 +105,8 @@ class ContractError(CodecError):
         self.path, self.problems = path, list(problems)
         shown = "; ".join(problems[:MAX_LISTED])
         more = f"; ... and {len(problems) - MAX_LISTED} more" if len(problems) > MAX_LISTED else ""
-        super().__init__(f"{path} does not match the bus contract (dbc/contract.py): {shown}{more}")
+        super().__init__(_one_line(f"{path} does not match the bus contract (dbc/contract.py): "
+                                   f"{shown}{more}", limit=1000))
 
 
 def layout(text: str) -> tuple[int, int, str, bool, float, float]:
@@ -187,8 +188,9 @@ def _table_diff(want: dict[int, str], got: dict[int, str]) -> str:
     for raw in sorted(set(want) | set(got)):
         w, g = want.get(raw), got.get(raw)
         if w != g:
-            return (f"value {raw}: expected {w if w is not None else 'none'}, "
-                    f"found {g if g is not None else 'none'}")
+            return (f"value {raw}: expected {w!r}, found {g!r}" if w is not None and g is not None
+                    else f"value {raw}: expected {w!r}, found none" if w is not None
+                    else f"value {raw}: expected none, found {g!r}")
     return "differs"                                           # pragma: no cover
 
 
@@ -204,6 +206,7 @@ def reading(dbc_path: str | Path | None) -> Iterator[None]:
     """Around loading and compiling a DBC: a file that cannot be read or parsed, or a
     message the codec cannot use, becomes a one-line CodecError naming the file."""
     path = str(dbc_path or DBC_PATH)
+    _prescan(path)
     try:
         yield
     except ContractError:
@@ -225,9 +228,37 @@ def reading(dbc_path: str | Path | None) -> Iterator[None]:
         raise CodecError(f"{path}: not a DBC cantools can read: {_parse_reason(e)}") from None
 
 
-def _one_line(e: BaseException) -> str:
+MAX_FRAME_BITS = 512
+"""Largest CAN frame payload (CAN FD, 64 bytes): no signal may reach beyond it."""
+_SG_LINE = re.compile(r"^\s*SG_\s+(\w+)\s*[^:]*:\s*(\d+)\|(\d+)@[01][+-]\s*\(\s*([^,\s]+)\s*,")
+
+
+def _prescan(path: str) -> None:
+    """Refuse a signal whose start bit or length lies beyond any CAN frame before cantools
+    reads the file (cantools' strict check takes time in proportion to those numbers:
+    1 s at a start bit of 100000; a garbled 4294967295 would never end), and a scale of 0
+    (no raw value for any physical one)."""
+    try:
+        text = Path(path).read_bytes().decode("latin-1")
+    except OSError:
+        return                                    # cantools says what is wrong with it
+    for n, line in enumerate(text.splitlines(), 1):
+        m = _SG_LINE.match(line)
+        if m and (int(m.group(2)) >= MAX_FRAME_BITS or not 1 <= int(m.group(3)) <= 64):
+            raise CodecError(f"{path}: line {n}: signal {m.group(1)} at start bit {m.group(2)}, "
+                             f"length {m.group(3)} lies outside any CAN frame (start < "
+                             f"{MAX_FRAME_BITS}, length 1..64)")
+        try:
+            zero = m is not None and float(m.group(4)) == 0.0
+        except ValueError:
+            zero = False                          # not a number: cantools names the syntax error
+        if zero:
+            raise CodecError(f"{path}: line {n}: signal {m.group(1)} has scale 0")
+
+
+def _one_line(e: BaseException | str, limit: int = 300) -> str:
     text = " ".join(str(e).split())
-    return text if len(text) <= 300 else text[:297] + "..."
+    return text if len(text) <= limit else text[:limit - 3] + "..."
 
 
 def _parse_reason(e: BaseException) -> str:
@@ -237,4 +268,4 @@ def _parse_reason(e: BaseException) -> str:
         return f"invalid syntax at line {m.group(1)}, column {m.group(2)}"
     text = _one_line(e)
     m = re.fullmatch(r'DBC: "(.*)"', text)        # cantools names the format it tried
-    return (m.group(1) if m else text) or type(e).__name__
+    return (m.group(1) if m else text) or f"{type(e).__name__} without a reason"

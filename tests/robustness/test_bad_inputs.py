@@ -67,6 +67,7 @@ FILES: dict[str, dict[str, tuple]] = {
         "missing": (None, ["no such file"]),
         "directory": ("DIR", ["key 'path'"]),
         "toml_syntax": ('name = "x"\nduration_s = \n', ["key '<file>'", "not valid TOML", "line 2"]),
+        "binary": (BINARY, ["key '<file>'", "not UTF-8"]),
         "unknown_key": ('name = "x"\nduration_s = 2\nfoo = 1\n', ["key 'foo'", "unknown key"]),
         "wrong_type": ('name = "x"\nduration_s = "2"\n', ["key 'duration_s'", "must be a number"]),
         "out_of_range": ('name = "x"\nduration_s = 9999\n', ["key 'duration_s'", "above the maximum 3600"]),
@@ -122,9 +123,13 @@ FILES: dict[str, dict[str, tuple]] = {
         "changed_cycle": (_sub(DBC, 'BA_ "GenMsgCycleTime" BO_ 264 20;', 'BA_ "GenMsgCycleTime" BO_ 264 50;'),
                           ["ECU_Engine2 GenMsgCycleTime: expected 20 ms, found 50"]),
         "value_table": (_sub(DBC, '16 "LIMP" ;', '16 "LIMPHOME" ;'),
-                        ["TCU_Status.ShiftPhase value table: value 16: expected LIMP, found LIMPHOME"]),
+                        ["TCU_Status.ShiftPhase value table: value 16: expected 'LIMP', found 'LIMPHOME'"]),
         "many_problems": (_all_data_ids_plus_one(DBC), ["HIL_Sync E2EDataID: expected 16, found 17",
                                                         "... and 6 more"]),
+        "huge_start_bit": (_sub(DBC, "SG_ PedalPosition : 16|8@1+", "SG_ PedalPosition : 4294967295|8@1+"),
+                           ["signal PedalPosition at start bit 4294967295", "outside any CAN frame"]),
+        "zero_scale": (_sub(DBC, "SG_ FaultCode : 32|8@1+ (1,0)", "SG_ FaultCode : 32|8@1+ (0,0)"),
+                       ["signal FaultCode has scale 0"]),
         "no_e2e": (_sub(DBC, 'BA_ "E2EDataID" BO_ 272 17;\n', ""), ["GBX_Speeds (0x110): no E2EDataID"]),
     },
 }
@@ -133,8 +138,6 @@ FILES: dict[str, dict[str, tuple]] = {
 OPTION = {"scenario": "--scenario", "vehicle": "--vehicle", "calibration": "--calibration", "dbc": "--dbc"}
 READERS = {"scenario": ("hil run", "plant"), "vehicle": ("hil run", "plant", "hil compare"),
            "calibration": ("hil run", "tcu", "hil compare"), "dbc": ("hil run", "plant", "tcu")}
-# a non-UTF-8 scenario file (scenario.load refuses it in one line since 8421cfe)
-SCENARIO_BINARY = (BINARY, ["not UTF-8"])
 
 
 @pytest.fixture(scope="module")
@@ -152,8 +155,6 @@ def files(tmp_path_factory) -> dict[tuple[str, str], Path]:
             elif content is not None:
                 p.write_text(content)
             out[(kind, case)] = p
-    (d / "scenario_binary.toml").write_bytes(BINARY)
-    out[("scenario", "binary")] = d / "scenario_binary.toml"
     (d / "tiny.toml").write_text(TINY)
     out["tiny"] = d / "tiny.toml"
     return out
@@ -259,16 +260,6 @@ def test_bad_file_is_one_line_through_the_interpreter(cli, kind, case, files, tm
     module, argv = _argv(cli, kind, path, files, out)
     r = _run(module, argv)
     _check_refusal(cli, kind, path, FILES[kind][case][1], r.returncode, r.stdout + r.stderr, out)
-
-
-@pytest.mark.parametrize("cli", READERS["scenario"])
-def test_binary_scenario_is_one_line(cli, files, tmp_path, capsys, keep_signals):
-    path = files[("scenario", "binary")]
-    out = tmp_path / "out"
-    module, argv = _argv(cli, "scenario", path, files, out)
-    code = _main(module)(argv)
-    cap = capsys.readouterr()
-    _check_refusal(cli, "scenario", path, SCENARIO_BINARY[1], code, cap.out + cap.err, out)
 
 
 # ---------------------------------------------------------------------- arguments
@@ -439,3 +430,15 @@ def test_a_matching_dbc_copy_is_taken(tmp_path, files, capsys, keep_signals, mon
         cap = capsys.readouterr()
         assert code == 3, cap.out + cap.err           # the bus, not the DBC, stopped it
         assert "refused" not in cap.out + cap.err and "no_such_can0" in cap.out + cap.err
+
+
+def test_an_absurd_start_bit_is_refused_at_once(tmp_path):
+    """cantools' strict check takes time in proportion to a signal's start bit (10 s at
+    1e6 here, never ending at 4294967295): the contract's scan refuses it first."""
+    import time
+    path = tmp_path / "far.dbc"
+    path.write_text(_sub(DBC, "SG_ PedalPosition : 16|8@1+", "SG_ PedalPosition : 1000000|8@1+"))
+    t0 = time.perf_counter()
+    with pytest.raises(CodecError, match="outside any CAN frame"):
+        Codec(path)
+    assert time.perf_counter() - t0 < 1.0
