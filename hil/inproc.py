@@ -35,15 +35,17 @@ class InprocResult:
 def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
         strategy: str | None = None, out: str | Path | None = None,
         progress: Callable[[int, Any], None] | None = None,
-        record: bool = True, bus: str = "local") -> InprocResult:
+        record: bool = True, bus: str = "local", dbc: str | Path | None = None) -> InprocResult:
     """Run ``scenario`` to its end; with ``out``, write trace.log, plant.csv and
     events.json there (the report is made by the caller). ``bus``: "virtual" (python-can)
-    or "local" (``dbc.bus.LocalBus``: the same behaviour, a quarter of the cost)."""
+    or "local" (``dbc.bus.LocalBus``: the same behaviour, a quarter of the cost). ``dbc``:
+    a DBC file for both nodes instead of dbc/aclamt.dbc (it must match the contract)."""
     from plant.restbus import PlantNode, LockstepMaster, LockstepTimeout, TCU_FRAMES
     from tcu.node import TcuNode, LockstepFollower
 
-    plant = PlantNode(scenario, vehicle=vehicle)
-    tcu = TcuNode(calibration, strategy=strategy or scenario.strategy)
+    from dbc.codec import Codec
+    plant = PlantNode(scenario, vehicle=vehicle, codec=Codec(dbc))
+    tcu = TcuNode(calibration, strategy=strategy or scenario.strategy, codec=Codec(dbc))
     channel = f"hil-inproc-{uuid.uuid4().hex[:8]}"
     if bus == "local":
         from dbc.bus import LocalBus

@@ -296,7 +296,7 @@ def validate_inputs(opts: RunOptions) -> scn.Scenario:
         try:
             Codec(opts.dbc)
         except Exception as e:
-            raise RunError(f"refused DBC {opts.dbc}: {e}", EXIT_CONFIG) from None
+            raise RunError(f"refused DBC: {e}", EXIT_CONFIG) from None   # e names the file
     return sc
 
 
@@ -572,7 +572,7 @@ def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | N
     code, message = EXIT_OK, ""
     t0 = time.monotonic()
     try:
-        res = inproc.run(sc, vehicle=vehicle, calibration=cal, strategy=strategy, out=out,
+        res = inproc.run(sc, vehicle=vehicle, calibration=cal, strategy=strategy, out=out, dbc=opts.dbc,
                          progress=lambda k, p: progress.update(p.t, None, None, p.model.v_veh * 3.6, 0))
         wall = res.wall_time_s
     except LockstepTimeout as e:

@@ -260,6 +260,8 @@ def resolve(name_or_path: str | Path | None) -> Path:
     s = str(name_or_path)
     p = Path(s)
     if p.suffix == ".toml" or "/" in s or p.exists():
+        if p.is_dir():
+            raise ScenarioError(s, "path", "is a directory, not a scenario file")
         if not p.is_file():
             raise ScenarioError(s, "path", "no such file")
         return p

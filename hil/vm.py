@@ -877,21 +877,22 @@ def compare_frames(got: Sequence[tuple], want: Sequence[tuple], max_errors: int 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI: ``hil.vm.main(["--out", "OUT", "--", "cmd", ...])``; wire it as ``hil vm-run``."""
-    ap = argparse.ArgumentParser(
+    from hil.cli import ArgumentParser, positive_float, positive_int as count
+    ap = ArgumentParser(
         prog="python -m hil.vm",
         description="Run a command inside a QEMU micro-VM with a real SocketCAN vcan0, "
                     "captured by candump -L into OUT/candump.log.")
     ap.add_argument("--out", default="hil-out/vm", help="host folder for the results (default: hil-out/vm)")
-    ap.add_argument("--timeout", type=float, default=900.0,
+    ap.add_argument("--timeout", type=positive_float, default=900.0,
                     help="hard timeout for the whole VM in seconds (default 900)")
     ap.add_argument("--scenario", help="run `python -m hil run --transport socketcan --scenario S`")
-    ap.add_argument("--frames", type=int, default=200,
+    ap.add_argument("--frames", type=count, default=200,
                     help="frames for the default smoke workload (default 200)")
     ap.add_argument("--cwd", help="working directory inside the VM (default: the repository)")
     ap.add_argument("--env", action="append", default=[], metavar="K=V",
                     help="extra environment for the command (repeatable)")
-    ap.add_argument("--mem", type=int, default=2048, help="VM memory in MiB (default 2048)")
-    ap.add_argument("--smp", type=int, default=2, help="VM CPUs (default 2)")
+    ap.add_argument("--mem", type=count, default=2048, help="VM memory in MiB (default 2048)")
+    ap.add_argument("--smp", type=count, default=2, help="VM CPUs (default 2)")
     ap.add_argument("--quiet", action="store_true", help="do not copy the VM console to stderr")
     ap.add_argument("--prepare", action="store_true",
                     help="only check tools, fetch the kernel and build the initramfs")

@@ -65,12 +65,11 @@ def main(argv: list[str] | None = None) -> int:
     except params.VehicleFileError as e:
         _say(f"refused vehicle {args.vehicle or params.DEFAULT_VEHICLE_PATH}: {e}")     # hil run's words (hil.runner)
         return EXIT_CONFIG
-    from dbc import DBC_PATH
     from dbc.codec import Codec, CodecError
     try:
         codec = Codec(args.dbc)
     except CodecError as e:
-        _say(f"refused DBC {args.dbc or DBC_PATH}: {e}")
+        _say(f"refused DBC: {e}")   # e names the file
         return EXIT_CONFIG
     from plant import restbus
     try:

@@ -136,10 +136,11 @@ class _Ranges:
     so that a model excursion (a shaft turning backwards on a grade) never makes the
     encoder raise."""
 
-    def __init__(self):
-        import cantools
-        from dbc import DBC_PATH
-        db = cantools.database.load_file(str(DBC_PATH))
+    def __init__(self, db=None):
+        if db is None:
+            import cantools
+            from dbc import DBC_PATH
+            db = cantools.database.load_file(str(DBC_PATH))
         self.rng: dict[tuple[str, str], tuple[float, float]] = {}
         self.choices: dict[tuple[str, str], dict[str, int]] = {}
         for m in db.messages:
@@ -210,7 +211,7 @@ class PlantNode:
         factory = model_factory or plant_model.Plant
         self.model = factory(self.vehicle, dt=PLANT_DT_S, gear=scenario.gear0, v0=scenario.v0_mps)
         self.runmode = runmode
-        self.ranges = _Ranges()
+        self.ranges = _Ranges(getattr(codec, "db", None))   # the ranges of the DBC in use
         self.tau5 = _tau5(self.vehicle)
         self.k = -1
         self.truth: list[tuple] = []              # rows kept until stream_truth() is called

@@ -60,12 +60,11 @@ def main(argv: list[str] | None = None) -> int:
     except tcal.CalibrationError as e:
         _say(f"refused calibration {args.calibration or tcal.DEFAULT_PATH}: {e}")     # hil run's words (hil.runner)
         return EXIT_CONFIG
-    from dbc import DBC_PATH
     from dbc.codec import Codec, CodecError
     try:
         codec = Codec(args.dbc)
     except CodecError as e:
-        _say(f"refused DBC {args.dbc or DBC_PATH}: {e}")
+        _say(f"refused DBC: {e}")   # e names the file
         return EXIT_CONFIG
     from tcu import node as tnode
     try:

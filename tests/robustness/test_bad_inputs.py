@@ -65,7 +65,7 @@ def _all_data_ids_plus_one(text: str) -> str:
 FILES: dict[str, dict[str, tuple]] = {
     "scenario": {
         "missing": (None, ["no such file"]),
-        "directory": ("DIR", ["key 'path'"]),
+        "directory": ("DIR", ["key 'path'", "is a directory"]),
         "toml_syntax": ('name = "x"\nduration_s = \n', ["key '<file>'", "not valid TOML", "line 2"]),
         "binary": (BINARY, ["key '<file>'", "not UTF-8"]),
         "unknown_key": ('name = "x"\nduration_s = 2\nfoo = 1\n', ["key 'foo'", "unknown key"]),
