@@ -37,6 +37,7 @@ from hil.trace import CYCLE_S, DecodedTrace
 
 EPS = 1e-6
 ACL_RELEASED_NM = 2.0            # a killed TCU: the ACL capacity counts as gone under this
+ACL_VENTED_BAR = 0.1             # ... and its pressure (one bit of GBX_Actuators.ACL_Pressure)
 SENSOR_EVERY = {"ECU_Engine1": 1, "ECU_Engine2": 2, "GBX_Speeds": 1, "GBX_Actuators": 1,
                 "VEH_Dynamics": 1}
 TCU_MESSAGES = ("TCU_EngineTorqueReq", "TCU_ActuatorReq", "TCU_Status")
@@ -229,6 +230,18 @@ def evaluate(scenario: dict[str, Any], trace: DecodedTrace, truth: dict[str, np.
             if len(idx) and np.all(cap[tp >= tp[idx[0]] - EPS] < ACL_RELEASED_NM):
                 t_rel = float(tp[idx[0]])
         measured["acl_release_s"] = None if t_rel is None else round(t_rel - t_ref, 4)
+        # the pressure itself, as the gearbox reports it on the bus (GBX_Actuators)
+        ga = trace.get("GBX_Actuators")
+        t_p = None
+        if ga is not None and len(ga):
+            tg, pr = times(ga), ga["ACL_Pressure"]
+            idx = np.nonzero((tg >= t_ref - EPS) & (pr <= ACL_VENTED_BAR + EPS))[0]
+            if len(idx) and np.all(pr[tg >= tg[idx[0]] - EPS] <= ACL_VENTED_BAR + EPS):
+                t_p = float(tg[idx[0]])
+        measured["acl_vented_s"] = None if t_p is None else round(t_p - t_ref, 4)
+        checks.append(_check(f"ACL_Pressure on the bus down to {ACL_VENTED_BAR:g} bar within {lim * 1e3:.0f} ms, "
+                             f"for good", measured["acl_vented_s"],
+                             t_p is not None and t_p - t_ref <= lim + EPS))
         checks.append(_check(f"ACL pressure decays: capacity under {ACL_RELEASED_NM:g} Nm within "
                              f"{lim * 1e3:.0f} ms, for good", measured["acl_release_s"],
                              t_rel is not None and t_rel - t_ref <= lim + EPS))

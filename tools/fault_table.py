@@ -85,7 +85,7 @@ def _reaction(row: dict) -> str:
     m = row["measured"]
     if row["kill"] and row["kill"]["node"] == "tcu":
         return (f"engine ECU back to the driver's torque after {_ms(m.get('ecu_release_s'))}; ACL under 2 Nm "
-                f"after {_ms(m.get('acl_release_s'))}; main clutch closed by its spring, sleeves stay (checked)")
+                f"after {_ms(m.get('acl_release_s'))}, its pressure vented after {_ms(m.get('acl_vented_s'))}; main clutch closed by its spring, sleeves stay (checked)")
     if e.get("fault") == "NONE":
         return "none: the shifts complete on the late / missing frames"
     parts = []
