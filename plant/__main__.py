@@ -38,7 +38,8 @@ def build_parser() -> cli.ArgumentParser:
     p.add_argument("--realtime", action="store_true", help="pace on the wall clock instead of lockstep")
     p.add_argument("--out", type=cli.out_dir, default=None, help="directory for plant.csv and events.json")
     p.add_argument("--echo-timeout", type=cli.positive_float, default=None,
-                   help="lockstep: seconds to wait for the TCU's answer to a cycle before running on without it (default 2)")
+                   help="lockstep: seconds to wait for the TCU's answer to a cycle, then run on "
+                   "without it (default 2)")
     p.add_argument("--startup-timeout", type=cli.positive_float, default=None,
                    help="lockstep: seconds to wait for the TCU at the start (default 60)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
