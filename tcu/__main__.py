@@ -38,8 +38,8 @@ def build_parser() -> cli.ArgumentParser:
     p.add_argument("--channel", default=None, help="python-can channel (else $CAN_CHANNEL)")
     p.add_argument("--realtime", action="store_true", help="own 10 ms wall-clock cycle instead of lockstep")
     p.add_argument("--peer-timeout", type=cli.positive_float, default=None,
-                   help="seconds without the plant, then 1 s on the own clock and exit 2 "
-                   "(default 2)")
+                   help="seconds without the plant before giving up with exit 2 (lockstep: "
+                   "after 1 s more on the own clock; default 2)")
     p.add_argument("--timing-out", default=None, metavar="FILE",
                    help="real time: write each cycle's wake-up time (monotonic s) to FILE, one a line")
     p.add_argument("--first-timeout", type=cli.positive_float, default=None,
