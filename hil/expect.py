@@ -57,9 +57,10 @@ def _codes():
     return FaultCode, ShiftPhase
 
 
-def _release_threshold() -> float:
+def _release_threshold(calibration: str | None) -> float:
+    """acl.release_threshold of the calibration the run's TCU used (None: the shipped)."""
     from tcu.calibration import load_calibration
-    return float(load_calibration().acl.release_threshold)
+    return float(load_calibration(calibration).acl.release_threshold)
 
 
 def evaluate(scenario: dict[str, Any], trace: DecodedTrace, truth: dict[str, np.ndarray] | None,
@@ -155,7 +156,7 @@ def evaluate(scenario: dict[str, Any], trace: DecodedTrace, truth: dict[str, np.
             cond = ok_ph & ok_limp & (tt >= t_ref - EPS)
             if "LIMP" in phases:
                 # LIMP: no torque intervention, ACL released (the TCU's own commands)
-                cond &= _tcu_released_at(trace, tt, times)
+                cond &= _tcu_released_at(trace, tt, times, _release_threshold(meta.get("calibration")))
             idx = np.nonzero(cond)[0]
             t_safe = float(tt[idx[0]]) if len(idx) else None
             lim = expect["safe_within_s"]
@@ -262,14 +263,13 @@ def evaluate(scenario: dict[str, Any], trace: DecodedTrace, truth: dict[str, np.
     return checks, measured
 
 
-def _tcu_released_at(trace: DecodedTrace, tt: np.ndarray, times) -> np.ndarray:
+def _tcu_released_at(trace: DecodedTrace, tt: np.ndarray, times, thr: float) -> np.ndarray:
     """Per TCU_Status sample: the TCU's torque request is NONE and its ACL request under
     the release threshold in the same cycle."""
     out = np.zeros(len(tt), bool)
     tq, act = trace.get("TCU_EngineTorqueReq"), trace.get("TCU_ActuatorReq")
     if tq is None or act is None or not len(tq) or not len(act):
         return out
-    thr = _release_threshold()
     none = dict(zip(np.round(times(tq) / CYCLE_S).astype(int), tq["TqReqType"].astype(int) == 0))
     rel = dict(zip(np.round(times(act) / CYCLE_S).astype(int), act["ACL_TqReq"] <= thr + EPS))
     for i, k in enumerate(np.round(tt / CYCLE_S).astype(int)):

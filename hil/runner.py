@@ -534,6 +534,7 @@ def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | N
     from hil import plot, report
     meta = {"scenario": sc.name, "scenario_def": sc.to_dict(), "transport": kind, "mode": mode,
             "killed": killed, "child_last_lines": {c.name: c.last_line for c in children},
+            "calibration": opts.calibration,
             "wall_time_s": wall, "strategy": strategy, "loop_wall_time_s": _plant_loop_wall(children),
             "exit_codes": {c.name: c.proc.returncode for c in children},
             "realtime": _realtime_stats(children) if mode == "realtime" else None,

@@ -31,6 +31,7 @@ from typing import Any, Callable, Iterable
 
 import can
 
+from dbc.codec import MessageStatus
 from hil.scenario import Scenario
 
 CYCLE_S = 0.010                 # TCU cycle and lockstep step
@@ -66,12 +67,7 @@ class TcuLost(LockstepTimeout):
     end without it (the ECUs' own timeouts acted) and wrote its files."""
 
 
-def _lost_statuses():
-    from dbc.codec import MessageStatus
-    return frozenset((MessageStatus.STALE, MessageStatus.INVALID))
-
-
-_LOST = _lost_statuses()
+_LOST = frozenset((MessageStatus.STALE, MessageStatus.INVALID))   # a TCU message heard, then lost
 
 
 # --------------------------------------------------------------------------- helpers
@@ -136,11 +132,7 @@ class _Ranges:
     so that a model excursion (a shaft turning backwards on a grade) never makes the
     encoder raise."""
 
-    def __init__(self, db=None):
-        if db is None:
-            import cantools
-            from dbc import DBC_PATH
-            db = cantools.database.load_file(str(DBC_PATH))
+    def __init__(self, db):
         self.rng: dict[tuple[str, str], tuple[float, float]] = {}
         self.choices: dict[tuple[str, str], dict[str, int]] = {}
         for m in db.messages:
@@ -211,7 +203,7 @@ class PlantNode:
         factory = model_factory or plant_model.Plant
         self.model = factory(self.vehicle, dt=PLANT_DT_S, gear=scenario.gear0, v0=scenario.v0_mps)
         self.runmode = runmode
-        self.ranges = _Ranges(getattr(codec, "db", None))   # the ranges of the DBC in use
+        self.ranges = _Ranges(codec.db)           # the ranges of the DBC in use
         self.tau5 = _tau5(self.vehicle)
         self.k = -1
         self.truth: list[tuple] = []              # rows kept until stream_truth() is called
