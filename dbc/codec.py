@@ -14,7 +14,7 @@ Speed: cantools does the bit packing with its compiled codecs (``scaling=False``
 ``strict=False``: the range check and the scaling are done here, on raw integers, so
 they are exact), the CRC is a table lookup verified against cantools'
 ``compute_profile2_crc`` (see :mod:`dbc.e2e`). About 6 us to encode and 4 us to
-decode a frame on an idle development machine (``python -m dbc.bench``).
+decode a frame on an idle development machine (``python -m tools.bench_codec``).
 """
 from __future__ import annotations
 
@@ -71,7 +71,8 @@ class MessageStatus(str, enum.Enum):
 
 
 # value tables of aclamt.dbc as Python enums: defined in dbc/enums.py, re-exported here
-from .enums import (  # noqa: F401
+from .enums import (  # noqa: F401,E402
+    SIGNAL_ENUMS,
     RunMode,
     RunState,
     TqReqType,
@@ -87,32 +88,8 @@ from .enums import (  # noqa: F401
     ShiftPhase,
     FaultCode,
 )
-
-
-SIGNAL_ENUMS: dict[tuple[str, str], type[enum.IntEnum]] = {
-    ("HIL_Sync", "RunMode"): RunMode,
-    ("HIL_Sync", "RunState"): RunState,
-    ("TCU_EngineTorqueReq", "TqReqType"): TqReqType,
-    ("TCU_EngineTorqueReq", "TqReqPath"): TqReqPath,
-    ("TCU_ActuatorReq", "SleeveTarget12"): SleeveTarget12,
-    ("TCU_ActuatorReq", "SleeveTarget34"): SleeveTarget34,
-    ("ECU_Engine1", "TqIntervState"): TqReqType,
-    ("ECU_Engine2", "EngineState"): EngineState,
-    ("GBX_Actuators", "ACL_State"): ClutchState,
-    ("GBX_Actuators", "CL_State"): ClutchState,
-    ("VEH_Dynamics", "BrakeSwitch"): BrakeSwitch,
-    ("TCU_Status", "Strategy"): Strategy,
-    ("TCU_Status", "LimpMode"): LimpMode,
-    ("TCU_Status", "CurrentGear"): Gear,
-    ("TCU_Status", "TargetGear"): Gear,
-    ("TCU_Status", "ShiftPhase"): ShiftPhase,
-    ("TCU_Status", "FaultCode"): FaultCode,
-}
-"""Which enum decodes which (message, signal); each mirrors the DBC's VAL_ table."""
-
-
-class CodecError(ValueError):
-    """The DBC does not fit the codec's assumptions (raised by Codec())."""
+from . import contract  # noqa: E402 - the contract is below the codec
+from .contract import CodecError  # noqa: E402,F401 - re-exported
 
 
 class EncodeError(ValueError):
@@ -351,7 +328,6 @@ class Codec:
                  timeout_cycles: float = TIMEOUT_CYCLES,
                  max_bad_counter: int = MAX_BAD_COUNTER,
                  check_contract: bool = True) -> None:
-        from . import contract
         self.timeout_cycles = timeout_cycles
         self.max_bad_counter = max_bad_counter
         self.messages: dict[str, MessageSpec] = {}

@@ -11,7 +11,7 @@ What must hold, for every message below: the frame id, the length, the cycle tim
 encoders fill every signal of a message, so one more is as wrong as one less), each
 with the same start bit, length, byte order, signedness, scale, offset and integer
 type; and the value tables equal to the enums of :mod:`dbc.enums`
-(``dbc.codec.SIGNAL_ENUMS``). Ranges (``[min|max]``) are the DBC's own and are not
+(``dbc.enums.SIGNAL_ENUMS``). Ranges (``[min|max]``) are the DBC's own and are not
 part of the contract. Messages the DBC has beyond these are left alone (the codec still
 needs them to be E2E-protected).
 
@@ -33,7 +33,7 @@ from pathlib import Path
 from typing import Any, Iterator
 
 from . import DBC_PATH
-from .codec import CodecError, SIGNAL_ENUMS
+from .enums import SIGNAL_ENUMS
 
 MAX_LISTED = 3
 """Problems spelt out in the one-line message; the rest are counted."""
@@ -96,6 +96,10 @@ MESSAGES: dict[str, tuple[int, int, int, int, dict[str, str]]] = {
 }
 
 _LAYOUT = re.compile(r"^(\d+)\|(\d+)@([01])([+-]) \(([-0-9.eE]+),([-0-9.eE]+)\)$")
+
+
+class CodecError(ValueError):
+    """The DBC does not fit the codec's assumptions (raised by ``dbc.codec.Codec()``)."""
 
 
 class ContractError(CodecError):

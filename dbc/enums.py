@@ -133,3 +133,25 @@ class FaultCode(enum.IntEnum):
 
 
 __all__ = ['RunMode', 'RunState', 'TqReqType', 'TqReqPath', 'SleeveTarget12', 'SleeveTarget34', 'EngineState', 'ClutchState', 'BrakeSwitch', 'Strategy', 'LimpMode', 'Gear', 'ShiftPhase', 'FaultCode']
+
+
+SIGNAL_ENUMS: dict[tuple[str, str], type[enum.IntEnum]] = {
+    ("HIL_Sync", "RunMode"): RunMode,
+    ("HIL_Sync", "RunState"): RunState,
+    ("TCU_EngineTorqueReq", "TqReqType"): TqReqType,
+    ("TCU_EngineTorqueReq", "TqReqPath"): TqReqPath,
+    ("TCU_ActuatorReq", "SleeveTarget12"): SleeveTarget12,
+    ("TCU_ActuatorReq", "SleeveTarget34"): SleeveTarget34,
+    ("ECU_Engine1", "TqIntervState"): TqReqType,
+    ("ECU_Engine2", "EngineState"): EngineState,
+    ("GBX_Actuators", "ACL_State"): ClutchState,
+    ("GBX_Actuators", "CL_State"): ClutchState,
+    ("VEH_Dynamics", "BrakeSwitch"): BrakeSwitch,
+    ("TCU_Status", "Strategy"): Strategy,
+    ("TCU_Status", "LimpMode"): LimpMode,
+    ("TCU_Status", "CurrentGear"): Gear,
+    ("TCU_Status", "TargetGear"): Gear,
+    ("TCU_Status", "ShiftPhase"): ShiftPhase,
+    ("TCU_Status", "FaultCode"): FaultCode,
+}
+"""Which enum decodes which (message, signal); each mirrors the DBC's VAL_ table."""

@@ -9,14 +9,14 @@
     hil vm-run ...              hil.vm.main(argv): a command in the SocketCAN micro-VM
 
 Exit codes (hil run; docs/hil.md): 0 done, 1 a file refused (one line: the file, the
-key, the reason), 2 a wrong argument (one line on stderr, ``hil.cli``) or a child died
+key, the reason), 2 a wrong argument (one line on stderr, ``canbus.cli``) or a child died
 or hung, 3 transport, 4 ``--check`` and a target failed, 130 Ctrl-C.
 """
 from __future__ import annotations
 
 import sys
 
-from hil import cli
+from canbus import cli
 
 
 def _add_run(sub) -> None:
@@ -111,7 +111,7 @@ def _add_scenarios(sub) -> None:
 
 
 def _do_scenarios(args) -> int:
-    from hil import scenario
+    from plant import scenario
     for name in scenario.list_scenarios():
         s = scenario.load(name)
         print(f"{name:24} {s.duration_s:5.1f} s  {s.strategy or '-':4} {s.description}")
@@ -125,25 +125,9 @@ def _add_hub(sub) -> None:
 
 
 def _do_hub(args) -> int:
-    import time
-    from hil import transport as tr
-    port = args.port or tr.HUB_DEFAULT_PORT
-    try:
-        hub = tr.Hub(port).start()
-    except tr.TransportError as e:
-        print(f"hil: {e}", file=sys.stderr)
-        return 3
-    print(f"hil: hub on {hub.url}; in other terminals: CAN_INTERFACE=remote CAN_CHANNEL={hub.url} "
-          f"python -m tcu / python -m plant (Ctrl-C stops)", flush=True)
-    try:
-        while hub.alive():
-            time.sleep(0.5)
-        print("hil: the hub exited", file=sys.stderr)
-        return 3
-    except KeyboardInterrupt:
-        return 0
-    finally:
-        hub.stop()
+    from canbus import bus, hub
+    return hub.serve(args.port or bus.HUB_DEFAULT_PORT,
+                     say=lambda *a, **k: print("hil:", *a, **k))
 
 
 def build_parser() -> cli.ArgumentParser:
@@ -164,7 +148,7 @@ def main(argv: list[str] | None = None) -> int:
         from hil import vm
         return vm.main(argv[1:]) or 0
     p = build_parser()
-    args = p.parse_args(argv)         # a wrong argument: one line, exit 2 (hil.cli)
+    args = p.parse_args(argv)         # a wrong argument: one line, exit 2 (canbus.cli)
     p.require_verb(args)
     try:
         return args.func(args)

@@ -1,5 +1,5 @@
 """Checks of a fault run against the reaction its scenario expects ([expect], see
-hil/scenario.py), and the checks every run with faults must pass.
+plant/scenario.py), and the checks every run with faults must pass.
 
 Inputs are the run's files: trace.log (what was on the bus, decoded on the simulated
 time axis of hil/trace.py), plant.csv (the plant's truth, written as it goes: a plant
@@ -352,7 +352,7 @@ def _fault_cycles(scenario: dict[str, Any], name: str, k_last: int) -> set[int]:
     """Cycles in which an injected bus fault may explain a missing frame of ``name``:
     the fault's window, plus its delay for a delay fault."""
     out: set[int] = set()
-    from hil.scenario import SENSOR_MESSAGES
+    from plant.scenario import SENSOR_MESSAGES
     for f in scenario.get("faults") or []:
         if f["kind"] not in ("drop", "delay", "freeze_counter", "crc"):
             continue

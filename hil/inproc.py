@@ -1,4 +1,4 @@
-"""The closed loop in ONE process on an in-process bus: ``dbc.bus.LocalBus`` by default
+"""The closed loop in ONE process on an in-process bus: ``canbus.bus.LocalBus`` by default
 (python-can ``virtual``'s behaviour without its per-receiver deepcopy), or python-can's
 own ``virtual`` (``bus="virtual"``); both give the same trace, frame for frame.
 
@@ -18,7 +18,7 @@ from typing import Any, Callable
 
 import can
 
-from hil.scenario import Scenario
+from plant.scenario import Scenario
 from hil.trace import TraceWriter
 
 
@@ -38,7 +38,7 @@ def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
         record: bool = True, bus: str = "local", dbc: str | Path | None = None) -> InprocResult:
     """Run ``scenario`` to its end; with ``out``, write trace.log, plant.csv and
     events.json there (the report is made by the caller). ``bus``: "virtual" (python-can)
-    or "local" (``dbc.bus.LocalBus``: the same behaviour, a quarter of the cost). ``dbc``:
+    or "local" (``canbus.bus.LocalBus``: the same behaviour, a quarter of the cost). ``dbc``:
     a DBC file for both nodes instead of dbc/aclamt.dbc (it must match the contract)."""
     from plant.restbus import PlantNode, LockstepMaster, LockstepTimeout, TCU_FRAMES
     from tcu.node import TcuNode, LockstepFollower
@@ -48,7 +48,7 @@ def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
     tcu = TcuNode(calibration, strategy=strategy or scenario.strategy, codec=Codec(dbc))
     channel = f"hil-inproc-{uuid.uuid4().hex[:8]}"
     if bus == "local":
-        from dbc.bus import LocalBus
+        from canbus.bus import LocalBus
 
         def make():
             return LocalBus(channel=channel)
@@ -112,14 +112,14 @@ def main(argv: list[str] | None = None) -> int:
     """``python -m hil.inproc [SCENARIO] [--repeat N] [--out DIR]``: run the closed loop
     in one process and print simulated time over wall time (a benchmark of plant, codec
     and TCU together, without any transport)."""
-    from hil import cli
-    from hil import scenario as scn
+    from canbus import cli
+    from plant import scenario as scn
     ap = cli.ArgumentParser(prog="python -m hil.inproc", description=main.__doc__)
     ap.add_argument("scenario", nargs="?", default=None)
     ap.add_argument("--repeat", type=cli.positive_int, default=3)
     ap.add_argument("--out", type=cli.out_dir, default=None, help="also write trace.log, plant.csv, events.json")
     ap.add_argument("--bus", choices=("virtual", "local"), default="local",
-                    help="python-can virtual (default) or dbc.bus.LocalBus")
+                    help="python-can virtual (default) or canbus.bus.LocalBus")
     args = ap.parse_args(argv)
     try:
         sc = scn.load(args.scenario)

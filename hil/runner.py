@@ -26,8 +26,9 @@ from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any, Callable
 
-from hil import scenario as scn
-from hil import transport as tr
+from plant import scenario as scn
+from canbus import bus as canbus_bus
+from canbus.hub import Hub
 from hil.trace import TraceWriter
 
 EXIT_OK, EXIT_CONFIG, EXIT_CHILD, EXIT_TRANSPORT, EXIT_TARGETS, EXIT_INT = 0, 1, 2, 3, 4, 130
@@ -210,7 +211,7 @@ class Child:
         return f"exit code {rc}"
 
 
-def _child_env(cfg: tr.BusConfig, extra: dict[str, str]) -> dict[str, str]:
+def _child_env(cfg: canbus_bus.BusConfig, extra: dict[str, str]) -> dict[str, str]:
     env = dict(os.environ)
     env.update(cfg.env())
     env.update(extra)
@@ -320,8 +321,8 @@ def run(opts: RunOptions) -> RunResult:
             pass
     strategy = opts.strategy or sc.strategy
     try:
-        kind, cfg = tr.choose(opts.transport, opts.port)
-    except tr.TransportError as e:
+        kind, cfg = canbus_bus.choose_transport(opts.transport)
+    except canbus_bus.BusOpenError as e:
         say(str(e))
         return RunResult(EXIT_TRANSPORT, out, None, str(e))
     mode = "realtime" if opts.realtime else "lockstep"
@@ -343,11 +344,11 @@ def run(opts: RunOptions) -> RunResult:
     interrupted = False
     try:
         if kind == "hub":
-            hub = tr.Hub(opts.port, log_path=out / "hub.log")
+            hub = Hub(opts.port, log_path=out / "hub.log")
             hub.start()
-            cfg = hub.config
+            cfg = hub.bus_config
             say(f"hub on {hub.url}")
-        bus = tr.open_bus(cfg.interface, cfg.channel)
+        bus = canbus_bus.open_bus(cfg.interface, cfg.channel)
         recorder = Recorder(bus, TraceWriter(out / "trace.log",
                                              channel=cfg.channel if kind == "socketcan" else "hub0"))
         recorder.start()
@@ -388,7 +389,7 @@ def run(opts: RunOptions) -> RunResult:
         code, message = _supervise(plant, tcu, recorder, hub, sc, opts)
     except RunError as e:
         code, message = e.code, str(e)
-    except tr.TransportError as e:
+    except canbus_bus.BusOpenError as e:
         code, message = EXIT_TRANSPORT, str(e)
     except KeyboardInterrupt:
         interrupted = True

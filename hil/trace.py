@@ -21,7 +21,7 @@ import numpy as np
 
 from dbc import DBC_PATH
 
-CYCLE_S = 0.010
+from dbc.protocol import CYCLE_S  # noqa: E402,F401
 SYNC_ID = 0x010
 TCU_IDS = (0x0A0, 0x0A8, 0x200)
 _LINE = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{3,8})#([0-9A-Fa-f]*)")
@@ -32,11 +32,11 @@ def load_db():
 
 
 class TraceWriter:
-    """Every frame to a candump -L file (``dbc.log``'s writer), flushed often enough
+    """Every frame to a candump -L file (``canbus.log``'s writer), flushed often enough
     that a crash keeps the trace."""
 
     def __init__(self, path: str | Path, channel: str = "vcan0", flush_every: int = 200):
-        from dbc import log as dbc_log
+        from canbus import log as dbc_log
         self.path = Path(path)
         self.channel = channel
         self._w = dbc_log.open_writer(self.path, channel=channel)

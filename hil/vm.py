@@ -877,7 +877,7 @@ def compare_frames(got: Sequence[tuple], want: Sequence[tuple], max_errors: int 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """CLI: ``hil.vm.main(["--out", "OUT", "--", "cmd", ...])``; wire it as ``hil vm-run``."""
-    from hil.cli import ArgumentParser, positive_float, positive_int as count
+    from canbus.cli import ArgumentParser, positive_float, positive_int as count
     ap = ArgumentParser(
         prog="python -m hil.vm",
         description="Run a command inside a QEMU micro-VM with a real SocketCAN vcan0, "

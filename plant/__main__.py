@@ -4,7 +4,7 @@
     CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ python -m plant
 
 Exit codes: 0 done, 1 a bad scenario / vehicle / DBC file (one line naming the file,
-the key and the reason), 2 a wrong argument (one line on stderr, ``hil.cli``) or the
+the key and the reason), 2 a wrong argument (one line on stderr, ``canbus.cli``) or the
 TCU did not answer (lockstep: at the start, or mid-run, after which the plant ran the
 scenario to its end without it), 3 the bus could not be opened or failed, 130
 interrupted (Ctrl-C), 143 terminated. The truth files in --out are written in every
@@ -17,7 +17,8 @@ import sys
 import time
 from pathlib import Path
 
-from hil import cli
+from canbus import cli
+from dbc.protocol import RunMode
 
 EXIT_OK, EXIT_CONFIG, EXIT_PEER, EXIT_BUS, EXIT_INT, EXIT_TERM = 0, 1, 2, 3, 130, 143
 
@@ -53,8 +54,8 @@ def _on_term(signum, frame):
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _on_term)
-    from hil import scenario as scn
-    from hil.transport import TransportError, open_bus
+    from plant import scenario as scn
+    from canbus.bus import BusOpenError, open_bus
     try:
         sc = scn.load(args.scenario)
     except scn.ScenarioError as e:
@@ -75,7 +76,7 @@ def main(argv: list[str] | None = None) -> int:
     from plant import restbus
     try:
         node = restbus.PlantNode(sc, vehicle=vehicle, codec=codec,
-                                 runmode=restbus.RUNMODE_REALTIME if args.realtime else restbus.RUNMODE_LOCKSTEP)
+                                 runmode=RunMode.REALTIME if args.realtime else RunMode.LOCKSTEP)
     except ValueError as e:
         _say(f"refused: {e}")
         return EXIT_CONFIG
@@ -84,7 +85,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     try:
         bus = open_bus(args.interface, args.channel)
-    except TransportError as e:
+    except BusOpenError as e:
         _say(str(e))
         return EXIT_BUS
 

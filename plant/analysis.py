@@ -10,8 +10,7 @@ import math
 
 from .params import Vehicle, load_vehicle
 
-RPM = 30.0 / math.pi
-RAD_S = math.pi / 30.0
+from dbc.protocol import RAD_S_PER_RPM as RAD_S, RPM_PER_RAD_S as RPM  # noqa: E402
 
 
 def tau(vehicle: Vehicle, gear: int) -> float:

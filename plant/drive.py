@@ -12,7 +12,7 @@ from __future__ import annotations
 
 from .model import PATH_FAST, RAD_S, TQ_EXACT, TQ_NONE, Plant
 
-TICK = 0.01                   # command update period [s] (the TCU cycle)
+from dbc.protocol import CYCLE_S as TICK  # command update period [s] (the TCU cycle)  # noqa: E402
 SHIFT_RPM = 3500.0            # upshift threshold (paper section 6)
 
 

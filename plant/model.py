@@ -31,8 +31,7 @@ from collections import namedtuple
 
 from .params import Vehicle, load_vehicle
 
-RPM = 30.0 / math.pi          # rad/s -> rpm
-RAD_S = math.pi / 30.0        # rpm -> rad/s
+from dbc.protocol import RAD_S_PER_RPM as RAD_S, RPM_PER_RAD_S as RPM  # noqa: E402
 
 # DBC value tables
 TQ_NONE, TQ_LIMIT_DOWN, TQ_RAISE, TQ_EXACT = 0, 1, 2, 3

@@ -32,22 +32,18 @@ from typing import Any, Callable, Iterable
 import can
 
 from dbc.codec import MessageStatus
-from hil.scenario import Scenario
+from dbc.protocol import (CYCLE_S, RPM_PER_RAD_S, SENSOR_MESSAGES as SENSOR_FRAMES, TCU_FRAMES,
+                          RunMode, RunState)
+from plant.scenario import Scenario
 
-CYCLE_S = 0.010                 # TCU cycle and lockstep step
 PLANT_DT_S = 0.001              # model step
 STEPS_PER_CYCLE = 10
 ENGINE2_EVERY = 2               # ECU_Engine2 every 2nd cycle (20 ms)
-TCU_FRAMES = ("TCU_EngineTorqueReq", "TCU_ActuatorReq", "TCU_Status")
-SENSOR_FRAMES = ("ECU_Engine1", "ECU_Engine2", "GBX_Speeds", "GBX_Actuators", "VEH_Dynamics")
-RUNMODE_LOCKSTEP, RUNMODE_REALTIME = 0, 1
-RUNSTATE_INIT, RUNSTATE_RUN, RUNSTATE_STOP = 0, 1, 2
 BRAKE_SWITCH_ON_BAR = 0.5       # brake light switch threshold
 ECHO_TIMEOUT_S = 2.0            # lockstep: wall time the plant waits for the TCU's echoes
                                 # before it declares the TCU lost and runs on without it
 ECHO_RESEND_S = 0.5             # lockstep: re-send the same cycle's frames after this
 STARTUP_TIMEOUT_S = 60.0        # lockstep: wall time for the TCU to answer cycle 0
-RPM_PER_RAD_S = 30.0 / math.pi
 
 # plant.csv: true signals at 10 ms, for the report and the plot (SI but speeds in rpm)
 TRUTH_COLUMNS = (
@@ -192,7 +188,7 @@ class PlantNode:
     """
 
     def __init__(self, scenario: Scenario, vehicle: Any = None, codec: Any = None,
-                 runmode: int = RUNMODE_LOCKSTEP, model_factory: Callable | None = None):
+                 runmode: int = RunMode.LOCKSTEP, model_factory: Callable | None = None):
         from plant import model as plant_model, params as plant_params
         if codec is None:
             from dbc.codec import Codec
@@ -389,7 +385,7 @@ class PlantNode:
             if name == "ECU_Engine2" and k % ENGINE2_EVERY:
                 continue
             out.extend(self._encode(name, vals[name], t))
-        runstate = RUNSTATE_INIT if k == 0 else RUNSTATE_RUN
+        runstate = RunState.INIT if k == 0 else RunState.RUN
         sync = self.sync_frame(k, runstate)
         sf = self._bus_fault("HIL_Sync", t)
         if sf is None or sf.kind != "drop":
@@ -397,7 +393,7 @@ class PlantNode:
         return out
 
     def stop_frame(self) -> can.Message:
-        return self.sync_frame(max(self.k, 0) + 1, RUNSTATE_STOP)
+        return self.sync_frame(max(self.k, 0) + 1, RunState.STOP)
 
     def _integrate(self) -> None:
         """10 x 1 ms with the latest commands; driver inputs and plant faults are

@@ -7,7 +7,7 @@ It follows the plant's HIL_Sync (lockstep, default) or runs its own 10 ms clock
 (--realtime), and ends when the plant sends HIL_Sync RunState=STOP.
 
 Exit codes: 0 the plant ended the run, 1 a bad calibration / DBC file (one line naming
-the file, the key and the reason), 2 a wrong argument (one line on stderr, ``hil.cli``)
+the file, the key and the reason), 2 a wrong argument (one line on stderr, ``canbus.cli``)
 or the plant went silent, 3 the bus could not be opened or failed, 130 interrupted
 (Ctrl-C), 143 terminated.
 """
@@ -17,7 +17,7 @@ import signal
 import sys
 import time
 
-from hil import cli
+from canbus import cli
 
 EXIT_OK, EXIT_CONFIG, EXIT_PEER, EXIT_BUS, EXIT_INT, EXIT_TERM = 0, 1, 2, 3, 130, 143
 READY_LINE = "tcu: ready"
@@ -54,7 +54,7 @@ def _on_term(signum, frame):
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _on_term)
-    from hil.transport import TransportError, open_bus
+    from canbus.bus import BusOpenError, open_bus
     from tcu import calibration as tcal
     try:
         cal = tcal.load_calibration(args.calibration)
@@ -75,7 +75,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     try:
         bus = open_bus(args.interface, args.channel)
-    except TransportError as e:
+    except BusOpenError as e:
         _say(str(e))
         return EXIT_BUS
     kw = {}

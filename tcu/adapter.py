@@ -14,7 +14,7 @@ from typing import Any, Mapping
 
 from tcu.types import MsgStatus, RX_MESSAGES, TcuInputs, TcuOutputs
 
-RPM = math.pi / 30.0     # rad/s per rpm
+from dbc.protocol import RAD_S_PER_RPM as RPM  # rad/s per rpm  # noqa: E402
 MM = 1.0e-3              # m per mm
 KPH = 1.0 / 3.6          # m/s per km/h
 PCT = 0.01               # 1 per %

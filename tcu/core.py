@@ -33,7 +33,7 @@ from tcu.types import (ClutchState, EngineState, FaultCode as F, Gear, MsgStatus
                        ShiftPhase as P, SleeveTarget as S, Strategy, TcuInputs, TcuOutputs,
                        TcuState, TqReqPath, TqReqType as Q)
 
-RPM = math.pi / 30.0   # rad/s per rpm
+from dbc.protocol import RAD_S_PER_RPM as RPM  # rad/s per rpm  # noqa: E402
 MM = 1.0e-3            # m per mm
 
 

@@ -59,7 +59,7 @@ def write(doc: Path = DOC) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from hil import cli                  # one-line argument errors, as every entry point
+    from canbus import cli                  # one-line argument errors, as every entry point
     ap = cli.ArgumentParser(prog="python -m tcu.diagram", description=__doc__.splitlines()[0])
     ap.add_argument("--write", action="store_true", help="refresh the generated part of docs/tcu.md")
     args = ap.parse_args(argv)

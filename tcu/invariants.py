@@ -23,7 +23,7 @@ import math
 
 from tcu.types import MsgStatus, ShiftPhase as P, SleeveTarget as S, TcuInputs, TcuOutputs
 
-RPM = math.pi / 30.0
+from dbc.protocol import RAD_S_PER_RPM as RPM  # rad/s per rpm  # noqa: E402
 MM = 1.0e-3
 TIEUP_ALLOWED = (P.HANDOVER, P.RELEASE, P.MOTORING_ASSIST)
 TIEUP_HOLD_ONLY = (P.DISENGAGE, P.ABORT)

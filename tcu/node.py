@@ -24,13 +24,11 @@ from typing import Any, Callable
 
 import can
 
-CYCLE_S = 0.010
-TX_FRAMES = ("TCU_EngineTorqueReq", "TCU_ActuatorReq", "TCU_Status")
-RUNSTATE_INIT, RUNSTATE_RUN, RUNSTATE_STOP = 0, 1, 2
+from dbc.protocol import CYCLE_S, STRATEGY_BY_NAME, TCU_FRAMES as TX_FRAMES, RunState
+
 PEER_TIMEOUT_S = 2.0           # wall time without a HIL_Sync (lockstep) or any plant frame (real time)
 RUN_ON_S = 1.0                 # lockstep: own-clock time the TCU runs on after the plant went silent
 FIRST_FRAME_TIMEOUT_S = 120.0  # wall time to wait for the plant at the start
-STRATEGY_NAMES = {"acl": 0, "amt": 1, "mt": 2}
 
 
 class PeerLost(RuntimeError):
@@ -117,7 +115,7 @@ def _signals(adapter, outputs) -> dict[str, dict]:
 
 def _with_strategy(cal, strategy: str, tcal):
     strategy = strategy.lower()
-    if strategy not in STRATEGY_NAMES:
+    if strategy not in STRATEGY_BY_NAME:
         raise ValueError(f"strategy {strategy!r} is not one of acl, amt, mt")
     f = getattr(tcal, "with_strategy", None)
     if callable(f):
@@ -125,7 +123,7 @@ def _with_strategy(cal, strategy: str, tcal):
     import dataclasses
     if dataclasses.is_dataclass(cal) and any(fl.name == "strategy" for fl in dataclasses.fields(cal)):
         cur = getattr(cal, "strategy")
-        val = STRATEGY_NAMES[strategy] if isinstance(cur, int) else strategy
+        val = STRATEGY_BY_NAME[strategy] if isinstance(cur, int) else strategy
         return dataclasses.replace(cal, strategy=val)
     raise RuntimeError("the calibration has no strategy to override")
 
@@ -165,12 +163,12 @@ class LockstepFollower:
             return False
         k = int(_num(res.values["StepCounter"]))
         state = int(_num(res.values["RunState"]))
-        if state == RUNSTATE_STOP:
+        if state == RunState.STOP:
             self.stopped = True
             return False
         if k == self.last_k:
             return False             # same cycle, other bytes: not ours to answer twice
-        if state == RUNSTATE_INIT and self.last_k is not None:
+        if state == RunState.INIT and self.last_k is not None:
             self.node.reset()        # a new run of the plant against this TCU
         self._step(k)
         self.last_sync_data = bytes(msg.data)
@@ -241,7 +239,7 @@ class LockstepFollower:
                 if msg is not None:
                     if msg.arbitration_id == self.sync_id and not msg.is_extended_id:
                         res = self.node.receive(msg, (k0 + i) * CYCLE_S)
-                        if res.ok and int(_num(res.values["RunState"])) == RUNSTATE_STOP:
+                        if res.ok and int(_num(res.values["RunState"])) == RunState.STOP:
                             self.stopped = True
                             return
                     else:
@@ -286,7 +284,7 @@ class RealtimeTcu:
             self.last_rx = now
             if res.name == "HIL_Sync":
                 self.last_k = int(_num(res.values["StepCounter"]))
-                if int(_num(res.values["RunState"])) == RUNSTATE_STOP:
+                if int(_num(res.values["RunState"])) == RunState.STOP:
                     self.stopped = True
 
     def run(self) -> None:

@@ -12,7 +12,7 @@ import math
 
 from tcu.types import ShiftKind
 
-RPM = math.pi / 30.0  # rad/s per rpm (unit conversion, not a calibration)
+from dbc.protocol import RAD_S_PER_RPM as RPM  # rad/s per rpm  # noqa: E402
 
 
 def interp(xs, ys, x: float) -> float:

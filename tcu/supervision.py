@@ -20,7 +20,7 @@ import math
 
 from tcu.types import ClutchState, EngineState, FaultCode as F, MsgStatus, TqReqType as Q
 
-RPM = math.pi / 30.0
+from dbc.protocol import RAD_S_PER_RPM as RPM  # rad/s per rpm  # noqa: E402
 
 
 def bit(code: int) -> int:

@@ -15,7 +15,7 @@ from dbc.enums import (  # noqa: F401
 )
 
 
-STRATEGY_BY_NAME = {"acl": Strategy.ACL_AMT, "amt": Strategy.AMT, "mt": Strategy.MT}
+from dbc.protocol import STRATEGY_BY_NAME  # noqa: E402,F401 - re-exported
 
 
 class SleeveTarget(IntEnum):
@@ -42,7 +42,7 @@ class ShiftKind(IntEnum):
     REENGAGE = 5        # re-engaging a gear from neutral while rolling
 
 
-RX_MESSAGES = ("ECU_Engine1", "ECU_Engine2", "GBX_Speeds", "GBX_Actuators", "VEH_Dynamics")
+from dbc.protocol import SENSOR_MESSAGES as RX_MESSAGES  # noqa: E402 - what the TCU reads
 
 
 @dataclass(frozen=True)

@@ -8,7 +8,7 @@ re-implements a node or a loop):
                        drive (tools.bench_plant.bench_drive): simulated s per wall s
   lockstep_inproc      plant + TCU + codec in one process (hil.inproc.run,
                        full_acceleration, no recording) on python-can ``virtual`` and on
-                       dbc.bus.LocalBus, interleaved; the two traces compared
+                       canbus.bus.LocalBus, interleaved; the two traces compared
   lockstep_hub         the same in two processes over the loopback hub, as ``python -m
                        hil run`` starts them: ``python -m tcu``, ``python -m plant``, the
                        runner's Recorder as third client (hil.runner.Recorder), and without
@@ -53,10 +53,10 @@ from dataclasses import asdict, dataclass
 from pathlib import Path
 from typing import Any
 
-from hil import cli
+from canbus import cli
 
 ROOT = Path(__file__).resolve().parent.parent
-CYCLE_S = 0.010
+from dbc.protocol import CYCLE_S, RunMode  # noqa: E402
 GOALS = {"lockstep_hub_rt": 10.0, "lockstep_inproc_rt": 30.0, "plant_only_rt": 100.0,
          "jitter_p99_ms": 1.0, "overruns": 0, "busload_diff_pct": 2.0, "busload_max_pct": 35.0,
          "rss_growth_pct": 5.0}
@@ -256,10 +256,11 @@ def bench_plant_only(b: Budget) -> dict[str, Any]:
 
 # -------------------------------------------------------- 2. one process, virtual
 def bench_inproc(b: Budget) -> dict[str, Any]:
-    """hil.inproc.run on python-can ``virtual`` and on dbc.bus.LocalBus (``bus="local"``),
+    """hil.inproc.run on python-can ``virtual`` and on canbus.bus.LocalBus (``bus="local"``),
     interleaved run by run (the same load for both); and whether the two traces are the
     same frame for frame (identifier, bytes, order)."""
-    from hil import inproc, scenario
+    from hil import inproc
+    from plant import scenario
     from hil.trace import read_frames
     sc = scenario.load(b.inproc_scenario)
     kinds = ("virtual", "local")
@@ -294,11 +295,11 @@ def _hub_lockstep_once(scenario: str, out: Path, record: bool, plant_trace: bool
     ``tools.bench --child ls-plant``, the same lockstep loop writing trace.log itself."""
     import re
 
-    from dbc.hub import Hub
-    from hil import scenario as scn
+    from canbus.hub import Hub
+    from plant import scenario as scn
     from hil.runner import Recorder
     from hil.trace import TraceWriter
-    from hil.transport import open_bus
+    from canbus.bus import open_bus
     from tcu.__main__ import READY_LINE
     out.mkdir(parents=True, exist_ok=True)
     procs: list[Proc] = []
@@ -384,7 +385,7 @@ def bench_runner_check(b: Budget, out: Path) -> dict[str, Any]:
 def _probe_frames():
     """One cycle's frames with mid-range values: plant's (ECU_Engine2 every 2nd cycle)
     and the TCU's three answers."""
-    from dbc.bench import typical_values
+    from tools.bench_codec import typical_values
     from dbc.codec import Codec
     c = Codec()
     tv = typical_values(c)
@@ -400,7 +401,7 @@ def _cycle_frames(plant, k: int):
 def _bus_factory(kind: str):
     import can
 
-    from dbc.bus import LocalBus
+    from canbus.bus import LocalBus
     if kind == "local":
         return lambda ch: LocalBus(ch)
     return lambda ch: can.Bus(interface="virtual", channel=ch)
@@ -408,7 +409,7 @@ def _bus_factory(kind: str):
 
 def rtt_virtual(cycles: int, recorder: bool, kind: str = "virtual") -> dict[str, Any]:
     """The protocol in one thread (as hil.inproc pumps it) on python-can ``virtual`` or
-    on dbc.bus.LocalBus (``kind="local"``)."""
+    on canbus.bus.LocalBus (``kind="local"``)."""
     import uuid
     plant_frames, tcu_frames = _probe_frames()
     ch = f"bench-rtt-{uuid.uuid4().hex[:8]}"
@@ -450,8 +451,8 @@ def rtt_hub(cycles: int, recorder: bool, out: Path) -> dict[str, Any]:
     frames), a second child the recorder (receives everything) when ``recorder``."""
     import can
 
-    from dbc.bus import open_bus
-    from dbc.hub import Hub
+    from canbus.bus import open_bus
+    from canbus.hub import Hub
     plant_frames, _ = _probe_frames()
     out.mkdir(parents=True, exist_ok=True)
     procs: list[Proc] = []
@@ -529,7 +530,7 @@ def bench_round_trip(b: Budget, out: Path) -> dict[str, Any]:
 
 # --------------------------------------------------- 5. real time over the hub
 def _child_rt_tcu(channel: str, timing_out: str, fifo: bool = False) -> int:
-    from hil.transport import open_bus
+    from canbus.bus import open_bus
     from tcu.node import RealtimeTcu, TcuNode
     if fifo:        # experiment: the TCU process at real-time priority (SCHED_FIFO 10)
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
@@ -568,12 +569,12 @@ def _child_rt_tcu(channel: str, timing_out: str, fifo: bool = False) -> int:
 
 
 def _child_rt_plant(channel: str, scenario: str, timing_out: str, fifo: bool = False) -> int:
-    from hil import scenario as scn
-    from hil.transport import open_bus
+    from plant import scenario as scn
+    from canbus.bus import open_bus
     from plant import restbus
     if fifo:
         os.sched_setscheduler(0, os.SCHED_FIFO, os.sched_param(10))
-    node = restbus.PlantNode(scn.load(scenario), runmode=restbus.RUNMODE_REALTIME)
+    node = restbus.PlantNode(scn.load(scenario), runmode=RunMode.REALTIME)
     bus = open_bus("remote", channel)
     clock = time.monotonic
     cycles: list[float] = []
@@ -612,9 +613,9 @@ def _child_ls_plant(channel: str, scenario: str, out_dir: str) -> int:
     LockstepMaster, truth streamed to plant.csv) with the trace written by the plant
     itself: every frame it sends and every frame it receives, in that order, which in
     lockstep is the bus's order. Prints the plant's own "scenario" and "done" lines."""
-    from hil import scenario as scn
+    from plant import scenario as scn
     from hil.trace import TraceWriter
-    from hil.transport import open_bus
+    from canbus.bus import open_bus
     from plant import restbus
     out = Path(out_dir)
     sc = scn.load(scenario)
@@ -718,10 +719,10 @@ def bench_realtime(b: Budget, out: Path, fifo: str = "") -> dict[str, Any]:
     """``fifo``: "" (normal scheduling, the bench proper), "tcu" (the TCU process at
     SCHED_FIFO 10) or "all" (TCU, plant and hub at SCHED_FIFO 10)."""
     from dbc.codec import Codec
-    from dbc.hub import Hub
+    from canbus.hub import Hub
     from hil.runner import Recorder
     from hil.trace import TraceWriter
-    from hil.transport import open_bus
+    from canbus.bus import open_bus
     out.mkdir(parents=True, exist_ok=True)
     sc_path = write_drive_scenario(out, b.realtime_s)
     procs: list[Proc] = []
@@ -847,7 +848,9 @@ def bench_rss(b: Budget, out: Path) -> dict[str, Any]:
     truth files written as in a real run): RSS sampled every 10 simulated seconds."""
     import gc
 
-    from hil import inproc, scenario
+    from hil import inproc
+
+    from plant import scenario
     sc = scenario.load(write_drive_scenario(out, b.rss_sim_s))
     samples: list[tuple[float, float]] = []
 
@@ -872,7 +875,7 @@ def bench_rss(b: Budget, out: Path) -> dict[str, Any]:
 
 def bench_rss_hub(b: Budget, out: Path) -> dict[str, Any]:
     """The same over the hub, two processes (no recorder): RSS of plant and TCU."""
-    from dbc.hub import Hub
+    from canbus.hub import Hub
     from tcu.__main__ import READY_LINE
     out.mkdir(parents=True, exist_ok=True)
     sc_path = write_drive_scenario(out, b.rss_hub_sim_s)
@@ -1059,7 +1062,7 @@ def goal_checks(s: dict[str, Any]) -> list[tuple[str, str, str, bool | None]]:
     if "lockstep_inproc_rt" in s:
         add("lockstep_inproc_rt (python-can virtual)", f(s["lockstep_inproc_rt"]) + "x", ">= 30x",
             s["lockstep_inproc_rt"] >= 30)
-        add("lockstep_inproc_rt (dbc.bus.LocalBus)", f(s["lockstep_inproc_local_rt"]) + "x", ">= 30x",
+        add("lockstep_inproc_rt (canbus.bus.LocalBus)", f(s["lockstep_inproc_local_rt"]) + "x", ">= 30x",
             s["lockstep_inproc_local_rt"] >= 30)
     if "lockstep_hub_rt" in s:
         add("lockstep_hub_rt (runner's 3 clients)", f(s["lockstep_hub_rt"]) + "x", ">= 10x",
@@ -1169,10 +1172,10 @@ def _child_hub_fast(argv: list[str]) -> int:
 
 
 class _hub_fast:
-    """Context: dbc.hub.Hub starts the experimental server (``--child hub-fast``)."""
+    """Context: canbus.hub.Hub starts the experimental server (``--child hub-fast``)."""
 
     def __enter__(self):
-        import dbc.hub as dh
+        import canbus.hub as dh
         self._dh, self._orig = dh, dh.hub_command
         dh.hub_command = lambda port, host="127.0.0.1", python=None: [
             python or sys.executable, "-m", "tools.bench", "--child", "hub-fast", "--",
@@ -1244,7 +1247,7 @@ def format_markdown(res: dict[str, Any]) -> str:
 
 def _child_echo(channel: str) -> int:
     """Round-trip probe, the TCU's side: three frames per HIL_Sync."""
-    from dbc.bus import open_bus
+    from canbus.bus import open_bus
     _, tcu_frames = _probe_frames()
     bus = open_bus("remote", channel)
     print("ready", flush=True)
@@ -1264,7 +1267,7 @@ def _child_echo(channel: str) -> int:
 
 def _child_sink(channel: str) -> int:
     """Round-trip probe, a recorder: receives everything until the probe's STOP."""
-    from dbc.bus import open_bus
+    from canbus.bus import open_bus
     bus = open_bus("remote", channel)
     print("ready", flush=True)
     n = 0

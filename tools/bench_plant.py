@@ -6,7 +6,7 @@ Runs the scripted 60 s drive of plant.drive (launch by clutch slip, three ACL up
 cruise, coast, braking to standstill; commands updated every 10 ms as a TCU would) N
 times and reports the median real-time factor and microseconds per plant step, plus
 the same for a steady cruise (commands constant). One process, one core. Not a test.
-Exit codes: 0 done, 1 a bad vehicle file, 2 a wrong argument (one line, ``hil.cli``).
+Exit codes: 0 done, 1 a bad vehicle file, 2 a wrong argument (one line, ``canbus.cli``).
 """
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ import time
 
 from plant.drive import ScriptedDrive
 from plant.model import Plant
-from hil import cli
+from canbus import cli
 from plant.params import VehicleFileError, load_vehicle
 
 

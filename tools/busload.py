@@ -79,7 +79,7 @@ def format_table(rows: list[MessageLoad], total: float, bitrate: int) -> str:
 def main(argv: list[str] | None = None) -> int:
     import cantools
 
-    from hil import cli
+    from canbus import cli
     parser = cli.ArgumentParser(prog="python -m tools.busload",
                                      description="Worst-case CAN bus load of a DBC.")
     parser.add_argument("dbc", nargs="?", default=None,

@@ -51,14 +51,15 @@ def _ms(v) -> str:
 
 
 def fault_scenarios() -> list[str]:
-    from hil import scenario as scn
+    from plant import scenario as scn
     return [n for n in scn.list_scenarios() if n.startswith("fault_")
             and scn.load(n).expect is not None]
 
 
 def run_all(out: Path, transport: str = "auto", only: list[str] | None = None,
             quiet: bool = False) -> list[dict]:
-    from hil import runner, scenario as scn
+    from hil import runner
+    from plant import scenario as scn
     rows = []
     for name in only or fault_scenarios():
         sc = scn.load(name)
@@ -154,7 +155,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--transport", choices=("auto", "hub", "socketcan"), default="auto")
     ap.add_argument("--only", nargs="*", default=None, metavar="NAME", help="these scenarios only")
     args = ap.parse_args(argv)
-    from hil import scenario as scn
+    from plant import scenario as scn
     for n in args.only or []:
         try:
             scn.load(n)

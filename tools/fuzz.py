@@ -83,14 +83,14 @@ from cantools.autosar.end_to_end import compute_profile2_crc
 
 from dbc import DBC_PATH, e2e
 from dbc.codec import MAX_BAD_COUNTER, TIMEOUT_CYCLES, Codec, Reason
-from hil import scenario as scn
+from plant import scenario as scn
 from plant.restbus import PlantNode, TCU_FRAMES
 from tcu import adapter, invariants
 from tcu.node import TcuNode
 from tcu.types import (FaultCode, Gear, MsgStatus, RX_MESSAGES, ShiftPhase as P,
                        SleeveTarget as S, Strategy, TcuInputs)
 
-CYCLE_S = 0.010
+from dbc.protocol import CYCLE_S  # noqa: E402
 DEFAULT_FRAMES = 100_000
 DEFAULT_SEED = 1
 DEFAULT_RATE = 12.0

@@ -11,7 +11,7 @@ import json
 import sys
 from pathlib import Path
 
-from hil import cli
+from canbus import cli
 from plant import analysis as an
 from plant.experiments import simulate_acl_upshift
 from plant.params import VehicleFileError, load_vehicle

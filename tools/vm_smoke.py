@@ -156,7 +156,7 @@ def verify(out: Path, bus_log: str = "candump.log") -> list[str]:
 
 
 def main(argv=None) -> int:
-    from hil import cli
+    from canbus import cli
     ap = cli.ArgumentParser(prog="python -m tools.vm_smoke", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", metavar="run|verify")
     r = sub.add_parser("run", help="send and receive DBC frames on a CAN channel")

@@ -96,7 +96,7 @@ def test_exact_frame_bits_bounds():
 
 
 def test_drive_scenario_loads():
-    from hil import scenario
+    from plant import scenario
     sc = scenario.from_dict(__import__("tomllib").loads(bench.drive_scenario_toml(65.0)))
     assert sc.duration_s == 65.0
     assert sc.pedal(5.0) == 1.0 and sc.pedal(20.0) == 0.0      # pedal 0..1

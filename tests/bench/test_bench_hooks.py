@@ -19,7 +19,7 @@ def _tcu_has_timing_out() -> bool:
 
 def test_tcu_timing_out_writes_one_wakeup_per_cycle(tmp_path):
     assert _tcu_has_timing_out()
-    from dbc.hub import Hub
+    from canbus.hub import Hub
     from tools.bench import Proc
     timing = tmp_path / "tcu_wakeups.txt"
     with Hub(log_path=tmp_path / "hub.log") as hub:
@@ -45,7 +45,8 @@ def test_tcu_timing_out_writes_one_wakeup_per_cycle(tmp_path):
 
 
 def test_streamed_truth_is_the_same_file(tmp_path):
-    from hil import inproc, scenario
+    from hil import inproc
+    from plant import scenario
     from plant.restbus import PlantNode
     assert hasattr(PlantNode, "stream_truth")
     sc = scenario.load("one_upshift")

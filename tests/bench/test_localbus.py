@@ -1,4 +1,4 @@
-"""dbc.bus.LocalBus behaves as python-can's ``virtual`` bus (it only costs less)."""
+"""canbus.bus.LocalBus behaves as python-can's ``virtual`` bus (it only costs less)."""
 from __future__ import annotations
 
 import threading
@@ -8,7 +8,7 @@ import uuid
 import can
 import pytest
 
-from dbc.bus import LocalBus
+from canbus.bus import LocalBus
 
 
 def _fields(m: can.Message) -> tuple:

@@ -10,9 +10,9 @@ import time
 import can
 import pytest
 
-from dbc.bus import BusDeadError, BusOpenError, open_bus, resolve_config
+from canbus.bus import BusDeadError, BusOpenError, open_bus, resolve_config
 from dbc.codec import Codec
-from dbc.hub import Hub, HubError, free_port, start_hub
+from canbus.hub import Hub, HubError, free_port, start_hub
 
 CAN_ENV = [k for k in ("CAN_INTERFACE", "CAN_CHANNEL", "CAN_BITRATE", "CAN_CONFIG")]
 
@@ -128,7 +128,7 @@ def test_refused_hub_connection() -> None:
     with pytest.raises(BusOpenError) as err:
         open_bus("remote", f"ws://127.0.0.1:{port}/")
     text = one_line(err.value)
-    assert "connection refused" in text and "python -m dbc.hub" in text
+    assert "connection refused" in text and "python -m hil hub" in text
 
 
 def test_hub_channel_must_be_loopback() -> None:
@@ -203,7 +203,7 @@ def test_frames_through_the_hub_between_two_clients(hub: Hub) -> None:
 def test_hub_from_environment_in_a_child_process(hub: Hub) -> None:
     """A child configured only by CAN_INTERFACE/CAN_CHANNEL (what the HIL runner does)."""
     import os
-    code = ("import can\nfrom dbc.bus import open_bus\nfrom dbc.codec import Codec\n"
+    code = ("import can\nfrom canbus.bus import open_bus\nfrom dbc.codec import Codec\n"
             "with open_bus() as bus:\n"
             "    bus.send(Codec().encode('TCU_Status', {'Strategy': 0, 'LimpMode': 0, "
             "'CurrentGear': 1, 'TargetGear': 1, 'ShiftPhase': 0, 'FaultCode': 0, "
@@ -301,7 +301,7 @@ def test_hub_process_that_exits_is_reported(tmp_path) -> None:
 def test_command_line_options_and_health_check() -> None:
     import argparse
 
-    from dbc.bus import add_bus_arguments, bus_alive, open_bus_from_args
+    from canbus.bus import add_bus_arguments, bus_alive, open_bus_from_args
     parser = argparse.ArgumentParser()
     add_bus_arguments(parser)
     args = parser.parse_args(["-i", "virtual", "-c", "t-cli"])
@@ -312,6 +312,6 @@ def test_command_line_options_and_health_check() -> None:
 
 
 def test_health_check_on_a_live_hub_bus(hub: Hub) -> None:
-    from dbc.bus import bus_alive
+    from canbus.bus import bus_alive
     with open_bus(**hub.config) as bus:
         assert bus_alive(bus)

@@ -9,7 +9,7 @@ import pytest
 
 from dbc import DBC_PATH
 from dbc.codec import Codec, FaultCode, Gear, ShiftPhase, TqReqType
-from dbc.log import LogFormatError, LogWriter, log_format, record
+from canbus.log import LogFormatError, LogWriter, log_format, record
 
 STATUS = {"Strategy": 0, "LimpMode": 0, "CurrentGear": Gear.G1, "TargetGear": Gear.G2,
           "ShiftPhase": ShiftPhase.SYNCHRONISER, "FaultCode": FaultCode.NONE,

@@ -8,7 +8,7 @@ import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
-from dbc.bench import measure, typical_values
+from tools.bench_codec import measure, typical_values
 from dbc.codec import Codec, Reason
 
 CODEC = Codec()

@@ -1,6 +1,6 @@
 """Run inside the micro-VM (real SocketCAN vcan0) by test_can_socketcan_vm.py.
 
-Opens vcan0 through dbc.bus.open_bus, sends one lockstep cycle of codec frames from
+Opens vcan0 through canbus.bus.open_bus, sends one lockstep cycle of codec frames from
 one socket to another, checks they decode, and checks the one-line errors for a
 missing and a down interface. Prints CHECK lines; exit status 0 when all pass."""
 from __future__ import annotations
@@ -8,8 +8,8 @@ from __future__ import annotations
 import subprocess
 import sys
 
-from dbc.bench import typical_values
-from dbc.bus import BusOpenError, open_bus
+from tools.bench_codec import typical_values
+from canbus.bus import BusOpenError, open_bus
 from dbc.codec import Codec
 
 

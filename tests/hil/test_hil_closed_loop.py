@@ -110,10 +110,11 @@ def test_trace_decodes_every_upshift_phase_in_order(hub_run):
 
 # ------------------------------------------------------------------ one process
 def test_inproc_full_acceleration_and_determinism(tmp_path):
-    """The same closed loop in one process (dbc.bus.LocalBus, the default); two runs give
+    """The same closed loop in one process (canbus.bus.LocalBus, the default); two runs give
     identical decoded signal sequences (timestamps aside), and python-can's own virtual
     bus gives the same run."""
-    from hil import inproc, report, scenario
+    from hil import inproc, report
+    from plant import scenario
     from hil.trace import signal_sequence
     sc = scenario.load("one_upshift")
     a = inproc.run(sc, out=tmp_path / "a")
@@ -131,7 +132,8 @@ def test_inproc_full_acceleration_and_determinism(tmp_path):
 def test_hub_lockstep_is_deterministic_against_inproc(hub_run, tmp_path):
     """The two-process run over the hub decodes to the same signal sequence as the
     one-process run: lockstep makes the transport invisible."""
-    from hil import inproc, scenario
+    from hil import inproc
+    from plant import scenario
     from hil.trace import signal_sequence
     out, r = hub_run
     assert r.returncode == 0
@@ -142,7 +144,8 @@ def test_hub_lockstep_is_deterministic_against_inproc(hub_run, tmp_path):
 def test_bus_faults_reach_the_tcu(tmp_path):
     """fault_speed_dropout: a dropped GBX_Speeds, a bad CRC on ECU_Engine1 and a frozen
     counter on VEH_Dynamics show as the TCU's own fault codes on the bus."""
-    from hil import inproc, report, scenario
+    from hil import inproc, report
+    from plant import scenario
     sc = scenario.load("fault_speed_dropout")
     inproc.run(sc, out=tmp_path)
     r = report.build_report(tmp_path, {"scenario_def": sc.to_dict()})
@@ -153,7 +156,8 @@ def test_bus_faults_reach_the_tcu(tmp_path):
 
 
 def test_plant_fault_through_the_model_hook(tmp_path):
-    from hil import inproc, scenario
+    from hil import inproc
+    from plant import scenario
     sc = scenario.from_dict({"name": "pf", "duration_s": 3.0,
                              "driver": {"pedal_pct": [[0, 0], [0.2, 0], [0.4, 100]]},
                              "faults": [{"kind": "plant", "name": "acl_no_pressure", "t_start_s": 1.0}]})

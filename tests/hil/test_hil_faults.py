@@ -1,4 +1,4 @@
-"""Every fault scenario (hil/scenarios/fault_*.toml) through the real processes: the TCU
+"""Every fault scenario (plant/scenarios/fault_*.toml) through the real processes: the TCU
 and the plant as child processes on the loopback hub, lockstep; a kill is a real SIGKILL
 of the child. Each run must show the reaction its [expect] table states (hil/expect.py)
 and the checks of every fault run (no clash, never two gears, nothing in the log lost),
@@ -10,7 +10,9 @@ import signal
 
 import pytest
 
-from hil import runner, scenario as scn
+from hil import runner
+
+from plant import scenario as scn
 from tools import fault_table
 
 FAULT_SCENARIOS = fault_table.fault_scenarios()

@@ -16,7 +16,7 @@ def _buses(n=2):
 
 
 def _plant(scenario_name="one_upshift"):
-    from hil import scenario
+    from plant import scenario
     from plant.restbus import PlantNode
     return PlantNode(scenario.load(scenario_name))
 

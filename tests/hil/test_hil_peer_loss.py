@@ -34,7 +34,7 @@ def _to_phase(plant, master, follower, phase, k_max=600):
 
 @pytest.fixture()
 def loop():
-    from hil import scenario
+    from plant import scenario
     from plant.restbus import LockstepMaster, PlantNode
     from tcu.node import LockstepFollower, TcuNode
     pb, tb = _buses()

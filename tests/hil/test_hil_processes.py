@@ -12,7 +12,7 @@ import time
 from pathlib import Path
 
 
-from dbc.hub import Hub, free_port
+from canbus.hub import Hub, free_port
 
 ROOT = Path(__file__).resolve().parents[2]
 PY = sys.executable

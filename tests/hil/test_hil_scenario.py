@@ -6,7 +6,7 @@ import math
 import pytest
 from hypothesis import given, strategies as st
 
-from hil import scenario as scn
+from plant import scenario as scn
 
 REQUIRED = {"full_acceleration", "full_acceleration_amt", "full_acceleration_mt", "kickdown",
             "tip_out", "brake_to_stop", "grade_launch", "cruise", "one_upshift"}

@@ -298,7 +298,7 @@ ARG_CASES = [
     ("tcu", ["extra"], "tcu", ["unrecognized arguments: extra"]),
     ("hil.inproc", ["--repeat", "0"], "python -m hil.inproc", ["argument --repeat", "0 must be an integer >= 1"]),
     ("hil.inproc", ["--bus", "can"], "python -m hil.inproc", ["argument --bus: invalid choice"]),
-    ("dbc.bench", ["--frames", "-3"], "python -m dbc.bench", ["argument --frames", ">= 1"]),
+    ("tools.bench_codec", ["--frames", "-3"], "python -m tools.bench_codec", ["argument --frames", ">= 1"]),
     ("tcu.diagram", ["--wrte"], "python -m tcu.diagram", ["unrecognized arguments: --wrte"]),
     ("tools.paper_figures", [], "python -m tools.paper_figures", ["required: --out"]),
     ("tools.bench", ["--seconds", "0"], "python -m tools.bench", ["argument --seconds", "> 0"]),

@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import math
 
-from hil import scenario as scn
+from plant import scenario as scn
 from plant.restbus import PlantNode
 from tcu import core
 from tcu.calibration import load_calibration

@@ -68,13 +68,11 @@ from typing import Any
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 DEFAULT_SCENARIO = "full_acceleration"
 
-STRATEGIES = ("acl", "amt", "mt")
+from dbc.protocol import PLANT_MESSAGES, SENSOR_MESSAGES, STRATEGY_NAMES as STRATEGIES  # noqa: E402,F401
 BUS_FAULT_KINDS = ("drop", "crc", "freeze_counter", "delay")
 FAULT_KINDS = BUS_FAULT_KINDS + ("plant", "kill")
 KILL_NODES = ("tcu", "plant")
 # messages the plant sends: the only ones a plant-side bus fault can touch
-SENSOR_MESSAGES = ("ECU_Engine1", "ECU_Engine2", "GBX_Speeds", "GBX_Actuators", "VEH_Dynamics")
-PLANT_MESSAGES = SENSOR_MESSAGES + ("HIL_Sync",)
 ALL_SENSORS = "*"
 MAX_DELAY_S = 1.0
 SHIFT_PHASE_NAMES = ("DRIVE", "HANDOVER", "DISENGAGE", "SYNC", "ENGAGE", "RELEASE", "TORQUE_CUT",

@@ -1,4 +1,4 @@
-"""Codec cost per frame: ``python -m dbc.bench [--frames N] [--hub]``.
+"""Codec cost per frame: ``python -m tools.bench_codec [--frames N] [--hub]``.
 
 Encodes and decodes the frames of one lockstep cycle (every message of the DBC with
 mid-range values, ECU_Engine2 included) over and over, and reports microseconds per
@@ -12,7 +12,7 @@ import sys
 import time
 from typing import Any
 
-from .codec import Codec
+from dbc.codec import Codec
 
 
 def typical_values(codec: Codec) -> dict[str, dict[str, Any]]:
@@ -62,8 +62,8 @@ def measure(frames: int = 90, repeat: int = 300) -> dict[str, float]:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from hil import cli                  # one-line argument errors, as every entry point
-    parser = cli.ArgumentParser(prog="python -m dbc.bench")
+    from canbus import cli                  # one-line argument errors, as every entry point
+    parser = cli.ArgumentParser(prog="python -m tools.bench_codec")
     parser.add_argument("--frames", type=cli.positive_int, default=90, help="frames per batch")
     parser.add_argument("--repeat", type=cli.positive_int, default=300, help="batches")
     parser.add_argument("--hub", action="store_true", help="also time the hub round trip")
@@ -77,7 +77,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"one 10 ms cycle (9 frames, each encoded and decoded once): {cycle_ms:.3f} ms of codec time "
           f"= {10 / cycle_ms:.0f}x real time if nothing else ran")
     if args.hub:
-        from .hub import round_trip, start_hub
+        from canbus.hub import round_trip, start_hub
         hub = start_hub()
         try:
             h = round_trip(hub)

@@ -1,7 +1,7 @@
 """Command-line plumbing shared by every entry point (``hil``, ``plant``, ``tcu``, the
 tools): argument errors are ONE line, and numeric options are checked when parsed.
 
-    from hil import cli
+    from canbus import cli
     p = cli.ArgumentParser(prog="plant", description="...")
     p.add_argument("--echo-timeout", type=cli.positive_float)
     args = p.parse_args(argv)          # a wrong argument: one line on stderr, exit 2

@@ -7,14 +7,13 @@ binds 127.0.0.1.
 
     with Hub() as hub:                       # free port, started, waited for
         env = hub.env()                      # CAN_INTERFACE / CAN_CHANNEL for children
-        bus = dbc.bus.open_bus(**hub.config)
+        bus = canbus.bus.open_bus(**hub.config)
 
-``python -m dbc.hub [--port N]`` runs one in the foreground and prints the settings.
-``python -m dbc.hub --bench`` measures the round trip through a fresh hub.
+``python -m hil hub [--port N]`` runs one in the foreground (:func:`serve`) and prints the
+settings; :func:`round_trip` measures the round trip through a hub (``tools.bench``).
 """
 from __future__ import annotations
 
-import argparse
 import os
 import socket
 import subprocess
@@ -24,6 +23,8 @@ import time
 from pathlib import Path
 from typing import Any
 
+from .bus import BusConfig, BusOpenError, open_bus
+
 HOST = "127.0.0.1"
 START_TIMEOUT_S = 15.0
 STOP_TIMEOUT_S = 5.0
@@ -32,8 +33,8 @@ START_ATTEMPTS = 3
 """A free port can be taken by someone else before the hub binds it: retry."""
 
 
-class HubError(RuntimeError):
-    """The hub could not be started; ``str()`` is one line."""
+HubError = BusOpenError
+"""The hub could not be started: the bus error of :mod:`canbus.bus` (one line)."""
 
 
 def free_port(host: str = HOST) -> int:
@@ -60,7 +61,7 @@ def accepts(port: int, host: str = HOST, timeout: float = 0.2) -> bool:
 class Hub:
     """A hub subprocess on a loopback port; a context manager.
 
-    ``port=None`` picks a free port. :meth:`start` returns once the hub accepts
+    ``port=None`` (or 0) picks a free port. :meth:`start` returns once the hub accepts
     connections (or raises HubError with the tail of its log)."""
 
     def __init__(self, port: int | None = None, host: str = HOST, *,
@@ -69,7 +70,7 @@ class Hub:
         if host not in ("127.0.0.1", "localhost", "::1"):
             raise HubError(f"the hub binds loopback only, not {host!r}")
         self.host = host
-        self.port = port
+        self.port = port or None
         self.start_timeout = start_timeout
         self.python = python
         self.log_path = Path(log_path) if log_path else None
@@ -85,8 +86,13 @@ class Hub:
 
     @property
     def config(self) -> dict[str, str]:
-        """Keyword arguments for dbc.bus.open_bus / can.Bus."""
+        """Keyword arguments for canbus.bus.open_bus / can.Bus."""
         return {"interface": "remote", "channel": self.url}
+
+    @property
+    def bus_config(self) -> BusConfig:
+        """The same as a :class:`canbus.bus.BusConfig` (for child processes)."""
+        return BusConfig("remote", self.url)
 
     def env(self, context: str | None = None) -> dict[str, str]:
         """python-can environment variables pointing a child process at the hub
@@ -210,7 +216,6 @@ def round_trip(hub: Hub, n: int = 500) -> dict[str, float]:
     """Send/receive round trips through ``hub`` between two clients [ms]."""
     import can
 
-    from .bus import open_bus
     a, b = open_bus(**hub.config), open_bus(**hub.config)
     try:
         msg = can.Message(arbitration_id=0x10, data=bytes(8), is_extended_id=False)
@@ -229,35 +234,22 @@ def round_trip(hub: Hub, n: int = 500) -> dict[str, float]:
             "max_ms": times[-1]}
 
 
-def main(argv: list[str] | None = None) -> int:
-    parser = argparse.ArgumentParser(prog="python -m dbc.hub",
-                                     description="Run the loopback CAN hub.")
-    parser.add_argument("--port", type=int, default=None, help="default: a free port")
-    parser.add_argument("--bench", action="store_true",
-                        help="measure the round trip through a fresh hub and exit")
-    args = parser.parse_args(argv)
+def serve(port: int, say=print) -> int:
+    """Run a hub on ``port`` in the foreground until Ctrl-C (``python -m hil hub``):
+    0 on Ctrl-C, 3 when it cannot start or dies."""
     try:
-        hub = start_hub(args.port)
-    except HubError as exc:
-        print(f"hub: {exc}", file=sys.stderr)
-        return 1
+        hub = start_hub(port)
+    except BusOpenError as exc:
+        say(f"hub: {exc}", file=sys.stderr)
+        return 3
+    say(f"hub on {hub.url}; in other terminals: CAN_INTERFACE=remote CAN_CHANNEL={hub.url} "
+        f"python -m tcu / python -m plant (Ctrl-C stops)", flush=True)
     try:
-        if args.bench:
-            r = round_trip(hub)
-            print(f"hub round trip over {r['n']} frames: median {r['median_ms']:.3f} ms, "
-                  f"p99 {r['p99_ms']:.3f} ms, max {r['max_ms']:.3f} ms")
-            return 0
-        print(f"CAN_INTERFACE=remote CAN_CHANNEL={hub.url}  (Ctrl-C stops the hub)",
-              flush=True)
         while hub.alive():
             time.sleep(0.5)
-        print(f"hub: exited: {hub._log_tail()}", file=sys.stderr)
-        return 1
+        say(f"hub: exited: {hub._log_tail()}", file=sys.stderr)
+        return 3
     except KeyboardInterrupt:
         return 0
     finally:
         hub.stop()
-
-
-if __name__ == "__main__":
-    sys.exit(main())

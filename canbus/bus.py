@@ -1,4 +1,4 @@
-"""Bus selection: one function that opens a python-can bus from configuration.
+"""Bus selection: the one path that opens a python-can bus from configuration.
 
 The configuration is python-can's own (:func:`can.util.load_config`): explicit
 arguments first, then ``can.rc``, then the environment (``CAN_INTERFACE``,
@@ -10,7 +10,7 @@ whose section ``[NAME]`` a process selects with ``context="NAME"`` (python-can's
 interface   channel                    what it is
 =========== ========================== =============================================
 socketcan   ``vcan0``                  Linux SocketCAN (a kernel with vcan)
-remote      ``ws://127.0.0.1:PORT/``   the python-can-remote loopback hub (dbc.hub)
+remote      ``ws://127.0.0.1:PORT/``   the python-can-remote loopback hub (canbus.hub)
 virtual     any name                   python-can's in-process bus (one process)
 =========== ========================== =============================================
 
@@ -27,6 +27,7 @@ import ipaddress
 import select
 import socket
 import time
+from dataclasses import dataclass
 from pathlib import Path
 from typing import Any
 from urllib.parse import urlparse
@@ -37,7 +38,7 @@ SUPPORTED_INTERFACES = ("socketcan", "remote", "virtual")
 DEFAULT_BITRATE = 500_000
 VCAN_SETUP = ("sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && "
               "sudo ip link set up vcan0")
-HUB_HINT = ("start one with `python -m dbc.hub --port PORT` (or `python -m can_remote "
+HUB_HINT = ("start one with `python -m hil hub --port PORT` (or `python -m can_remote "
             "-i virtual -c 0 -H 127.0.0.1 -p PORT`)")
 SHUTDOWN_TIMEOUT_S = 2.0
 
@@ -106,12 +107,17 @@ def open_bus(interface: str | None = None, channel: Any = None,
     cfg = resolve_config(interface, channel, bitrate, context, **kw)
     name = cfg.pop("interface")
     chan = cfg.pop("channel", None)
-    if name == "socketcan":
-        return _open_socketcan(chan, cfg)
-    if name == "remote":
-        return _open_hub(chan, cfg, allow_non_loopback)
-    return can.Bus(interface="virtual", channel=chan if chan is not None else "aclamt",
-                   ignore_config=True, **cfg)
+    try:
+        if name == "socketcan":
+            return _open_socketcan(chan, cfg)
+        if name == "remote":
+            return _open_hub(chan, cfg, allow_non_loopback)
+        return can.Bus(interface="virtual", channel=chan if chan is not None else "aclamt",
+                       ignore_config=True, **cfg)
+    except BusOpenError:
+        raise
+    except Exception as exc:  # noqa: BLE001 - python-can raises many kinds; a person needs one line
+        raise BusOpenError(describe_bus_error(name, chan, exc)) from None
 
 
 def _open_socketcan(chan: Any, cfg: dict[str, Any]) -> can.BusABC:
@@ -130,7 +136,7 @@ def _open_socketcan(chan: Any, cfg: dict[str, Any]) -> can.BusABC:
             raise BusOpenError(
                 f"socketcan {chan}: this kernel has no SocketCAN; use the hub "
                 "(CAN_INTERFACE=remote, CAN_CHANNEL=ws://127.0.0.1:PORT/, "
-                "`python -m dbc.hub`) or CAN_INTERFACE=virtual") from None
+                "`python -m hil hub`) or CAN_INTERFACE=virtual") from None
         if code == errno.ENODEV or "No such device" in text:
             raise BusOpenError(f"socketcan: no interface {chan}; create it with "
                                f"`{VCAN_SETUP.replace('vcan0', str(chan))}`") from None
@@ -290,6 +296,84 @@ def open_bus_from_args(args: Any, **kw: Any) -> can.BusABC:
 def describe(bus: can.BusABC) -> str:
     """One line naming the bus, for logs and reports."""
     return f"{type(bus).__name__}: {bus.channel_info}"
+
+
+# ------------------------------------------------------- transports of the bench
+HUB_HOST = "127.0.0.1"
+HUB_DEFAULT_PORT = 54701
+VCAN = "vcan0"
+TRANSPORTS = ("auto", "socketcan", "hub", "virtual")
+"""What ``hil run --transport`` chooses between: vcan0, the loopback hub, one process."""
+
+
+@dataclass(frozen=True)
+class BusConfig:
+    """The bus a child process opens: python-can's interface and channel."""
+    interface: str          # socketcan | remote | virtual
+    channel: str            # vcan0 | ws://127.0.0.1:PORT/ | name
+
+    @property
+    def transport(self) -> str:
+        return {"socketcan": "socketcan", "remote": "hub"}.get(self.interface, self.interface)
+
+    def env(self) -> dict[str, str]:
+        """Environment for a child process: python-can's own variables."""
+        return {"CAN_INTERFACE": self.interface, "CAN_CHANNEL": self.channel}
+
+    def argv(self) -> list[str]:
+        return ["--interface", self.interface, "--channel", self.channel]
+
+
+def hub_url(port: int, host: str = HUB_HOST) -> str:
+    return f"ws://{host}:{port}/"
+
+
+def describe_bus_error(interface: Any, channel: Any, exc: BaseException) -> str:
+    """One line for a bus that python-can could not open."""
+    what = f"{interface or '(python-can default)'} {channel or ''}".strip()
+    text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
+    if interface == "socketcan":
+        if not socketcan_available():
+            return f"cannot open {what}: this kernel has no SocketCAN (AF_CAN); use --transport hub"
+        if channel and not Path(f"/sys/class/net/{channel}").exists():
+            return (f"cannot open {what}: no such interface (create it: modprobe vcan; "
+                    f"ip link add dev {channel} type vcan; ip link set up {channel})")
+    if interface == "remote":
+        return f"cannot reach the hub at {channel}: {text} (is `python -m hil hub` or the runner running?)"
+    return f"cannot open {what}: {text}"
+
+
+def socketcan_available() -> bool:
+    """True when this kernel and Python can open a raw CAN socket (AF_CAN)."""
+    if not hasattr(socket, "AF_CAN"):
+        return False
+    try:
+        s = socket.socket(socket.AF_CAN, socket.SOCK_RAW, socket.CAN_RAW)
+    except OSError:
+        return False
+    s.close()
+    return True
+
+
+def vcan_exists(channel: str = VCAN) -> bool:
+    return socketcan_available() and Path(f"/sys/class/net/{channel}").exists()
+
+
+def choose_transport(transport: str = "auto") -> tuple[str, BusConfig | None]:
+    """Resolve ``--transport``: ('socketcan', cfg), ('hub', None: start one) or
+    ('virtual', None: one process). Raises BusOpenError, one line."""
+    if transport == "auto":
+        transport = "socketcan" if vcan_exists() else "hub"
+    if transport == "socketcan":
+        if not socketcan_available():
+            raise BusOpenError("no SocketCAN in this kernel (AF_CAN missing): use --transport hub")
+        if not vcan_exists():
+            raise BusOpenError(f"{VCAN} does not exist: sudo modprobe vcan; sudo ip link add dev "
+                               f"{VCAN} type vcan; sudo ip link set up {VCAN} (or --transport hub)")
+        return "socketcan", BusConfig("socketcan", VCAN)
+    if transport in ("hub", "virtual"):
+        return transport, None
+    raise BusOpenError(f"unknown transport {transport!r} ({', '.join(TRANSPORTS)})")
 
 
 # --------------------------------------------------------------- in-process, fast
