@@ -13,6 +13,8 @@ range, a missing value or verb) prints
 
 on stderr and exits with ``EXIT_USAGE`` = 2 (argparse's convention), never a usage
 block. Subparsers inherit the class (``add_subparsers`` passes ``parser_class``).
+Every parser made with it has ``--version`` (``hil run --version`` prints
+``hil run 0.2.0.dev0``; :func:`version` says where the number comes from).
 Standard library only: the entry points import it before anything heavy.
 """
 from __future__ import annotations
@@ -20,10 +22,32 @@ from __future__ import annotations
 import argparse
 import re
 import sys
+import tomllib
 from pathlib import Path
 from typing import NoReturn, Sequence
 
 EXIT_USAGE = 2
+DIST_NAME = "aclamt"
+_CHECKOUT_PYPROJECT = Path(__file__).resolve().parent.parent / "pyproject.toml"
+
+
+def version() -> str:
+    """The package version. From a checkout (a pyproject.toml of ``aclamt`` next to the
+    packages) the checkout's own ``[project] version``: an editable install's metadata
+    can be older than the code it runs. Otherwise the installed distribution's
+    (``importlib.metadata``); ``unknown`` if neither says."""
+    try:
+        with open(_CHECKOUT_PYPROJECT, "rb") as f:
+            project = tomllib.load(f).get("project", {})
+        if project.get("name") == DIST_NAME and isinstance(project.get("version"), str):
+            return project["version"]
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+        pass
+    from importlib import metadata
+    try:
+        return metadata.version(DIST_NAME)
+    except metadata.PackageNotFoundError:
+        return "unknown"
 
 
 def one_line(text: str, limit: int = 400) -> str:
@@ -41,7 +65,12 @@ def _unquote_choices(message: str) -> str:
 
 class ArgumentParser(argparse.ArgumentParser):
     """argparse.ArgumentParser whose errors are one line naming the problem and the
-    --help to read, on stderr, exit status 2."""
+    --help to read, on stderr, exit status 2; and a ``--version``."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.add_argument("--version", action="version", version=f"%(prog)s {version()}",
+                          help="print the program's name and the package version, and exit")
 
     def error(self, message: str) -> NoReturn:
         text = one_line(_unquote_choices(message))

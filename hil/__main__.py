@@ -146,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "vm-run":
         from hil import vm
-        return vm.main(argv[1:]) or 0
+        return vm.main(argv[1:], prog="hil vm-run") or 0
     p = build_parser()
     args = p.parse_args(argv)         # a wrong argument: one line, exit 2 (canbus.cli)
     p.require_verb(args)

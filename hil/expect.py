@@ -6,7 +6,7 @@ time axis of hil/trace.py), plant.csv (the plant's truth, written as it goes: a 
 killed with SIGKILL leaves every row up to its last cycle) and events.json (written at
 the plant's end; a killed plant has none: its clash count is in plant.csv too).
 
-Times (the issue asks for them measured):
+Times (measured):
   t_ref      when the fault starts: ``faults[detect_from_fault].t_start_s``, or (a latent
              fault, ``detect_from_phase``) the first TCU cycle in that phase after it; for a kill,
              the simulated time of the last frame the killed node put on the bus (the

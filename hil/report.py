@@ -9,7 +9,7 @@ What comes from where:
     without plant.csv the report falls back to the bus values;
   - clash and stall events: events.json (the plant model's own events).
 
-Definitions (the issue leaves them open; they are stated here once):
+Definitions (stated here once):
   - a shift is a maximal run of TCU cycles whose ShiftPhase is a shift phase
     (HANDOVER .. NEUTRAL, ABORT); it starts at its first such cycle and ends at the
     first cycle back in DRIVE (or any non-shift phase);
@@ -53,7 +53,7 @@ JERK_SMOOTH_SAMPLES = 5              # 50 ms moving average before differentiati
 REFERENCE_TAU = (3.80, 2.06, 1.36, 1.03, 0.79)
 REFERENCE_X_BLOCKER_MM = 3.0
 
-# targets of the full-acceleration test (issue 5, point 6)
+# targets of the full-acceleration test (docs/hil.md, Targets)
 TARGET_ACL_MIN_ACCEL_MPS2 = 0.7
 TARGET_UPSHIFT_MAX_S = 0.6
 TARGET_ENGAGE_SLIP_MAX_RPM = 30.0
@@ -314,7 +314,7 @@ def _faults(scenario: dict | None, trace: DecodedTrace, events: dict) -> list[di
 
 
 def check_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
-    """Issue 5, point 6, on the complete upshifts into gears 1..4 of this run (Fig. 8:
+    """The full-acceleration targets (docs/hil.md) on the complete upshifts into gears 1..4 of this run (Fig. 8:
     upshifts 1 to 4; a shift cut by the end of the run, or one into 5th = the ACL
     locked, is listed but not checked)."""
     checks = []

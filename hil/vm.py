@@ -875,11 +875,11 @@ def compare_frames(got: Sequence[tuple], want: Sequence[tuple], max_errors: int 
 
 # --------------------------------------------------------------------------- CLI
 
-def main(argv: Sequence[str] | None = None) -> int:
-    """CLI: ``hil.vm.main(["--out", "OUT", "--", "cmd", ...])``; wire it as ``hil vm-run``."""
+def build_parser(prog: str = "python -m hil.vm"):
+    """The arguments of ``hil vm-run`` (``prog`` is the name its messages use)."""
     from canbus.cli import ArgumentParser, positive_float, positive_int as count
     ap = ArgumentParser(
-        prog="python -m hil.vm",
+        prog=prog,
         description="Run a command inside a QEMU micro-VM with a real SocketCAN vcan0, "
                     "captured by candump -L into OUT/candump.log.")
     ap.add_argument("--out", default="hil-out/vm", help="host folder for the results (default: hil-out/vm)")
@@ -898,6 +898,13 @@ def main(argv: Sequence[str] | None = None) -> int:
                     help="only check tools, fetch the kernel and build the initramfs")
     ap.add_argument("command", nargs=argparse.REMAINDER,
                     help="command to run in the VM (after --); default: the smoke workload")
+    return ap
+
+
+def main(argv: Sequence[str] | None = None, prog: str = "python -m hil.vm") -> int:
+    """CLI: ``hil.vm.main(["--out", "OUT", "--", "cmd", ...])``; ``hil vm-run`` calls it
+    with ``prog="hil vm-run"``."""
+    ap = build_parser(prog)
     args = ap.parse_args(list(argv) if argv is not None else None)
 
     try:

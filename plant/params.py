@@ -1,7 +1,7 @@
 """Vehicle parameter files (TOML) for the driveline plant.
 
-``load_vehicle(path=None)`` reads a vehicle file (None = the reference sedan of
-DESIGN.md shipped as ``plant/data/reference_sedan.toml``), checks every key against the
+``load_vehicle(path=None)`` reads a vehicle file (None = the reference sedan
+(docs/plant.md) shipped as ``plant/data/reference_sedan.toml``), checks every key against the
 schema below and returns a :class:`Vehicle`. An unknown, missing or non-physical key
 raises :class:`VehicleFileError` (a ``ValueError``) whose message names the key
 ("section.key") and the reason.

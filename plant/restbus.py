@@ -170,7 +170,7 @@ def _tau5(vehicle: Any) -> float:
         v = getattr(vehicle, name, None)
         if v is not None:
             return float(v)
-    return 0.79  # reference vehicle (DESIGN.md)
+    return 0.79  # the reference sedan's tau_V
 
 
 def _truth_cells(row: tuple) -> list:

@@ -204,7 +204,7 @@ class Scenario:
     grade_pct: Profile
     faults: tuple[Fault, ...]
     source: str = "<memory>"
-    targets: bool = False         # check the full-acceleration targets (issue 5, point 6)
+    targets: bool = False         # check the full-acceleration targets (docs/hil.md)
     expect: Expect | None = None  # the expected reaction to the faults (hil/expect.py)
 
     @property

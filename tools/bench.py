@@ -982,7 +982,7 @@ def run_bench(budget: Budget, out: Path, only: set[str] | None = None,
 
 
 def summary(res: dict[str, Any]) -> dict[str, Any]:
-    """The issue's named values, flat."""
+    """The headline values (the README's Performance table), flat."""
     s: dict[str, Any] = {}
     if "plant_only" in res:
         s["plant_only_rt"] = res["plant_only"]["median"]

@@ -11,7 +11,7 @@ scenario's expectation fails (its row says FAIL).
 """
 from __future__ import annotations
 
-import argparse
+from canbus import cli
 import json
 import sys
 from pathlib import Path
@@ -149,7 +149,7 @@ def write_doc(rows: list[dict], doc: Path = DOC) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m tools.fault_table", description=__doc__.split("\n\n")[0])
+    ap = cli.ArgumentParser(prog="python -m tools.fault_table", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="hil-out/faults", help="run directories (default hil-out/faults)")
     ap.add_argument("--write", action="store_true", help="replace the table in docs/faults.md")
     ap.add_argument("--transport", choices=("auto", "hub", "socketcan"), default="auto")

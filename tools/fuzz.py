@@ -1,4 +1,4 @@
-"""Fuzzing the TCU's receive path and step in closed loop with the plant (issue 8).
+"""Fuzzing the TCU's receive path and step in closed loop with the plant.
 
     python -m tools.fuzz --frames 100000 [--seed N] [--plant-frames N] [--rate R]
 
@@ -69,7 +69,7 @@ arguments. ``tests/robustness/test_fuzz.py`` runs it (CI count, full count on re
 """
 from __future__ import annotations
 
-import argparse
+from canbus import cli
 import math
 import random
 import time
@@ -839,7 +839,7 @@ def run(frames: int = DEFAULT_FRAMES, seed: int = DEFAULT_SEED, **kw) -> FuzzRep
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m tools.fuzz", description=__doc__.split("\n")[0])
+    ap = cli.ArgumentParser(prog="python -m tools.fuzz", description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help="fuzz frames into the TCU")
     ap.add_argument("--seed", type=int, default=DEFAULT_SEED)
     ap.add_argument("--plant-frames", type=int, default=None,

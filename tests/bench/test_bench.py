@@ -1,4 +1,4 @@
-"""tools.bench on a tiny budget: bench.json has every value the issue names, each of
+"""tools.bench on a tiny budget: bench.json has every headline value, each of
 them positive and sane (never a speed threshold: this machine is shared and noisy)."""
 from __future__ import annotations
 

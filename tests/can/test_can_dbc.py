@@ -1,4 +1,4 @@
-"""The DBC is the contract: it loads strictly, and holds what issue 3 asks of it."""
+"""The DBC is the contract: it loads strictly, and holds what the bench needs of it."""
 from __future__ import annotations
 
 import cantools

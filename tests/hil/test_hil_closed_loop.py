@@ -1,5 +1,5 @@
 """The closed loop: in one process on python-can ``virtual`` (fast), and end to end with
-two real processes over the loopback hub (the targets of issue 5, point 6).
+two real processes over the loopback hub (the full-acceleration targets of docs/hil.md).
 
 The full-acceleration run over the hub is made once per session (module fixture) and
 shared by the tests that read it."""
@@ -67,7 +67,7 @@ def _failed(rep, target):
     return [c for c in rep["targets"] if c["target"] == target and not c["pass"]]
 
 
-# Point 6 of issue 5, one test per target, read from report.json of the run over the hub.
+# The full-acceleration targets, one test per target, read from report.json of the run over the hub.
 def test_target_acl_gearless_accel_at_least_0_7(hub_run):
     rep, ups = _checked_upshifts(hub_run[0])
     assert not _failed(rep, "gearless accel min >= 0.7 m/s^2"), [s["min_accel_gearless_mps2"] for s in ups]

@@ -18,7 +18,7 @@ from tools import fault_table
 FAULT_SCENARIOS = fault_table.fault_scenarios()
 
 
-def test_every_fault_the_issue_names_has_a_scenario():
+def test_every_fault_kind_has_a_scenario():
     kinds = {}
     for n in FAULT_SCENARIOS:
         for f in scn.load(n).faults:

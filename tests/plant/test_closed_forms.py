@@ -100,7 +100,7 @@ def test_reference_vehicle_claims():
     assert c["inertia_ratio"] == pytest.approx(32, abs=1)
     assert c["dt_closed_s"] == pytest.approx(0.3, abs=0.02)
     assert c["dt_open_ms"] == pytest.approx(10.0, abs=0.5)
-    assert 0.9 < c["accel_gap_ACL175_mps2"] < 1.2      # "about 1 m/s^2" (DESIGN.md)
+    assert 0.9 < c["accel_gap_ACL175_mps2"] < 1.2      # "about 1 m/s^2" (section 6; docs/plant.md)
     assert -0.2 < c["accel_gap_noACL_mps2"] < -0.08    # MT / AMT torque gap
 
 

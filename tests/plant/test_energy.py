@@ -19,7 +19,7 @@ def test_energy_balance_closes_over_a_60s_drive():
     assert {"lock_up", "engage", "disengage", "blocker"} <= kinds
     assert "clash" not in kinds and "stall" not in kinds
     assert e.E_e > 5e5 and e.E_d_ACL > 1e4 and e.E_d_CL > 1e3 and e.E_brake > 1e4
-    assert e.closure() < 0.005                             # the 0.5 %
+    assert e.closure() < 0.005                             # closure under 0.5 %
     assert e.closure() < 1e-4                              # what the scheme actually achieves
 
 

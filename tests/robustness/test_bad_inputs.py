@@ -1,4 +1,4 @@
-"""Bad files and arguments (issue 8, robustness): a malformed scenario, vehicle or
+"""Bad files and arguments: a malformed scenario, vehicle or
 calibration file, a DBC that does not match, a wrong command-line argument: each gives
 ONE line naming the problem, the documented exit code and no traceback, before any bus
 or child process starts.

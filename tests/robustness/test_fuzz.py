@@ -1,9 +1,9 @@
-"""Fuzzing the TCU's receive path and step (issue 8): tools/fuzz.py in closed loop with
+"""Fuzzing the TCU's receive path and step: tools/fuzz.py in closed loop with
 the plant (full acceleration, then kick-down ...), random and mutated frames mixed
 among the valid ones every 10 ms cycle (see tools/fuzz.py for the kinds and checks).
 
 CI runs FRAMES = 20 000 fuzz frames into the TCU (and 2 000 into the plant), a few
-seconds. The full count of the issue runs on request:
+seconds. The full count (100 000) runs on request:
 
     ACLAMT_FUZZ_FRAMES=100000 python -m pytest tests/robustness/test_fuzz.py
 

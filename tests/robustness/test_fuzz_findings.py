@@ -1,4 +1,4 @@
-"""Regression tests for what tools/fuzz.py found (issue 8, robustness).
+"""Regression tests for what tools/fuzz.py found.
 
 LIMP entered during a launch (a message fault while the clutch slips at walking pace)
 used to command the main clutch fully closed at once because the *engine* was over

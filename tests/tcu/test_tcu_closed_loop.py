@@ -1,5 +1,5 @@
 """The TCU core in closed loop with the plant model, in-process (no bus): the targets
-of issue 4 measured on the reference sedan. The TCU package never imports plant/;
+measured on the reference sedan. The TCU package never imports plant/;
 only this test couples the two (plant outputs -> TcuInputs, TcuOutputs -> commands).
 Skipped when the plant package is not there."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Invariants of every output (issue 4, item 5), checked by an independent checker
+"""Invariants of every output (docs/tcu.md), checked by an independent checker
 over random input sequences, faults included (hypothesis), from every phase."""
 from __future__ import annotations
 

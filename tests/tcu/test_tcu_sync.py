@@ -37,7 +37,7 @@ def test_upshift_plateau_is_capped(cal):
 
 
 def test_eq18_gap_duration_matches_design(cal):
-    """DESIGN.md check: 1->2 at 4000 rpm with T_ACL = 127 Nm and the clutch closed
+    """Reference-sedan check (docs/plant.md): 1->2 at 4000 rpm with T_ACL = 127 Nm and the clutch closed
     takes about 0.31 s by eq. 18."""
     w = 4000 * RPM
     dt = -cal.J_star / 127.0 * (cal.tau(2) / cal.tau(1) - 1.0) * w
