@@ -174,3 +174,14 @@ def out_dir(text: str) -> str:
                 raise argparse.ArgumentTypeError(f"{text}: {parent} is a file, not a directory")
             break
     return text
+
+
+def out_file(text: str) -> str:
+    """A file to write: not a directory, and its folder (made if missing) not under a file."""
+    if not text:
+        raise argparse.ArgumentTypeError("empty path")
+    p = Path(text)
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a directory, not a file")
+    out_dir(str(p.parent) if str(p.parent) else ".")
+    return text

@@ -4,6 +4,8 @@
             [--transport auto|socketcan|hub|virtual] [--realtime] [--out DIR]
     hil compare [--out DIR] [--transport ...] [--vehicle PATH] [--calibration PATH]
     hil report DIR              rebuild report.json, report.md and plot.png from a run's files
+    hil calibrate --vehicle V [--calibration BASE] (--out CAL | --check)
+                                a calibration whose car model is the vehicle file's, or the check
     hil scenarios               list the shipped scenarios
     hil hub [--port N]          a loopback hub in the foreground (127.0.0.1), for hand use
     hil vm-run ...              hil.vm.main(argv): a command in the SocketCAN micro-VM
@@ -36,6 +38,9 @@ def _add_run(sub) -> None:
     p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/SCENARIO)")
     p.add_argument("--check", action="store_true", help="exit 4 if a target of the report fails")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    p.add_argument("--allow-mismatch", action="store_true",
+                   help="run although the calibration's car model disagrees with the vehicle file "
+                   "(one warning line instead of the refusal; hil calibrate derives one that agrees)")
     p.set_defaults(func=_do_run)
 
 
@@ -44,7 +49,8 @@ def _do_run(args) -> int:
     res = runner.run(runner.RunOptions(
         scenario=args.scenario, vehicle=args.vehicle, calibration=args.calibration,
         strategy=args.strategy, transport=args.transport, realtime=args.realtime,
-        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc))
+        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc,
+        allow_mismatch=args.allow_mismatch))
     if res.code == 0 and args.check and res.report is not None:
         if not all(c["pass"] for c in res.report.get("targets", [])):
             return runner.EXIT_TARGETS
@@ -54,10 +60,14 @@ def _do_run(args) -> int:
 def _add_compare(sub) -> None:
     p = sub.add_parser("compare", help="full acceleration with ACL-AMT, AMT and MT: compare.png, compare.json")
     p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/compare)")
-    p.add_argument("--transport", choices=("auto", "socketcan", "hub", "virtual"), default="auto")
-    p.add_argument("--vehicle", default=None)
-    p.add_argument("--calibration", default=None)
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--transport", choices=("auto", "socketcan", "hub", "virtual"), default="auto",
+                   help="auto: vcan0 if it exists, else the loopback hub; virtual: one process")
+    p.add_argument("--vehicle", default=None, help="vehicle TOML (default the reference sedan)")
+    p.add_argument("--calibration", default=None,
+                   help="TCU calibration TOML (default tcu/data/calibration.toml); each run sets its strategy")
+    p.add_argument("--quiet", action="store_true", help="no progress and no table")
+    p.add_argument("--allow-mismatch", action="store_true",
+                   help="run although the calibration's car model disagrees with the vehicle file")
     p.set_defaults(func=_do_compare)
 
 
@@ -66,12 +76,14 @@ def _do_compare(args) -> int:
     # the files once, before three runs each refuse them
     try:
         runner.validate_inputs(runner.RunOptions(scenario=runner.COMPARE_SCENARIOS[0][1],
-                                                 vehicle=args.vehicle, calibration=args.calibration))
+                                                 vehicle=args.vehicle, calibration=args.calibration,
+                                                 allow_mismatch=args.allow_mismatch, quiet=args.quiet))
     except runner.RunError as e:
         runner.say(str(e))
         return e.code
     return runner.compare(args.out, transport=args.transport, quiet=args.quiet,
-                          vehicle=args.vehicle, calibration=args.calibration)
+                          vehicle=args.vehicle, calibration=args.calibration,
+                          allow_mismatch=args.allow_mismatch)
 
 
 def _add_report(sub) -> None:
@@ -102,6 +114,78 @@ def _do_report(args) -> int:
     plot.plot_run(d)
     for line in report.summary_lines(r):
         print(line)
+    return 0
+
+
+def _add_calibrate(sub) -> None:
+    p = sub.add_parser("calibrate", help="a TCU calibration whose car model comes from a vehicle file "
+                       "(or --check: compare the coupled keys)")
+    p.add_argument("--vehicle", required=True, help="the vehicle TOML the calibration is for")
+    p.add_argument("--calibration", default=None,
+                   help="base calibration: every key not coupled to the vehicle comes from it "
+                   "(default tcu/data/calibration.toml); with --check, the calibration to check")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--out", type=cli.out_file, default=None,
+                   help="the calibration TOML to write (an existing file is kept unless --force)")
+    g.add_argument("--check", action="store_true",
+                   help="write nothing: list every coupled key with both values; exit 1 on a disagreement")
+    p.add_argument("--force", action="store_true", help="replace an existing --out file")
+    p.set_defaults(func=_do_calibrate)
+
+
+def _do_calibrate(args) -> int:
+    import os
+    from pathlib import Path
+    from hil import agreement
+    from plant import params
+    from tcu import calibration
+    try:
+        vehicle = params.load_vehicle(args.vehicle)
+    except params.VehicleFileError as e:
+        print(f"hil: refused vehicle {args.vehicle}: {e}", file=sys.stderr)
+        return 1
+    base = Path(args.calibration) if args.calibration else calibration.DEFAULT_PATH
+    try:
+        cal = calibration.load_calibration(base)
+    except calibration.CalibrationError as e:
+        print(f"hil: refused calibration {base}: {e}", file=sys.stderr)
+        return 1
+    if args.check:
+        bad = {m.coupling.cal_key for m in agreement.check(vehicle, cal)}
+        print(f"{'calibration key':30} {'calibration':>30}     {'vehicle file':24} {'':>28}")
+        for c in agreement.COUPLED:
+            cv, vv = agreement._cal_value(cal, c.cal_key), c.value(vehicle)
+            rel = {"eq": "=", "le": "<=", "ge": ">="}[c.relation]
+            print(f"{c.cal_key:30} {agreement._show(cv):>30}  {rel:>2} {c.vehicle_key:24} "
+                  f"{agreement._show(vv):>28}  {'DISAGREE' if c.cal_key in bad else 'ok'}")
+        if bad:
+            print(f"hil: {len(bad)} coupled key(s) disagree; hil calibrate --vehicle {args.vehicle} "
+                  f"--out my_cal.toml derives a calibration that agrees", file=sys.stderr)
+        return 1 if bad else 0
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        print(f"hil: {out} exists: kept (--force replaces it)", file=sys.stderr)
+        return 1
+    from canbus.cli import version
+    header = (f"# Derived by hil calibrate (aclamt {version()}) from the vehicle file {args.vehicle}\n"
+              f"# and the base calibration {base}: the keys coupled to the vehicle "
+              f"(docs/howto-own-car.md) follow the vehicle file.\n")
+    try:
+        text, _ = agreement.derive(vehicle, base.read_text(), str(base), header=header)
+    except agreement.DeriveError as e:
+        print(f"hil: {e}", file=sys.stderr)
+        return 1
+    tmp = out.with_name(out.name + ".tmp")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(text)
+        os.replace(tmp, out)
+    except OSError as e:
+        print(f"hil: cannot write {out}: {e.strerror or e}", file=sys.stderr)
+        return 1
+    changed = [m.coupling.cal_key for m in agreement.check(vehicle, cal)]
+    print(f"hil: wrote {out}: " + (f"{', '.join(changed)} from the vehicle file, the rest from {base}"
+                                   if changed else f"the same car model as {base}"))
     return 0
 
 
@@ -136,6 +220,7 @@ def build_parser() -> cli.ArgumentParser:
     _add_run(sub)
     _add_compare(sub)
     _add_report(sub)
+    _add_calibrate(sub)
     _add_scenarios(sub)
     _add_hub(sub)
     sub.add_parser("vm-run", help="run a command in the SocketCAN micro-VM (hil.vm)", add_help=False)

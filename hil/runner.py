@@ -58,6 +58,7 @@ class RunOptions:
     quiet: bool = False
     echo_timeout_s: float | None = None
     dbc: str | None = None                # a DBC file instead of dbc/aclamt.dbc (both children)
+    allow_mismatch: bool = False          # vehicle and calibration disagree: warn instead of refusing
     extra_env: dict[str, str] = field(default_factory=dict)
 
 
@@ -224,9 +225,10 @@ def _child_env(cfg: canbus_bus.BusConfig, extra: dict[str, str]) -> dict[str, st
 
 # ------------------------------------------------------------------------ progress
 class Progress:
-    def __init__(self, quiet: bool, total_s: float, stream=sys.stdout):
+    def __init__(self, quiet: bool, total_s: float, stream=None):
         self.quiet = quiet
         self.total_s = total_s
+        stream = stream if stream is not None else sys.stdout   # the one of now, not of import
         self.stream = stream
         self.tty = hasattr(stream, "isatty") and stream.isatty()
         self.last = 0.0
@@ -280,18 +282,17 @@ def validate_inputs(opts: RunOptions) -> scn.Scenario:
         if f.kind == "plant" and f.params:
             raise RunError(f"refused: scenario {sc.source}: key 'faults[{i}].params': the plant model's "
                            f"faults take no parameters", EXIT_CONFIG)
-    if opts.vehicle is not None:
-        from plant import params
-        try:
-            params.load_vehicle(opts.vehicle)
-        except Exception as e:
-            raise RunError(f"refused vehicle {opts.vehicle}: {e}", EXIT_CONFIG) from None
-    if opts.calibration is not None:
-        from tcu import calibration
-        try:
-            calibration.load_calibration(opts.calibration)
-        except Exception as e:
-            raise RunError(f"refused calibration {opts.calibration}: {e}", EXIT_CONFIG) from None
+    from plant import params
+    from tcu import calibration
+    try:
+        vehicle = params.load_vehicle(opts.vehicle)
+    except Exception as e:
+        raise RunError(f"refused vehicle {opts.vehicle}: {e}", EXIT_CONFIG) from None
+    try:
+        cal = calibration.load_calibration(opts.calibration)
+    except Exception as e:
+        raise RunError(f"refused calibration {opts.calibration}: {e}", EXIT_CONFIG) from None
+    _check_agreement(vehicle, cal, opts)
     if opts.dbc is not None:
         from dbc.codec import Codec
         try:
@@ -299,6 +300,23 @@ def validate_inputs(opts: RunOptions) -> scn.Scenario:
         except Exception as e:
             raise RunError(f"refused DBC: {e}", EXIT_CONFIG) from None   # e names the file
     return sc
+
+
+def _check_agreement(vehicle, cal, opts: RunOptions) -> None:
+    """The coupled keys of the vehicle file and the calibration (hil.agreement): a
+    disagreement refuses the run in one line, or is one warning with allow_mismatch."""
+    from hil import agreement
+    bad = agreement.check(vehicle, cal)
+    if not bad:
+        return
+    from plant.params import DEFAULT_VEHICLE_PATH
+    from tcu.calibration import DEFAULT_PATH
+    line = agreement.mismatch_line(bad, str(opts.vehicle or DEFAULT_VEHICLE_PATH),
+                                   str(opts.calibration or DEFAULT_PATH))
+    if not opts.allow_mismatch:
+        raise RunError(f"refused: {line}", EXIT_CONFIG)
+    if not opts.quiet:
+        say(f"warning (--allow-mismatch): {line}")
 
 
 def default_out(sc: scn.Scenario) -> Path:
@@ -602,14 +620,16 @@ COMPARE_SCENARIOS = (("acl", "full_acceleration"), ("amt", "full_acceleration_am
 
 
 def compare(out: str | Path | None = None, transport: str = "auto", quiet: bool = False,
-            vehicle: str | None = None, calibration: str | None = None) -> int:
+            vehicle: str | None = None, calibration: str | None = None,
+            allow_mismatch: bool = False) -> int:
     from hil import plot
     out = Path(out or Path(DEFAULT_OUT) / "compare")
     out.mkdir(parents=True, exist_ok=True)
     runs, reports, worst = {}, {}, EXIT_OK
     for strat, name in COMPARE_SCENARIOS:
         res = run(RunOptions(scenario=name, strategy=strat, transport=transport, out=str(out / strat),
-                             quiet=True, vehicle=vehicle, calibration=calibration))
+                             quiet=True, vehicle=vehicle, calibration=calibration,
+                             allow_mismatch=allow_mismatch))
         if not quiet:
             say(f"{strat}: {'done' if res.code == EXIT_OK else f'failed (code {res.code})'}, "
                 f"files in {out / strat}")

@@ -1,0 +1,209 @@
+"""The vehicle file and the TCU calibration must describe the same car.
+
+The TCU holds its own model of the car in its calibration (``vehicle.*``, ``engine.*``,
+and a few actuator limits); the plant reads the vehicle file. They meet only on the bus,
+so nothing else would notice a calibration written for another car: a 330 Nm engine
+with the shipped calibration has every handover cut at the calibration's 255 Nm, a
+wrong 2nd-gear ratio makes the TCU synchronise to the wrong speed.
+
+``COUPLED`` is the one list of the keys that must agree (the calibration key, what of
+the vehicle file it must equal or bound, the unit); ``check(vehicle, cal)`` compares
+them, ``derive(vehicle, base_text)`` writes a calibration whose coupled keys come
+from the vehicle file (``hil calibrate``), every other key from a base calibration.
+This module is in the bench layer: the plant and the TCU never import each other.
+"""
+from __future__ import annotations
+
+import math
+import re
+import tomllib
+from dataclasses import dataclass
+from typing import Any, Callable
+
+from plant.params import Vehicle
+from tcu.calibration import Calibration, CalibrationError, validate
+
+REL_TOL = 1e-6
+
+
+@dataclass(frozen=True)
+class Coupling:
+    cal_key: str                      # "section.key" of tcu/calibration.py SCHEMA
+    vehicle_key: str                  # what of the vehicle file, as a user reads it
+    value: Callable[[Vehicle], Any]   # that quantity from a loaded vehicle
+    relation: str                     # "eq" (must equal: derived), "le"/"ge" (must be <= / >=)
+    unit: str
+    why: str
+
+
+def _v(section: str, key: str) -> Callable[[Vehicle], Any]:
+    return lambda veh: getattr(getattr(veh, section), key)
+
+
+COUPLED: tuple[Coupling, ...] = (
+    Coupling("vehicle.gear_ratios", "driveline.tau", lambda v: tuple(v.driveline.tau), "eq", "-",
+             "the TCU synchronises the primary shaft to omega_s * tau_(i+1) (eq. 1, 25)"),
+    Coupling("vehicle.final_ratio", "driveline.tau_f", _v("driveline", "tau_f"), "eq", "-",
+             "vehicle speed from the secondary shaft (plausibility)"),
+    Coupling("vehicle.wheel_radius", "vehicle.wheel_radius_m", _v("vehicle", "wheel_radius_m"), "eq", "m",
+             "vehicle speed from the secondary shaft (plausibility)"),
+    Coupling("vehicle.J_e", "driveline.J_e", _v("driveline", "J_e"), "eq", "kg m^2",
+             "J* of the eq. 24 feed-forward"),
+    Coupling("vehicle.J_p", "driveline.J_p", _v("driveline", "J_p"), "eq", "kg m^2",
+             "J* of the eq. 24 feed-forward"),
+    Coupling("engine.T_max", "max(engine.full_load_Nm)", lambda v: max(v.engine.full_load_Nm), "eq", "Nm",
+             "ceiling of every torque request: a lower one cuts the engine in every handover"),
+    Coupling("engine.idle_rpm", "engine.idle_rpm", _v("engine", "idle_rpm"), "eq", "rpm",
+             "idle speed assumed when the ECU sends none"),
+    Coupling("engine.response_time", "engine.tau_air_s", _v("engine", "tau_air_s"), "eq", "s",
+             "expected torque response (supervision: TORQUE_INTERVENTION_IGNORED)"),
+    Coupling("engine.max_rpm", "engine.rev_limit_rpm", _v("engine", "rev_limit_rpm"), "ge", "rpm",
+             "a speed over the plausibility ceiling is a fault: the limiter must lie under it"),
+    Coupling("schedule.upshift_rpm", "engine.rev_limit_rpm", _v("engine", "rev_limit_rpm"), "le", "rpm",
+             "an upshift line over the rev limiter is never reached"),
+    Coupling("clutch.T_full", "clutch.T_max_Nm", _v("clutch", "T_max_Nm"), "eq", "Nm",
+             "main clutch capacity commanded in gear"),
+    Coupling("acl.T_cap", "acl.T_max_Nm", _v("acl", "T_max_Nm"), "eq", "Nm",
+             "largest ACL request"),
+    Coupling("supervision.acl_response_time", "acl.tau_s", _v("acl", "tau_s"), "eq", "s",
+             "expected ACL pressure response (supervision: ACL_NOT_FOLLOWING)"),
+    Coupling("sleeve.blocker_mm", "synchroniser.x_blocker_mm", _v("synchroniser", "x_blocker_mm"), "eq", "mm",
+             "blocker-ring contact"),
+    Coupling("sleeve.engaged_mm", "synchroniser.x_engaged_mm", _v("synchroniser", "x_engaged_mm"), "le", "mm",
+             "the engaged threshold must be reachable by the sleeve"),
+)
+
+
+@dataclass(frozen=True)
+class Mismatch:
+    coupling: Coupling
+    cal_value: Any
+    vehicle_value: Any
+
+    def text(self) -> str:
+        c = self.coupling
+        rel = {"eq": "!=", "le": "must be <=", "ge": "must be >="}[c.relation]
+        unit = "" if c.unit == "-" else f" {c.unit}"
+        cv, vv, ck, vk = self.cal_value, self.vehicle_value, c.cal_key, c.vehicle_key
+        if isinstance(cv, (list, tuple)) and isinstance(vv, (list, tuple)) and len(cv) == len(vv):
+            i = next(i for i, (a, b) in enumerate(zip(cv, vv)) if not _close(a, b))
+            cv, vv, ck, vk = cv[i], vv[i], f"{ck}[{i}]", f"{vk}[{i}]"
+        elif isinstance(cv, (list, tuple)) and not isinstance(vv, (list, tuple)):
+            bad = [x for x in cv if not _agrees(c, x, vv)]
+            cv = bad[0] if bad else cv
+        return f"{ck} = {_show(cv)}{unit} {rel} the vehicle's {vk} = {_show(vv)}{unit}"
+
+
+def _show(v: Any) -> str:
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_show(x) for x in v) + "]"
+    if isinstance(v, float):
+        return f"{v:g}"
+    return str(v)
+
+
+def _cal_value(cal: Calibration, key: str) -> Any:
+    sec, _, k = key.partition(".")
+    return getattr(getattr(cal, sec), k)
+
+
+def _close(a: float, b: float) -> bool:
+    return math.isclose(float(a), float(b), rel_tol=REL_TOL, abs_tol=1e-12)
+
+
+def _agrees(c: Coupling, cv: Any, vv: Any) -> bool:
+    if c.relation == "eq":
+        if isinstance(vv, (list, tuple)):
+            return len(cv) == len(vv) and all(_close(a, b) for a, b in zip(cv, vv))
+        return _close(cv, vv)
+    values = cv if isinstance(cv, (list, tuple)) else (cv,)
+    if c.relation == "le":
+        return all(x <= vv or _close(x, vv) for x in values)
+    return all(x >= vv or _close(x, vv) for x in values)
+
+
+def check(vehicle: Vehicle, cal: Calibration) -> list[Mismatch]:
+    """Every coupled key on which the calibration and the vehicle disagree."""
+    out = []
+    for c in COUPLED:
+        cv, vv = _cal_value(cal, c.cal_key), c.value(vehicle)
+        if not _agrees(c, cv, vv):
+            out.append(Mismatch(c, cv, vv))
+    return out
+
+
+def mismatch_line(mismatches: list[Mismatch], vehicle_src: str, cal_src: str) -> str:
+    """One line naming every disagreement and the way out."""
+    what = "; ".join(m.text() for m in mismatches)
+    return (f"calibration {cal_src} does not fit vehicle {vehicle_src}: {what} "
+            f"(derive one: hil calibrate --vehicle {vehicle_src} --out my_cal.toml; "
+            f"or run anyway with --allow-mismatch)")
+
+
+# ------------------------------------------------------------------------- derive
+class DeriveError(ValueError):
+    """The base calibration cannot be rewritten, or the result is refused."""
+
+
+def _toml(v: Any) -> str:
+    if isinstance(v, (list, tuple)):
+        return "[" + ", ".join(_toml(x) for x in v) + "]"
+    if isinstance(v, bool):
+        return "true" if v else "false"
+    if isinstance(v, float):
+        r = repr(v)
+        return r if ("." in r or "e" in r or "inf" in r or "nan" in r) else r + ".0"
+    return repr(v)
+
+
+def _set_key(text: str, section: str, key: str, value: Any) -> str:
+    """``text`` (a calibration TOML) with ``[section] key = value`` replaced in place,
+    its comment kept."""
+    lines = text.splitlines(keepends=True)
+    cur = ""
+    rx = re.compile(rf"^(\s*{re.escape(key)}\s*=\s*)([^#\n]*?)(\s*(#.*)?)(\r?\n)?$")
+    for i, line in enumerate(lines):
+        head = re.match(r"^\s*\[([^\]]+)\]", line)
+        if head:
+            cur = head.group(1).strip()
+            continue
+        if cur == section:
+            m = rx.match(line)
+            if m:
+                new = _toml(value)
+                if m.group(3):                       # keep the comment's column
+                    new = new.ljust(len(m.group(2)))
+                lines[i] = m.group(1) + new + (m.group(3) or "") + (m.group(5) or "")
+                return "".join(lines)
+    raise DeriveError(f"calibration key '{section}.{key}' not found on a line of its own in the base file")
+
+
+def derive(vehicle: Vehicle, base_text: str, base_src: str, header: str = "") -> tuple[str, Calibration]:
+    """A calibration text whose "eq" coupled keys come from ``vehicle``, everything else
+    from ``base_text`` (comments kept); validated, and checked against the vehicle.
+    Raises DeriveError naming the key when that cannot be done."""
+    text = base_text
+    try:
+        base = validate(tomllib.loads(base_text), source=base_src)
+    except (tomllib.TOMLDecodeError, CalibrationError) as e:
+        raise DeriveError(f"base calibration {base_src}: {e}") from None
+    for c in COUPLED:
+        value = c.value(vehicle)
+        if c.relation != "eq" or _agrees(c, _cal_value(base, c.cal_key), value):
+            continue                         # keys that agree keep their text
+        sec, _, key = c.cal_key.partition(".")
+        value = [float(x) for x in value] if isinstance(value, (list, tuple)) else float(value)
+        text = _set_key(text, sec, key, value)
+    try:
+        cal = validate(tomllib.loads(text), source=base_src)
+    except tomllib.TOMLDecodeError as e:
+        raise DeriveError(f"the rewritten {base_src} is no longer valid TOML ({e}): write its "
+                          f"coupled keys on one line each") from None
+    except CalibrationError as e:
+        raise DeriveError(f"the derived calibration is refused: {e} (edit that key in the base "
+                          f"calibration {base_src})") from None
+    left = check(vehicle, cal)
+    if left:
+        raise DeriveError("the derived calibration still does not fit the vehicle: "
+                          + "; ".join(m.text() for m in left) + f" (edit these keys in {base_src})")
+    return (header + text) if header else text, cal
