@@ -4,6 +4,7 @@
             [--transport auto|socketcan|hub|virtual] [--realtime] [--out DIR]
     hil compare [--out DIR] [--transport ...] [--vehicle PATH] [--calibration PATH]
     hil report DIR              rebuild report.json, report.md and plot.png from a run's files
+    hil diff A B [--out DIR]    two run directories side by side, shift by shift: diff.md, diff.png
     hil calibrate --vehicle V [--calibration BASE] (--out CAL | --check)
                                 a calibration whose car model is the vehicle file's, or the check
     hil scenarios               list the shipped scenarios
@@ -117,6 +118,28 @@ def _do_report(args) -> int:
     return 0
 
 
+def _add_diff(sub) -> None:
+    p = sub.add_parser("diff", help="two runs side by side, shift by shift: diff.md, diff.json, diff.png")
+    p.add_argument("a", metavar="A", help="run directory A (with report.json, or trace.log to build one from)")
+    p.add_argument("b", metavar="B", help="run directory B, compared with A (columns B and B - A)")
+    p.add_argument("--out", type=cli.out_dir, default=None,
+                   help="where diff.md, diff.json and diff.png go (default hil-out/diff); A and B are only read")
+    p.add_argument("--quiet", action="store_true", help="no table on the console")
+    p.set_defaults(func=_do_diff)
+
+
+def _do_diff(args) -> int:
+    from hil import diff
+    from hil.runner import DEFAULT_OUT
+    from pathlib import Path
+    try:
+        diff.run_diff(args.a, args.b, args.out or Path(DEFAULT_OUT) / "diff", quiet=args.quiet)
+    except diff.DiffError as e:
+        print(f"hil diff: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
 def _add_calibrate(sub) -> None:
     p = sub.add_parser("calibrate", help="a TCU calibration whose car model comes from a vehicle file "
                        "(or --check: compare the coupled keys)")
@@ -219,6 +242,7 @@ def build_parser() -> cli.ArgumentParser:
     sub = p.add_subparsers(dest="verb", metavar="VERB")
     _add_run(sub)
     _add_compare(sub)
+    _add_diff(sub)
     _add_report(sub)
     _add_calibrate(sub)
     _add_scenarios(sub)

@@ -449,13 +449,14 @@ def to_markdown(r: dict[str, Any]) -> str:
     if not r["shifts"]:
         L.append("No shift in this run.")
     else:
-        L += ["| # | shift | kind | start s | duration s | gearless s | accel min / mean gearless m/s^2 "
+        L += ["| # | shift | kind | start s | engine speed at start rpm | duration s | gearless s "
+              "| accel min / mean gearless m/s^2 "
               "| peak jerk m/s^3 | ACL energy J | clutch energy J | engage slip rpm | clash |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for i, s in enumerate(r["shifts"], 1):
             L.append(
                 f"| {i} | {s['from_gear']}->{s['to_gear']} | {s['kind']}{'' if s['complete'] else ' (cut by the end)'} | "
-                f"{_fmt(s['t_start_s'])} | "
+                f"{_fmt(s['t_start_s'])} | {_fmt(s.get('n_e_start_rpm'), 0)} | "
                 f"{_fmt(s['duration_s'])} | {_fmt(s.get('gearless_s'))} | "
                 f"{_fmt(s.get('min_accel_gearless_mps2'))} / {_fmt(s.get('mean_accel_gearless_mps2'))} | "
                 f"{_fmt(s.get('peak_jerk_mps3'), 1)} | {_fmt(s.get('acl_energy_J'), 0)} | "
@@ -506,15 +507,19 @@ def summary_lines(r: dict[str, Any]) -> list[str]:
     if "final_speed_kph" in r:
         L.append(f"end: {r['final_speed_kph']:.1f} km/h in gear {r['final_gear']}, "
                  f"max {r['max_speed_kph']:.1f} km/h, {r['frames']} frames")
-    L.append(f"{'shift':7} {'kind':10} {'start':>6} {'dur':>5} {'a_min':>6} {'a_mean':>6} "
+    L.append(f"{'shift':7} {'kind':10} {'start':>6} {'n_e':>5} {'dur':>5} {'a_min':>6} {'a_mean':>6} "
              f"{'jerk':>6} {'E_ACL':>6} {'E_CL':>6} {'slip':>5} clash")
     for s in r["shifts"]:
         kind = s["kind"] if s["complete"] else s["kind"] + "*"
         L.append(f"{s['from_gear']}->{s['to_gear']:<4} {kind:10} {_fmt(s['t_start_s']):>6} "
-                 f"{_fmt(s['duration_s']):>5} {_fmt(s.get('min_accel_gearless_mps2')):>6} "
+                 f"{_fmt(s.get('n_e_start_rpm'), 0):>5} {_fmt(s['duration_s']):>5} {_fmt(s.get('min_accel_gearless_mps2')):>6} "
                  f"{_fmt(s.get('mean_accel_gearless_mps2')):>6} {_fmt(s.get('peak_jerk_mps3'), 1):>6} "
                  f"{_fmt(s.get('acl_energy_J'), 0):>6} {_fmt(s.get('clutch_energy_J'), 0):>6} "
                  f"{_fmt(s.get('engage_slip_rpm'), 1):>5} {_fmt(s.get('clash'))}")
+    L.append("units: start s, n_e = engine speed at the start rpm, dur s, a_min/a_mean gearless m/s^2, "
+             "jerk m/s^3, E_ACL/E_CL J, slip rpm"
+             + ("; * = cut by the end of the run (not judged)" if any(not s["complete"] for s in r["shifts"])
+                else ""))
     if r.get("targets"):
         bad = [c for c in r["targets"] if not c["pass"]]
         L.append(f"targets: {len(r['targets']) - len(bad)}/{len(r['targets'])} pass"

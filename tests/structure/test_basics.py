@@ -21,7 +21,7 @@ ENTRY_POINTS = {
     "tools.bench_codec": [], "tools.bench_plant": [], "tools.busload": [],
     "tools.fault_table": [], "tools.fuzz": [], "tools.paper_figures": [], "tools.vm_smoke": [],
 }
-HIL_VERBS = ("run", "compare", "report", "calibrate", "scenarios", "hub", "vm-run")
+HIL_VERBS = ("run", "compare", "diff", "report", "calibrate", "scenarios", "hub", "vm-run")
 
 
 def _pyproject_version() -> str:
