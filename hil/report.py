@@ -417,7 +417,8 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         report["fault_reaction"] = measured
         report["targets_checked"] = True
         report["targets"] += fault_checks
-    return report
+    from hil.report_schema import stabilise
+    return stabilise(report)        # the same keys whatever the transport (null where none)
 
 
 # ------------------------------------------------------------------------- writing
@@ -439,7 +440,7 @@ def to_markdown(r: dict[str, Any]) -> str:
           f"| strategy | {r.get('strategy')} |", f"| transport | {r.get('transport')} |",
           f"| mode | {r.get('mode')} |", f"| simulated time | {_fmt(r.get('sim_time_s'))} s |",
           f"| wall time | {_fmt(r.get('wall_time_s'))} s |", f"| frames on the bus | {r.get('frames')} |"]
-    if "final_speed_kph" in r:
+    if r.get("final_speed_kph") is not None:
         L.append(f"| final speed / gear | {_fmt(r['final_speed_kph'], 1)} km/h / {r['final_gear']} |")
     if r.get("result"):
         L.append(f"| result | {r['result']} |")
@@ -502,9 +503,14 @@ def _json_default(x):
 
 def summary_lines(r: dict[str, Any]) -> list[str]:
     """The one-screen summary the runner prints at the end."""
-    L = [f"scenario {r.get('scenario')} | strategy {r.get('strategy')} | {r.get('transport')} | "
-         f"{r.get('mode')} | {_fmt(r.get('sim_time_s'))} s simulated in {_fmt(r.get('wall_time_s'))} s wall"]
-    if "final_speed_kph" in r:
+    # a report rebuilt from a run by hand knows no transport or wall time: leave them out
+    head = [f"scenario {r.get('scenario') or 'unknown'}", f"strategy {r.get('strategy') or 'unknown'}"]
+    head += [str(r[k]) for k in ("transport", "mode") if r.get(k)]
+    sim = f"{_fmt(r.get('sim_time_s'))} s simulated"
+    if r.get("wall_time_s") is not None:
+        sim += f" in {_fmt(r.get('wall_time_s'))} s wall"
+    L = [" | ".join(head + [sim])]
+    if r.get("final_speed_kph") is not None:
         L.append(f"end: {r['final_speed_kph']:.1f} km/h in gear {r['final_gear']}, "
                  f"max {r['max_speed_kph']:.1f} km/h, {r['frames']} frames")
     L.append(f"{'shift':7} {'kind':10} {'start':>6} {'n_e':>5} {'dur':>5} {'a_min':>6} {'a_mean':>6} "

@@ -71,7 +71,7 @@ def run_all(out: Path, transport: str = "auto", only: list[str] | None = None,
         row = {"scenario": name, "description": sc.description, "code": res.code,
                "expect": sc.expect.to_dict() if sc.expect else {},
                "kill": sc.kills[0].to_dict() if sc.kills else None,
-               "measured": r.get("fault_reaction", {}), "checks": len(checks),
+               "measured": r.get("fault_reaction") or {}, "checks": len(checks),
                "failed": [f"{c['target']} ({c['value']})" for c in failed],
                "ok": res.code == 0 and bool(checks) and not failed}
         rows.append(row)
