@@ -17,6 +17,7 @@ from __future__ import annotations
 import sys
 
 from canbus import cli
+from dbc.protocol import STRATEGY_NAMES
 
 
 def _add_run(sub) -> None:
@@ -26,7 +27,7 @@ def _add_run(sub) -> None:
     p.add_argument("--calibration", default=None, help="TCU calibration TOML")
     p.add_argument("--dbc", default=None, help="a DBC instead of dbc/aclamt.dbc, for both children "
                    "(it must match the bus contract, dbc/contract.py)")
-    p.add_argument("--strategy", choices=("acl", "amt", "mt"), default=None,
+    p.add_argument("--strategy", choices=STRATEGY_NAMES, default=None,
                    help="override the scenario's TCU strategy")
     p.add_argument("--transport", choices=("auto", "socketcan", "hub", "virtual"), default="auto",
                    help="auto: vcan0 if it exists, else the loopback hub; virtual: one process")

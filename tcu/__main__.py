@@ -18,6 +18,7 @@ import sys
 import time
 
 from canbus import cli
+from dbc.protocol import STRATEGY_NAMES
 
 EXIT_OK, EXIT_CONFIG, EXIT_PEER, EXIT_BUS, EXIT_INT, EXIT_TERM = 0, 1, 2, 3, 130, 143
 READY_LINE = "tcu: ready"
@@ -32,7 +33,7 @@ def build_parser() -> cli.ArgumentParser:
     p.add_argument("--calibration", default=None, help="calibration TOML (default tcu/data/calibration.toml)")
     p.add_argument("--dbc", default=None, help="DBC file (default dbc/aclamt.dbc; it must match the "
                    "bus contract, dbc/contract.py)")
-    p.add_argument("--strategy", choices=("acl", "amt", "mt"), default=None,
+    p.add_argument("--strategy", choices=STRATEGY_NAMES, default=None,
                    help="override the calibration's shift strategy")
     p.add_argument("--interface", default=None, help="python-can interface (else $CAN_INTERFACE)")
     p.add_argument("--channel", default=None, help="python-can channel (else $CAN_CHANNEL)")

@@ -116,7 +116,7 @@ def _signals(adapter, outputs) -> dict[str, dict]:
 def _with_strategy(cal, strategy: str, tcal):
     strategy = strategy.lower()
     if strategy not in STRATEGY_BY_NAME:
-        raise ValueError(f"strategy {strategy!r} is not one of acl, amt, mt")
+        raise ValueError(f"strategy {strategy!r} is not one of {', '.join(STRATEGY_BY_NAME)}")
     f = getattr(tcal, "with_strategy", None)
     if callable(f):
         return f(cal, strategy)

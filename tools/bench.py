@@ -60,7 +60,7 @@ from dbc.protocol import CYCLE_S, RunMode  # noqa: E402
 GOALS = {"lockstep_hub_rt": 10.0, "lockstep_inproc_rt": 30.0, "plant_only_rt": 100.0,
          "jitter_p99_ms": 1.0, "overruns": 0, "busload_diff_pct": 2.0, "busload_max_pct": 35.0,
          "rss_growth_pct": 5.0}
-PLANT_FRAMES = ("ECU_Engine1", "ECU_Engine2", "GBX_Speeds", "GBX_Actuators", "VEH_Dynamics", "HIL_Sync")
+from dbc.protocol import PLANT_MESSAGES as PLANT_FRAMES  # noqa: E402
 TCU_FRAMES = ("TCU_EngineTorqueReq", "TCU_ActuatorReq", "TCU_Status")
 STOP_BYTE = 0xFF            # round-trip probe: HIL_Sync with this last byte ends the echo child
 

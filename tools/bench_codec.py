@@ -13,6 +13,7 @@ import time
 from typing import Any
 
 from dbc.codec import Codec
+from dbc.protocol import CYCLE_S
 
 
 def typical_values(codec: Codec) -> dict[str, dict[str, Any]]:
@@ -47,7 +48,7 @@ def measure(frames: int = 90, repeat: int = 300) -> dict[str, float]:
         t1 = time.perf_counter()
         for i, msg in enumerate(msgs):
             if i % per_cycle == 0:
-                now += 0.01
+                now += CYCLE_S
             res = rx.decode(msg, now)
             if not res.ok:
                 raise AssertionError(f"bench frame rejected: {res}")
