@@ -57,10 +57,30 @@ def one_line(text: str, limit: int = 400) -> str:
     return flat if len(flat) <= limit else flat[:limit - 3] + "..."
 
 
+def nearest(word: object, names) -> str | None:
+    """The name of ``names`` closest to a mistyped ``word`` (difflib), or None."""
+    import difflib
+    close = difflib.get_close_matches(str(word), [str(n) for n in names], n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
+def did_you_mean(word: object, names, what: str = "allowed") -> str:
+    """``did you mean 'kickdown'? allowed: a, b, c`` (or only the list when nothing is
+    close): the tail of a refusal of a mistyped name."""
+    names = [str(n) for n in names]
+    near = nearest(word, names)
+    return (f"did you mean {near!r}? " if near else "") + f"{what}: " + ", ".join(names)
+
+
 def _unquote_choices(message: str) -> str:
-    # argparse 3.11 writes "(choose from 'a', 'b')"; the names read better bare
-    return re.sub(r"\(choose from ([^)]*)\)",
-                  lambda m: "(choose from " + m.group(1).replace("'", "") + ")", message)
+    # argparse 3.11 writes "(choose from 'a', 'b')"; the names read better bare, and a
+    # near one is named first
+    def repl(m):
+        names = [n.strip().strip("'") for n in m.group(2).split(",")]
+        near = nearest(m.group(1), names)
+        hint = f": did you mean {near!r}?" if near else ""
+        return f"invalid choice: {m.group(1)!r}{hint} (choose from " + ", ".join(names) + ")"
+    return re.sub(r"invalid choice: '([^']*)' \(choose from ([^)]*)\)", repl, message)
 
 
 class ArgumentParser(argparse.ArgumentParser):

@@ -90,7 +90,8 @@ def _do_compare(args) -> int:
 
 def _add_report(sub) -> None:
     p = sub.add_parser("report", help="rebuild the report and the plot of a run directory")
-    p.add_argument("dir")
+    p.add_argument("dir", help="a run directory with trace.log (plant.csv and events.json "
+                   "when there are; report.json's run facts are kept)")
     p.set_defaults(func=_do_report)
 
 

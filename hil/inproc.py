@@ -115,11 +115,12 @@ def main(argv: list[str] | None = None) -> int:
     from canbus import cli
     from plant import scenario as scn
     ap = cli.ArgumentParser(prog="python -m hil.inproc", description=main.__doc__)
-    ap.add_argument("scenario", nargs="?", default=None)
-    ap.add_argument("--repeat", type=cli.positive_int, default=3)
+    ap.add_argument("scenario", nargs="?", default=None,
+                    help="shipped scenario name or TOML path (default full_acceleration)")
+    ap.add_argument("--repeat", type=cli.positive_int, default=3, help="runs to time (default 3; the best counts)")
     ap.add_argument("--out", type=cli.out_dir, default=None, help="also write trace.log, plant.csv, events.json")
     ap.add_argument("--bus", choices=("virtual", "local"), default="local",
-                    help="python-can virtual (default) or canbus.bus.LocalBus")
+                    help="local: canbus.bus.LocalBus (default); virtual: python-can's virtual bus")
     args = ap.parse_args(argv)
     try:
         sc = scn.load(args.scenario)

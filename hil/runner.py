@@ -277,8 +277,9 @@ def validate_inputs(opts: RunOptions) -> scn.Scenario:
     from plant.model import FAULTS as plant_faults
     for i, f in enumerate(sc.faults):
         if f.kind == "plant" and f.name not in plant_faults:
+            from canbus.cli import did_you_mean
             raise RunError(f"refused: scenario {sc.source}: key 'faults[{i}].name': {f.name!r} is not a "
-                           f"plant fault (known: {', '.join(sorted(plant_faults))})", EXIT_CONFIG)
+                           f"plant fault ({did_you_mean(f.name, sorted(plant_faults), 'known')})", EXIT_CONFIG)
         if f.kind == "plant" and f.params:
             raise RunError(f"refused: scenario {sc.source}: key 'faults[{i}].params': the plant model's "
                            f"faults take no parameters", EXIT_CONFIG)

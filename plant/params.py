@@ -18,6 +18,8 @@ from pathlib import Path
 from types import SimpleNamespace
 from typing import Any, Callable
 
+from canbus.cli import did_you_mean
+
 DEFAULT_VEHICLE_PATH = Path(__file__).resolve().parent / "data" / "reference_sedan.toml"
 
 
@@ -268,7 +270,7 @@ def vehicle_from_dict(data: dict, source: str = "<dict>") -> Vehicle:
         raise VehicleFileError("<file>", "top level must be a table", source)
     for section in data:
         if section not in SCHEMA:
-            raise VehicleFileError(section, f"unknown section (known: {', '.join(SCHEMA)})", source)
+            raise VehicleFileError(section, f"unknown section ({did_you_mean(section, SCHEMA, 'known')})", source)
     checked: dict[str, dict[str, Any]] = {}
     for section, keys in SCHEMA.items():
         if section not in data:
@@ -278,7 +280,7 @@ def vehicle_from_dict(data: dict, source: str = "<dict>") -> Vehicle:
             raise VehicleFileError(section, "must be a table", source)
         for key in table:
             if key not in keys:
-                raise VehicleFileError(f"{section}.{key}", "unknown key", source)
+                raise VehicleFileError(f"{section}.{key}", f"unknown key ({did_you_mean(key, keys)})", source)
         out = {}
         for key, spec in keys.items():
             if key not in table:

@@ -68,6 +68,7 @@ from typing import Any
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 DEFAULT_SCENARIO = "full_acceleration"
 
+from canbus.cli import did_you_mean, nearest  # noqa: E402
 from dbc.protocol import PLANT_MESSAGES, SENSOR_MESSAGES, STRATEGY_NAMES as STRATEGIES  # noqa: E402,F401
 BUS_FAULT_KINDS = ("drop", "crc", "freeze_counter", "delay")
 FAULT_KINDS = BUS_FAULT_KINDS + ("plant", "kill")
@@ -265,8 +266,8 @@ def resolve(name_or_path: str | Path | None) -> Path:
         return p
     shipped = SCENARIO_DIR / f"{s}.toml"
     if not shipped.is_file():
-        raise ScenarioError(s, "name", "no shipped scenario of that name (have: "
-                            + ", ".join(list_scenarios()) + ")")
+        raise ScenarioError(s, "name", "no shipped scenario of that name ("
+                            + did_you_mean(s, list_scenarios(), "have") + ")")
     return shipped
 
 
@@ -285,6 +286,12 @@ def load(name_or_path: str | Path | None = None) -> Scenario:
     return from_dict(data, source=source)
 
 
+def _one_of(value: Any, names) -> str:
+    """"one of a, b, c" with the near one named: "one of a, b, c (did you mean 'b'?)"."""
+    near = nearest(value, names)
+    return "one of " + ", ".join(names) + (f" (did you mean {near!r}?)" if near else "")
+
+
 def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
     def err(key: str, reason: str) -> ScenarioError:
         return ScenarioError(source, key, reason)
@@ -292,7 +299,7 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
     def unknown(keys, allowed, prefix=""):
         for k in keys:
             if k not in allowed:
-                raise err(prefix + k, "unknown key (allowed: " + ", ".join(sorted(allowed)) + ")")
+                raise err(prefix + k, "unknown key (" + did_you_mean(k, sorted(allowed)) + ")")
 
     def number(value, key, lo=None, hi=None) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
@@ -342,7 +349,7 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
         raise err("targets", f"must be true or false, got {targets!r}")
     strategy = data.get("strategy")
     if strategy is not None and strategy not in STRATEGIES:
-        raise err("strategy", f"{strategy!r} is not one of {', '.join(STRATEGIES)}")
+        raise err("strategy", f"{strategy!r} is not {_one_of(strategy, STRATEGIES)}")
 
     initial = data.get("initial", {})
     if not isinstance(initial, dict):
@@ -374,7 +381,7 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
         unknown(fr, _FAULT_KEYS, p)
         kind = fr.get("kind")
         if kind not in FAULT_KINDS:
-            raise err(p + "kind", f"{kind!r} is not one of {', '.join(FAULT_KINDS)}")
+            raise err(p + "kind", f"{kind!r} is not {_one_of(kind, FAULT_KINDS)}")
         if "t_start_s" not in fr:
             raise err(p + "t_start_s", "required")
         t0 = number(fr["t_start_s"], p + "t_start_s", 0.0, MAX_DURATION_S)
@@ -406,7 +413,7 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
             for m in messages:
                 if m not in PLANT_MESSAGES:
                     raise err(p + "message", f"{m!r} is not a message the plant sends "
-                              f"({', '.join(PLANT_MESSAGES)})")
+                              f"({did_you_mean(m, PLANT_MESSAGES, 'one of')})")
             if len(set(messages)) != len(messages):
                 raise err(p + "message", "a message is listed twice")
             if fname is not None:
@@ -432,7 +439,7 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
                 if v is not None:
                     raise err(p + key, "not for kind = \"kill\" (it has node and at_phase)")
             if node not in KILL_NODES:
-                raise err(p + "node", f"{node!r} is not one of {', '.join(KILL_NODES)}")
+                raise err(p + "node", f"{node!r} is not {_one_of(node, KILL_NODES)}")
             if at_phase is not None and at_phase not in SHIFT_PHASE_NAMES:
                 raise err(p + "at_phase", f"{at_phase!r} is not a ShiftPhase ({', '.join(SHIFT_PHASE_NAMES)})")
             if dur is not None:
@@ -501,7 +508,7 @@ def _expect(raw: Any, faults: list[Fault], err, number, unknown) -> Expect:
         kw["limp"] = raw["limp"]
     if "strategy" in raw:
         if raw["strategy"] not in STRATEGIES:
-            raise err("expect.strategy", f"{raw['strategy']!r} is not one of {', '.join(STRATEGIES)}")
+            raise err("expect.strategy", f"{raw['strategy']!r} is not {_one_of(raw['strategy'], STRATEGIES)}")
         kw["strategy"] = raw["strategy"]
     e = Expect(**kw)
     if e.fault not in (None, "NONE") and e.detect_within_s is None:

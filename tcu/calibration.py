@@ -193,6 +193,15 @@ SCHEMA: dict[str, dict[str, tuple]] = {
 SCHEMA["mt"] = dict(SCHEMA["amt"])
 
 
+def _unknown(name: str, allowed) -> str:
+    """"unknown key (did you mean 'kp'? allowed: ...)" (difflib; this module imports
+    nothing of the CAN side, so not canbus.cli's helper)."""
+    import difflib
+    allowed = [str(a) for a in allowed]
+    near = difflib.get_close_matches(name, allowed, n=1, cutoff=0.6)
+    return "unknown key (" + (f"did you mean {near[0]!r}? " if near else "") + "allowed: " + ", ".join(allowed) + ")"
+
+
 def _check(key: str, spec: tuple, value: Any) -> Any:
     kind, lo, hi, _ = spec
     if kind == "bool":
@@ -288,7 +297,8 @@ def _apply_overrides(raw: dict, overrides: Mapping[str, Any] | None) -> dict:
         elif "." in key:
             sec, sub = key.split(".", 1)
             if sec not in SCHEMA or not sec:
-                raise CalibrationError(key, "unknown section in override")
+                raise CalibrationError(key, "unknown section in override"
+                                       + _unknown(sec, [s for s in SCHEMA if s])[len("unknown key"):])
             out.setdefault(sec, {})[sub] = value
         else:
             out[key] = value
@@ -301,7 +311,7 @@ def validate(raw: Mapping[str, Any], source: str = "") -> Calibration:
     sections = {s for s in SCHEMA if s}
     for key in raw:
         if key not in top_keys and key not in sections:
-            raise CalibrationError(key, "unknown key")
+            raise CalibrationError(key, _unknown(key, [*SCHEMA[""], *sorted(sections)]))
     values: dict[str, Any] = {}
     for key, spec in SCHEMA[""].items():
         if key not in raw:
@@ -315,7 +325,7 @@ def validate(raw: Mapping[str, Any], source: str = "") -> Calibration:
             raise CalibrationError(sec, "missing section" if table is None else "must be a table")
         for k in table:
             if k not in SCHEMA[sec]:
-                raise CalibrationError(f"{sec}.{k}", "unknown key")
+                raise CalibrationError(f"{sec}.{k}", _unknown(k, SCHEMA[sec]))
         fields = {}
         for k, spec in SCHEMA[sec].items():
             if k not in table:

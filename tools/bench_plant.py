@@ -41,9 +41,9 @@ def bench_cruise(vehicle, duration: float, dt: float = 0.001) -> float:
 
 def main(argv=None) -> int:
     ap = cli.ArgumentParser(prog="python -m tools.bench_plant", description=__doc__.splitlines()[0])
-    ap.add_argument("--repeat", type=cli.positive_int, default=7)
-    ap.add_argument("--duration", type=cli.positive_float, default=60.0)
-    ap.add_argument("--vehicle", default=None)
+    ap.add_argument("--repeat", type=cli.positive_int, default=7, help="timed runs of each drive (default 7; the median counts)")
+    ap.add_argument("--duration", type=cli.positive_float, default=60.0, help="simulated seconds per run (default 60)")
+    ap.add_argument("--vehicle", default=None, help="vehicle TOML (default the reference sedan)")
     ap.add_argument("--json", action="store_true", help="print one JSON object")
     args = ap.parse_args(argv)
     try:

@@ -84,7 +84,8 @@ def main(argv: list[str] | None = None) -> int:
                                      description="Worst-case CAN bus load of a DBC.")
     parser.add_argument("dbc", nargs="?", default=None,
                         help="DBC file (default: dbc/aclamt.dbc)")
-    parser.add_argument("--bitrate", type=cli.positive_int, default=DEFAULT_BITRATE)
+    parser.add_argument("--bitrate", type=cli.positive_int, default=DEFAULT_BITRATE,
+                        help=f"bus bit rate [bit/s] (default {DEFAULT_BITRATE})")
     parser.add_argument("--limit", type=cli.nonneg_float, default=DEFAULT_LIMIT_PCT,
                         help="fail (exit 1) above this total load [%%]")
     args = parser.parse_args(argv)

@@ -152,7 +152,8 @@ def main(argv: list[str] | None = None) -> int:
     ap = cli.ArgumentParser(prog="python -m tools.fault_table", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="hil-out/faults", help="run directories (default hil-out/faults)")
     ap.add_argument("--write", action="store_true", help="replace the table in docs/faults.md")
-    ap.add_argument("--transport", choices=("auto", "hub", "socketcan"), default="auto")
+    ap.add_argument("--transport", choices=("auto", "hub", "socketcan"), default="auto",
+                    help="auto: vcan0 if it exists, else the loopback hub (the kills need two processes)")
     ap.add_argument("--only", nargs="*", default=None, metavar="NAME", help="these scenarios only")
     args = ap.parse_args(argv)
     from plant import scenario as scn

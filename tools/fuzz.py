@@ -841,7 +841,7 @@ def run(frames: int = DEFAULT_FRAMES, seed: int = DEFAULT_SEED, **kw) -> FuzzRep
 def main(argv: list[str] | None = None) -> int:
     ap = cli.ArgumentParser(prog="python -m tools.fuzz", description=__doc__.split("\n")[0])
     ap.add_argument("--frames", type=int, default=DEFAULT_FRAMES, help="fuzz frames into the TCU")
-    ap.add_argument("--seed", type=int, default=DEFAULT_SEED)
+    ap.add_argument("--seed", type=int, default=DEFAULT_SEED, help=f"random seed (default {DEFAULT_SEED}; the same seed, the same frames)")
     ap.add_argument("--plant-frames", type=int, default=None,
                     help=f"fuzz frames into the plant (default {DEFAULT_PLANT_SHARE:g} x --frames)")
     ap.add_argument("--rate", type=float, default=DEFAULT_RATE,

@@ -160,14 +160,16 @@ def main(argv=None) -> int:
     ap = cli.ArgumentParser(prog="python -m tools.vm_smoke", description=__doc__.split("\n")[0])
     sub = ap.add_subparsers(dest="cmd", metavar="run|verify")
     r = sub.add_parser("run", help="send and receive DBC frames on a CAN channel")
-    r.add_argument("--out", required=True)
-    r.add_argument("--frames", type=cli.positive_int, default=200)
-    r.add_argument("--interface", default=os.environ.get("CAN_INTERFACE", "socketcan"))
-    r.add_argument("--channel", default=os.environ.get("CAN_CHANNEL", "vcan0"))
+    r.add_argument("--out", required=True, help="folder for smoke-result.json and the frames sent")
+    r.add_argument("--frames", type=cli.positive_int, default=200, help="frames to send and read back (default 200)")
+    r.add_argument("--interface", default=os.environ.get("CAN_INTERFACE", "socketcan"),
+                   help="python-can interface (default $CAN_INTERFACE, else socketcan)")
+    r.add_argument("--channel", default=os.environ.get("CAN_CHANNEL", "vcan0"),
+                   help="python-can channel (default $CAN_CHANNEL, else vcan0)")
     r.add_argument("--timeout", type=cli.positive_float, default=5.0, help="receive timeout per frame [s]")
     v = sub.add_parser("verify", help="check OUT/candump.log against the DBC and the trace")
-    v.add_argument("out")
-    v.add_argument("--bus-log", default="candump.log")
+    v.add_argument("out", help="the folder a run wrote (with the bus log)")
+    v.add_argument("--bus-log", default="candump.log", help="the candump -L log in OUT (default candump.log)")
     args = ap.parse_args(argv)
     ap.require_verb(args, "cmd")
     if args.cmd == "run":

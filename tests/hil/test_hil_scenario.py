@@ -91,3 +91,17 @@ def test_profile_stays_within_its_breakpoints(points, t):
     v = prof(t)
     vals = [p[1] for p in points]
     assert min(vals) - 1e-9 <= v <= max(vals) + 1e-9
+
+
+def test_a_mistyped_name_or_key_names_the_near_one():
+    with pytest.raises(scn.ScenarioError, match=r"did you mean 'kickdown'\? have: brake_to_stop, "):
+        scn.load("kikdown")
+    with pytest.raises(scn.ScenarioError) as e:
+        scn.from_dict({"name": "x", "duration_s": 3, "drivr": {}})
+    assert "unknown key (did you mean 'driver'? allowed: " in str(e.value)
+    with pytest.raises(scn.ScenarioError, match=r"'GBX_Speed' is not a message the plant sends \(did you mean 'GBX_Speeds'\?"):
+        scn.from_dict({"name": "x", "duration_s": 3,
+                       "faults": [{"kind": "drop", "message": "GBX_Speed", "t_start_s": 1.0}]})
+    with pytest.raises(scn.ScenarioError) as e:
+        scn.load("zzzz")
+    assert "did you mean" not in str(e.value) and "have: brake_to_stop" in str(e.value)

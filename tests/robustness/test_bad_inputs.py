@@ -81,7 +81,7 @@ FILES: dict[str, dict[str, tuple]] = {
         "toml_syntax": ("[vehicle\n", ["not valid TOML", "line 1"]),
         "binary": (BINARY, ["not UTF-8 text"]),
         "unknown_key": (_sub(VEHICLE, "mass_kg = 1400.0", "mass_kg = 1400.0\nmas_kg = 3.0"),
-                        ["vehicle.mas_kg", "unknown key"]),
+                        ["vehicle.mas_kg", "unknown key", "did you mean 'mass_kg'?"]),
         "wrong_type": (_sub(VEHICLE, "mass_kg = 1400.0", 'mass_kg = "heavy"'),
                        ["vehicle.mass_kg", "must be a number"]),
         "out_of_range": (_sub(VEHICLE, "mass_kg = 1400.0", "mass_kg = -3.0"),
@@ -94,7 +94,7 @@ FILES: dict[str, dict[str, tuple]] = {
         "toml_syntax": ("strategy = \n", ["not valid TOML", "line 1"]),
         "binary": (BINARY, ["not UTF-8 text"]),
         "unknown_key": (_sub(CALIBRATION, "\nkp = 4.0 ", "\nkp = 4.0\nkpp = 1.0\n#"),
-                        ["'sync.kpp'", "unknown key"]),
+                        ["'sync.kpp'", "unknown key", "did you mean 'kp'?"]),
         "wrong_type": (_sub(CALIBRATION, "\nkp = 4.0 ", '\nkp = "four" '), ["'sync.kp'", "must be a number"]),
         "out_of_range": (_sub(CALIBRATION, "\nkp = 4.0 ", "\nkp = 500.0 "),
                          ["'sync.kp'", "above the maximum 100.0"]),
@@ -266,7 +266,7 @@ def test_bad_file_is_one_line_through_the_interpreter(cli, kind, case, files, tm
 # (module, argv, words the one line names). The prog in the line is the verb's.
 ARG_CASES = [
     ("hil", [], "hil", ["a verb is required", "run, compare, diff, report, calibrate, scenarios, hub, vm-run"]),
-    ("hil", ["rn"], "hil", ["invalid choice: 'rn'", "(choose from run, compare"]),
+    ("hil", ["rn"], "hil", ["invalid choice: 'rn': did you mean 'run'?", "(choose from run, compare"]),
     ("hil", ["--bogus", "run"], "hil", ["unrecognized arguments: --bogus"]),
     ("hil", ["run", "--transport", "cann"], "hil run",
      ["argument --transport: invalid choice: 'cann' (choose from auto, socketcan, hub, virtual)"]),

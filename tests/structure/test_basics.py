@@ -111,3 +111,70 @@ def test_docs_and_code_stand_alone():
                 if rx.search(line):
                     bad.append(f"{rel}:{i}: {why}: {line.strip()[:80]}")
     assert not bad, "\n".join(bad)
+
+
+# ----------------------------------------------------------------- help texts
+class _Captured(Exception):
+    pass
+
+
+def _parsers_of(module: str, argv: list[str], monkeypatch) -> list:
+    """The parser ``module.main(argv)`` builds, captured when it parses."""
+    got = []
+
+    def capture(self, args=None, namespace=None):
+        got.append(self)
+        raise _Captured
+
+    monkeypatch.setattr(cli.ArgumentParser, "parse_args", capture)
+    monkeypatch.setattr(cli.ArgumentParser, "parse_known_args", capture)
+    try:
+        importlib.import_module(module).main(argv)
+    except _Captured:
+        pass
+    assert got, f"{module}.main does not parse with canbus.cli.ArgumentParser"
+    return got
+
+
+def _walk(parser, seen=None):
+    import argparse
+    seen = seen if seen is not None else []
+    seen.append(parser)
+    for a in parser._actions:
+        if isinstance(a, argparse._SubParsersAction):
+            for sub in a.choices.values():
+                if sub not in seen:
+                    _walk(sub, seen)
+    return seen
+
+
+def _missing_help(parser) -> list[str]:
+    import argparse
+    bad = []
+    for a in parser._actions:
+        if isinstance(a, (argparse._HelpAction, argparse._VersionAction)):
+            continue
+        if isinstance(a, argparse._SubParsersAction):
+            shown = {c.dest for c in a._choices_actions if c.help}
+            bad += [f"verb {v}" for v in a.choices if v not in shown]
+            continue
+        if a.help == argparse.SUPPRESS:
+            continue             # hidden on purpose (a tool's internal child-process options)
+        if not a.help or not a.help.strip():
+            bad.append("/".join(a.option_strings) or a.dest)
+    return bad
+
+
+@pytest.mark.parametrize("module", sorted(ENTRY_POINTS))
+def test_every_argument_has_help(module, monkeypatch):
+    argv = {"hil.__main__": ["run"], "hil.vm": [], "tools.vm_smoke": []}.get(module, [])
+    bad = {}
+    parsers = _parsers_of(module, argv, monkeypatch)
+    if module == "hil.__main__":
+        parsers += _parsers_of("hil.vm", [], monkeypatch)     # hil vm-run
+    for top in parsers:
+        for p in _walk(top):
+            missing = _missing_help(p)
+            if missing:
+                bad[p.prog] = missing
+    assert not bad, f"arguments without help: {bad}"
