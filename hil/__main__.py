@@ -109,7 +109,7 @@ def _do_report(args) -> int:
         try:
             o = json.loads(old.read_text())
             meta = {k: o.get(k) for k in ("scenario", "transport", "mode", "wall_time_s", "strategy",
-                                          "loop_wall_time_s", "exit_codes", "result", "realtime")}
+                                          "loop_wall_time_s", "exit_codes", "result", "realtime", "killed")}
             meta["targets"] = o.get("targets_checked", False)
         except ValueError:
             pass
