@@ -185,7 +185,7 @@ def _do_calibrate(args) -> int:
                   f"{agreement._show(vv):>28}  {'DISAGREE' if c.cal_key in bad else 'ok'}")
         if bad:
             print(f"hil: {len(bad)} coupled key(s) disagree; hil calibrate --vehicle {args.vehicle} "
-                  f"--out my_cal.toml derives a calibration that agrees", file=sys.stderr)
+                  f"--out hil-out/my_cal.toml derives a calibration that agrees", file=sys.stderr)
         return 1 if bad else 0
     out = Path(args.out)
     if out.exists() and not args.force:

@@ -136,7 +136,7 @@ def mismatch_line(mismatches: list[Mismatch], vehicle_src: str, cal_src: str) ->
     """One line naming every disagreement and the way out."""
     what = "; ".join(m.text() for m in mismatches)
     return (f"calibration {cal_src} does not fit vehicle {vehicle_src}: {what} "
-            f"(derive one: hil calibrate --vehicle {vehicle_src} --out my_cal.toml; "
+            f"(derive one: hil calibrate --vehicle {vehicle_src} --out hil-out/my_cal.toml; "
             f"or run anyway with --allow-mismatch)")
 
 

@@ -178,3 +178,34 @@ def test_every_argument_has_help(module, monkeypatch):
             if missing:
                 bad[p.prog] = missing
     assert not bad, f"arguments without help: {bad}"
+
+
+# ------------------------------------------------------- README examples stay out
+COMMAND = re.compile(r"^\s*(python|cp|mkdir|bash|cantools|candump|sudo|ACLAMT_\w+=\S+\s+python)\b")
+
+
+def _written_paths(line: str) -> list[str]:
+    cmd = line.split("  #")[0]
+    out = re.findall(r"--(?:out|timing-out)[ =](\S+)", cmd)
+    out += [m.split()[-1] for m in re.findall(r"\bcp\s+(\S+\s+[^\s;]+)", cmd)]
+    out += re.findall(r"(?<![<2&])>\s*([^\s;]+)", cmd)
+    return [p.rstrip(";") for p in out]
+
+
+def test_documented_commands_write_under_hil_out():
+    """Following the README and the docs leaves nothing in the repository: every file or
+    folder their commands write is under hil-out/ (git-ignored)."""
+    assert "hil-out/" in (ROOT / ".gitignore").read_text().split()
+    bad, seen = [], 0
+    for f in [ROOT / "README.md", *sorted((ROOT / "docs").rglob("*.md"))]:
+        for block in re.findall(r"```[a-z]*\n(.*?)```", f.read_text(), re.S):
+            for line in block.splitlines():
+                for part in line.split(";"):
+                    if not COMMAND.match(part):
+                        continue
+                    for p in _written_paths(part):
+                        seen += 1
+                        if not (p.startswith(("hil-out/", "/tmp/", "~", "$")) or p.isupper()
+                                or p == "/dev/null"):
+                            bad.append(f"{f.relative_to(ROOT)}: {p}: {line.strip()}")
+    assert seen > 10 and not bad, "\n".join(bad)
