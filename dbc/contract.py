@@ -12,7 +12,8 @@ encoders fill every signal of a message, so one more is as wrong as one less), e
 with the same start bit, length, byte order, signedness, scale, offset and integer
 type; and the value tables equal to the enums of :mod:`dbc.enums`
 (``dbc.codec.SIGNAL_ENUMS``). Ranges (``[min|max]``) are the DBC's own and are not
-part of the contract. Messages the DBC has beyond these are left alone (the codec still
+part of the contract. No message may sit on an XCP identifier (``dbc/xcp.py``: XCP
+rides the same bus outside the DBC and outside E2E). Messages the DBC has beyond these are left alone (the codec still
 needs them to be E2E-protected).
 
 Who needs what: the plant (``plant/restbus.py``) encodes all of ECU_Engine1,
@@ -181,7 +182,15 @@ def problems(db: Any) -> list[str]:
                                f"(dbc/enums.py {enum.__name__})")
         for sname in extra:
             out.append(f"{name}.{sname} unexpected (not in the contract: the sender would not fill it)")
+    out += _reserved_id_problems(db)
     return out
+
+
+def _reserved_id_problems(db: Any) -> list[str]:
+    """A DBC message on an identifier the XCP slave uses (dbc/xcp.py) would be read as XCP."""
+    from . import xcp
+    return [f"{m.name} frame id {m.frame_id:#05x} is reserved for {xcp.RESERVED_IDS[m.frame_id]}"
+            for m in db.messages if not m.is_extended_frame and m.frame_id in xcp.RESERVED_IDS]
 
 
 def _table_diff(want: dict[int, str], got: dict[int, str]) -> str:

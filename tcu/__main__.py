@@ -4,7 +4,8 @@
     CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ python -m tcu --strategy amt
 
 It follows the plant's HIL_Sync (lockstep, default) or runs its own 10 ms clock
-(--realtime), and ends when the plant sends HIL_Sync RunState=STOP.
+(--realtime), and ends when the plant sends HIL_Sync RunState=STOP. ``--xcp`` adds the
+XCP on CAN measurement and calibration slave (docs/xcp.md).
 
 Exit codes: 0 the plant ended the run, 1 a bad calibration / DBC file (one line naming
 the file, the key and the reason), 2 a wrong argument (one line on stderr, ``hil.cli``)
@@ -44,6 +45,10 @@ def build_parser() -> cli.ArgumentParser:
                    help="real time: write each cycle's wake-up time (monotonic s) to FILE, one a line")
     p.add_argument("--first-timeout", type=cli.positive_float, default=None,
                    help="seconds to wait for the plant at the start (default 120)")
+    p.add_argument("--xcp", action="store_true",
+                   help="XCP on CAN slave for measurement and calibration (ids in dbc/xcp.py, docs/xcp.md)")
+    p.add_argument("--xcp-save", default=None, metavar="FILE",
+                   help="with --xcp: at the end write the working page as a calibration TOML")
     return p
 
 
@@ -91,6 +96,12 @@ def main(argv: list[str] | None = None) -> int:
             _say(f"cannot write {args.timing_out}: {e}")
             return EXIT_CONFIG
         kw["wakeup_log"] = timing
+    xcp = None
+    if args.xcp:
+        from tcu.xcp.attach import attach
+        bus = xcp = attach(node, bus)
+        from dbc import xcp as xcp_ids
+        _say(f"XCP slave on CAN ids {xcp_ids.CRO_ID:#05x} (commands) / {xcp_ids.DTO_ID:#05x} (responses, DAQ)")
     loop = tnode.RealtimeTcu(node, bus, **kw) if args.realtime else tnode.LockstepFollower(node, bus, **kw)
     mode = "real time" if args.realtime else "lockstep"
     print(f"{READY_LINE} ({mode}, strategy {args.strategy or 'from calibration'}) on "
@@ -125,6 +136,8 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         if timing is not None:
             timing.close()
+        if xcp is not None:
+            _xcp_end(xcp, args.xcp_save)
         fails = {n: {str(r): c for r, c in d.items()} for n, d in node.codec.failures.items()}
         if fails:
             _say(f"frames refused: {fails}")
@@ -133,6 +146,20 @@ def main(argv: list[str] | None = None) -> int:
         except Exception:
             pass
     return code
+
+
+def _xcp_end(xcp, save: str | None) -> None:
+    s = xcp.slave
+    _say(f"XCP: {s.commands} commands, {s.errors} refused, {s.image.writes} calibration writes, "
+         f"{s.daq_packets} DAQ packets" + (f", {s.internal_errors} internal errors (last: "
+                                           f"{s.last_internal_error})" if s.internal_errors else ""))
+    if save:
+        try:
+            with open(save, "w") as f:
+                f.write(s.image.to_toml())
+            _say(f"XCP: working page saved as {save}")
+        except OSError as e:
+            _say(f"XCP: cannot write {save}: {e.strerror or e}")
 
 
 if __name__ == "__main__":

@@ -65,8 +65,10 @@ class TcuNode:
         self.cal = cal
         self.state = core.initial_state(cal)
         self.outputs = None
+        self.inputs = None
         self.steps = 0
         self.saturated = 0
+        self.xcp = None          # tcu.xcp.attach: calibration at cycle boundaries, DAQ after a cycle
 
     def reset(self) -> None:
         self.state = self.core.initial_state(self.cal)
@@ -77,10 +79,14 @@ class TcuNode:
         return self.codec.decode(msg, now)
 
     def step(self, now: float, sync_echo: int) -> list[can.Message]:
+        if self.xcp is not None:                 # XCP writes take effect here, between cycles
+            self.cal = self.xcp.before_cycle(self.cal)
         inputs = _inputs(self.adapter, self.codec, now)
         outputs, self.state = self.core.step(inputs, self.state, self.cal)
-        self.outputs = outputs
+        self.inputs, self.outputs = inputs, outputs
         self.steps += 1
+        if self.xcp is not None:                 # DAQ samples this cycle; sent after its frames
+            self.xcp.after_cycle(now, inputs, outputs, self.state)
         frames = []
         for name, values in _signals(self.adapter, outputs).items():
             if name not in TX_FRAMES:
