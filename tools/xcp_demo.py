@@ -7,3 +7,4 @@ SIGNALS = (
     "out.tq_req_type", "out.limp", "out.sleeve_target_12", "out.sleeve_target_34",
     "in.acl_state", "in.cl_state", "state.kind",
 )
+PYXCP_TYPE = {"f32": "F32", "i32": "I32", "u8": "U8"}

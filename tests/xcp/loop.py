@@ -56,14 +56,17 @@ class BusMaster:
 
 def run(scenario: str = "full_acceleration", with_xcp: bool = True,
         master_step: Callable[[int, BusMaster], None] | None = None,
-        cycles: int | None = None) -> LoopResult:
+        cycles: int | None = None, bus_kind: str = "local", channel: str | None = None) -> LoopResult:
     """The scenario in lockstep; ``master_step(k, master)`` runs after cycle k (its
     commands are served between cycle k and k+1, as a master's would be on the bench)."""
     sc = scn.load(scenario)
     plant = PlantNode(sc, codec=Codec())
     node = TcuNode(None, strategy=sc.strategy, codec=Codec())
-    ch = f"xcp-test-{uuid.uuid4().hex[:8]}"
-    pbus, tbus, mbus, rbus = (LocalBus(channel=ch) for _ in range(4))
+    ch = channel or f"xcp-test-{uuid.uuid4().hex[:8]}"
+    if bus_kind == "local":
+        pbus, tbus, mbus, rbus = (LocalBus(channel=ch) for _ in range(4))
+    else:                                           # python-can virtual: thread-safe, for pyxcp
+        pbus, tbus, mbus, rbus = (can.Bus(interface="virtual", channel=ch) for _ in range(4))
     res = LoopResult(node=node)
     bus = tbus
     if with_xcp:
