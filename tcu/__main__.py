@@ -8,7 +8,7 @@ It follows the plant's HIL_Sync (lockstep, default) or runs its own 10 ms clock
 XCP on CAN measurement and calibration slave (docs/xcp.md).
 
 Exit codes: 0 the plant ended the run, 1 a bad calibration / DBC file (one line naming
-the file, the key and the reason), 2 a wrong argument (one line on stderr, ``hil.cli``)
+the file, the key and the reason), 2 a wrong argument (one line on stderr, ``canbus.cli``)
 or the plant went silent, 3 the bus could not be opened or failed, 130 interrupted
 (Ctrl-C), 143 terminated.
 """
@@ -18,7 +18,8 @@ import signal
 import sys
 import time
 
-from hil import cli
+from canbus import cli
+from dbc.protocol import STRATEGY_NAMES
 
 EXIT_OK, EXIT_CONFIG, EXIT_PEER, EXIT_BUS, EXIT_INT, EXIT_TERM = 0, 1, 2, 3, 130, 143
 READY_LINE = "tcu: ready"
@@ -33,7 +34,7 @@ def build_parser() -> cli.ArgumentParser:
     p.add_argument("--calibration", default=None, help="calibration TOML (default tcu/data/calibration.toml)")
     p.add_argument("--dbc", default=None, help="DBC file (default dbc/aclamt.dbc; it must match the "
                    "bus contract, dbc/contract.py)")
-    p.add_argument("--strategy", choices=("acl", "amt", "mt"), default=None,
+    p.add_argument("--strategy", choices=STRATEGY_NAMES, default=None,
                    help="override the calibration's shift strategy")
     p.add_argument("--interface", default=None, help="python-can interface (else $CAN_INTERFACE)")
     p.add_argument("--channel", default=None, help="python-can channel (else $CAN_CHANNEL)")
@@ -59,7 +60,7 @@ def _on_term(signum, frame):
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _on_term)
-    from hil.transport import TransportError, open_bus
+    from canbus.bus import BusOpenError, open_bus
     from tcu import calibration as tcal
     try:
         cal = tcal.load_calibration(args.calibration)
@@ -80,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     try:
         bus = open_bus(args.interface, args.channel)
-    except TransportError as e:
+    except BusOpenError as e:
         _say(str(e))
         return EXIT_BUS
     kw = {}

@@ -87,7 +87,7 @@ class _Child:
 
 
 def main(argv: list[str] | None = None) -> int:
-    from hil import cli
+    from canbus import cli
     ap = cli.ArgumentParser(prog="python -m tools.xcp_demo", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", type=cli.out_dir, default="hil-out/xcp_demo")
     ap.add_argument("--scenario", default="full_acceleration")
@@ -101,8 +101,8 @@ def main(argv: list[str] | None = None) -> int:
     except ImportError:
         _say("needs pyxcp (pip install pyxcp)")
         return 3
-    from dbc import hub as dbc_hub
-    from dbc.bus import BusOpenError, open_bus
+    from canbus import hub as dbc_hub
+    from canbus.bus import BusOpenError, open_bus
     from tcu import calibration as tcal
     from tcu.xcp import a2l, measure
     from tcu.xcp.image import CalImage

@@ -10,7 +10,7 @@ from __future__ import annotations
 
 import sys
 
-from hil import cli
+from canbus import cli
 
 
 def build_parser() -> cli.ArgumentParser:

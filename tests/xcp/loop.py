@@ -9,9 +9,9 @@ from typing import Callable
 import can
 
 from dbc import xcp as xcp_ids
-from dbc.bus import LocalBus
+from canbus.bus import LocalBus
 from dbc.codec import Codec
-from hil import scenario as scn
+from plant import scenario as scn
 from plant.restbus import LockstepMaster, PlantNode, TCU_FRAMES
 from tcu.node import LockstepFollower, TcuNode
 from tcu.xcp.attach import attach

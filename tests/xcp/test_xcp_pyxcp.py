@@ -74,7 +74,7 @@ class Handshake:
 
 def test_pyxcp_master_over_the_loop():
     import can
-    from hil import scenario as scn
+    from plant import scenario as scn
     last_k = scn.load("full_acceleration").n_cycles
     at_start, at_gear2, at_end = Handshake(), Handshake(), Handshake()
     shared = {}
