@@ -6,7 +6,7 @@ from collections import defaultdict
 
 import pytest
 
-from tcu.xcp import measure, slave as xs
+from tcu.xcp import slave as xs
 from tools.xcp_demo import SIGNALS
 
 from loop import run
