@@ -65,9 +65,10 @@ def bus_load(dbc_path: str | Path | None = None, bitrate: int = DEFAULT_BITRATE,
                                 bps, 100.0 * bps / bitrate))
     if xcp_daq_frames:
         from dbc import xcp
+        from dbc.protocol import CYCLE_MS
         bits = frame_bits(xcp.MAX_DTO) * xcp_daq_frames
-        bps = bits * 1000.0 / 10.0
-        rows.append(MessageLoad(f"XCP_DAQ x{xcp_daq_frames}", xcp.DTO_ID, xcp.MAX_DTO, 10.0, bits,
+        bps = bits * 1000.0 / CYCLE_MS
+        rows.append(MessageLoad(f"XCP_DAQ x{xcp_daq_frames}", xcp.DTO_ID, xcp.MAX_DTO, float(CYCLE_MS), bits,
                                 bps, 100.0 * bps / bitrate))
     return rows, sum(r.load_pct for r in rows)
 

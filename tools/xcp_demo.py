@@ -282,7 +282,8 @@ def _busload(counter, cycles: int) -> None:
     from dbc import xcp as xcp_ids
     if cycles <= 0:
         return
-    sim_s = cycles * 0.01
+    from dbc.protocol import CYCLE_S
+    sim_s = cycles * CYCLE_S
     total = xcp = 0
     for (fid, dlc), n in counter.frames.items():
         bits = frame_bits(min(dlc, 8)) * n

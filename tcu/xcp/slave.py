@@ -30,6 +30,7 @@ from dataclasses import dataclass, field
 from typing import Any, Callable
 
 from dbc import xcp as xcp_ids
+from dbc.protocol import CYCLE_MS
 
 from . import measure
 from .image import CalImage, ImageError, REFERENCE_PAGE, WORKING_PAGE
@@ -81,7 +82,7 @@ TIMESTAMP_SIZE = 4                    # DWORD
 TIMESTAMP_UNIT_1US = 3
 TIMESTAMP_TICKS = 1                   # one tick = 1 us
 EVENT_NAME = b"10ms"
-EVENT_CYCLE, EVENT_UNIT_1MS = 10, 6   # the controller cycle: 10 x 1 ms
+EVENT_CYCLE, EVENT_UNIT_1MS = CYCLE_MS, 6   # the controller cycle: 10 x 1 ms
 DEFAULT_PROTECTION = RES_CALPAG
 """Locked at CONNECT until GET_SEED / UNLOCK: calibration and page switching. DAQ (reading)
 is free."""
