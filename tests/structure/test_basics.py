@@ -33,9 +33,9 @@ def _main_modules() -> set[str]:
     """Every module of the repository's packages that defines main()."""
     found = set()
     for pkg in ("dbc", "canbus", "plant", "tcu", "hil", "tools"):
-        for f in sorted((ROOT / pkg).glob("*.py")):
+        for f in sorted((ROOT / pkg).rglob("*.py")):
             if re.search(r"^def main\(", f.read_text(), re.M):
-                found.add(f"{pkg}.{f.stem}")
+                found.add(".".join(f.relative_to(ROOT).with_suffix("").parts))
     return found
 
 
@@ -186,7 +186,7 @@ COMMAND = re.compile(r"^\s*(python|cp|mkdir|bash|cantools|candump|sudo|ACLAMT_\w
 
 def _written_paths(line: str) -> list[str]:
     cmd = line.split("  #")[0]
-    out = re.findall(r"--(?:out|timing-out)[ =](\S+)", cmd)
+    out = re.findall(r"--(?:out|timing-out|xcp-save)[ =](\S+)", cmd)
     out += [m.split()[-1] for m in re.findall(r"\bcp\s+(\S+\s+[^\s;]+)", cmd)]
     out += re.findall(r"(?<![<2&])>\s*([^\s;]+)", cmd)
     return [p.rstrip(";") for p in out]
