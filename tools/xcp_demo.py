@@ -89,8 +89,10 @@ class _Child:
 def main(argv: list[str] | None = None) -> int:
     from canbus import cli
     ap = cli.ArgumentParser(prog="python -m tools.xcp_demo", description=__doc__.split("\n\n")[0])
-    ap.add_argument("--out", type=cli.out_dir, default="hil-out/xcp_demo")
-    ap.add_argument("--scenario", default="full_acceleration")
+    ap.add_argument("--out", type=cli.out_dir, default="hil-out/xcp_demo",
+                    help="folder for the DAQ CSV and the saved page (default hil-out/xcp_demo)")
+    ap.add_argument("--scenario", default="full_acceleration",
+                    help="shipped scenario name or TOML path the plant plays (default full_acceleration)")
     ap.add_argument("--upshift-rpm", type=cli.positive_float, default=3000.0,
                     help="new upshift line [rpm], every pedal point (500..8000)")
     args = ap.parse_args(argv)

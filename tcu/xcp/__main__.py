@@ -20,7 +20,7 @@ def build_parser() -> cli.ArgumentParser:
     a.add_argument("--calibration", default=None, help="calibration TOML (default tcu/data/calibration.toml)")
     a.add_argument("--out", default=None, help="A2L file to write (default stdout)")
     m = sub.add_parser("layout", help="print the memory map")
-    m.add_argument("--calibration", default=None)
+    m.add_argument("--calibration", default=None, help="calibration TOML (default tcu/data/calibration.toml)")
     return p
 
 
