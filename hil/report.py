@@ -437,9 +437,10 @@ def to_markdown(r: dict[str, Any]) -> str:
     if r.get("description"):
         L += [r["description"], ""]
     L += ["| run | |", "|---|---|",
-          f"| strategy | {r.get('strategy')} |", f"| transport | {r.get('transport')} |",
-          f"| mode | {r.get('mode')} |", f"| simulated time | {_fmt(r.get('sim_time_s'))} s |",
-          f"| wall time | {_fmt(r.get('wall_time_s'))} s |", f"| frames on the bus | {r.get('frames')} |"]
+          f"| strategy | {_fmt(r.get('strategy'))} |", f"| transport | {_fmt(r.get('transport'))} |",
+          f"| mode | {_fmt(r.get('mode'))} |", f"| simulated time | {_fmt(r.get('sim_time_s'))} s |",
+          f"| wall time | {_fmt(r.get('wall_time_s'))}{'' if r.get('wall_time_s') is None else ' s'} |",
+          f"| frames on the bus | {r.get('frames')} |"]
     if r.get("final_speed_kph") is not None:
         L.append(f"| final speed / gear | {_fmt(r['final_speed_kph'], 1)} km/h / {r['final_gear']} |")
     if r.get("result"):
