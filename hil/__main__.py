@@ -6,7 +6,7 @@
     hil report DIR              rebuild report.json, report.md and plot.png from a run's files
     hil scenarios               list the shipped scenarios
     hil hub [--port N]          a loopback hub in the foreground (127.0.0.1), for hand use
-    hil vm-run ...              hil.vm.main(argv): a command in the SocketCAN micro-VM
+    hil vm-run ...              hil.vm.main(argv) (hil/vm/cli.py): a command in the SocketCAN micro-VM
 
 Exit codes (hil run; docs/hil.md): 0 done, 1 a file refused (one line: the file, the
 key, the reason), 2 a wrong argument (one line on stderr, ``hil.cli``) or a child died

@@ -1,7 +1,7 @@
 #!/usr/bin/env bash
-# Installs the Debian packages the SocketCAN micro-VM needs (hil/vm.py, tests/vm/).
+# Installs the Debian packages the SocketCAN micro-VM needs (hil/vm/, tests/vm/).
 # Idempotent and quiet: when everything is installed and the apt lists are fresh
-# (hil/vm.py resolves and downloads the kernel package through them), it only
+# (hil/vm/kernel.py resolves and downloads the kernel package through them), it only
 # queries dpkg. Usage: bash tools/ci_apt.sh   (as root, or with sudo available)
 set -euo pipefail
 

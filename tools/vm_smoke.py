@@ -13,7 +13,7 @@ E2EDataID in byte 0), receives each on the second bus and compares. It writes
   workload's own trace, to compare with the real candump's log),
 - ``OUT/smoke-result.json``: counts, import time, elapsed time, frames/s.
 
-On the host, after ``python -m hil.vm --out OUT`` (whose default workload this is)::
+On the host, after ``python -m hil vm-run --out OUT`` (whose default workload this is)::
 
     python tools/vm_smoke.py verify OUT
 

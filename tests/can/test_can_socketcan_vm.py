@@ -1,4 +1,4 @@
-"""Real SocketCAN: open_bus on vcan0 inside the QEMU micro-VM (hil/vm.py), and the
+"""Real SocketCAN: open_bus on vcan0 inside the QEMU micro-VM (hil/vm/), and the
 candump log the VM's real candump wrote decodes with the codec and cantools.
 
 Marker ``vm`` (about 40 s); ``pytest -m "not vm"`` leaves it out. Outside CI a

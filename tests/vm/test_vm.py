@@ -1,14 +1,14 @@
-"""The micro-VM runner (hil/vm.py): real SocketCAN on vcan0, captured by the real candump.
+"""The micro-VM runner (hil/vm/run.py), booted: real SocketCAN on vcan0, captured by the real candump.
 
 The workload is tools/vm_smoke.py (DBC frames with E2E CRC and counters, sent and read
 back over socketcan).  To run the HIL itself instead, change WORKLOAD to
 ``lambda out: vm.hil_run_command("<one-upshift scenario>", out)`` and add the phase
-checks on what comes back.
+checks on what comes back. The fast host-only checks of the package are in
+test_vm_kernel.py, test_vm_run.py, test_vm_buslog.py and test_vm_cli.py.
 """
 from __future__ import annotations
 
 import json
-import sys
 
 import pytest
 
@@ -81,81 +81,3 @@ def test_failure_inside_vm_is_nonzero_with_console(vm_ready, tmp_path):
     assert res.returncode == vm.RC_VM_FAILURE and res.outcome == "vm-failure"
     assert "vcan0" in res.error
     assert vm.MARK_FAIL in (tmp_path / "vm-console.log").read_text(errors="replace")
-
-
-# ----------------------------------------------------------------- host only (fast)
-
-def test_missing_tool_names_the_apt_package(monkeypatch):
-    monkeypatch.setitem(vm.HOST_TOOLS, "no-such-tool-for-aclamt", "some-debian-package")
-    with pytest.raises(vm.VmError) as e:
-        vm.check_host_tools()
-    msg = str(e.value)
-    assert "\n" not in msg
-    assert "no-such-tool-for-aclamt" in msg and "apt-get install" in msg and "some-debian-package" in msg
-
-
-def test_module_load_order_puts_dependencies_first():
-    deps = {
-        "kernel/fs/9p/9p.ko": ["kernel/net/9p/9pnet.ko", "kernel/fs/fscache/fscache.ko",
-                               "kernel/fs/netfs/netfs.ko"],
-        "kernel/fs/fscache/fscache.ko": ["kernel/fs/netfs/netfs.ko"],
-        "kernel/fs/netfs/netfs.ko": [],
-        "kernel/net/9p/9pnet.ko": [],
-        "kernel/net/can/can.ko": [],
-        "kernel/net/can/can-raw.ko": ["kernel/net/can/can.ko"],
-    }
-    order = vm.module_load_order(deps, ["9p", "can_raw"])
-    assert order.index("kernel/fs/netfs/netfs.ko") < order.index("kernel/fs/fscache/fscache.ko")
-    assert order.index("kernel/fs/fscache/fscache.ko") < order.index("kernel/fs/9p/9p.ko")
-    assert order.index("kernel/net/can/can.ko") < order.index("kernel/net/can/can-raw.ko")
-    assert len(order) == len(set(order)) == 6
-    with pytest.raises(vm.VmError):
-        vm.module_load_order(deps, ["vcan"])
-
-
-def test_cache_dir_env_override(monkeypatch, tmp_path):
-    monkeypatch.setenv("ACLAMT_VM_CACHE", str(tmp_path / "c"))
-    assert vm.cache_dir() == (tmp_path / "c").resolve()
-
-
-def test_smoke_workload_and_checks_on_virtual_bus(tmp_path):
-    """The workload and the log checks themselves, on python-can's virtual bus."""
-    assert vm_smoke.run(tmp_path, 64, "virtual", "vm-smoke-test", 2.0) == 0
-    trace = (tmp_path / "smoke-trace.log").read_text()
-    (tmp_path / "candump.log").write_text(trace)
-    assert vm_smoke.verify(tmp_path) == []
-
-    lines = trace.splitlines()
-    # a bad CRC, a lost frame (counter gap, count mismatch) and a non-candump line are all found
-    ts, ch, frame = lines[5].split()
-    can_id, data = frame.split("#")
-    bad = f"{(int(data[:2], 16) ^ 0xFF):02X}" + data[2:]
-    (tmp_path / "candump.log").write_text("\n".join(lines[:5] + [f"{ts} {ch} {can_id}#{bad}"] + lines[6:]) + "\n")
-    assert any("CRC" in e for e in vm_smoke.verify(tmp_path))
-    (tmp_path / "candump.log").write_text("\n".join(lines[:20] + lines[30:]) + "\n")
-    errs = vm_smoke.verify(tmp_path)
-    assert any("counter" in e for e in errs) and any("frames" in e for e in errs)
-    (tmp_path / "candump.log").write_text("garbage\n")
-    assert vm_smoke.verify(tmp_path)
-
-
-def test_cli_rejects_both_scenario_and_command(capsys):
-    with pytest.raises(SystemExit):
-        vm.main(["--scenario", "x", "--", "true"])
-
-
-def test_hil_run_command_uses_socketcan_and_this_python(tmp_path):
-    cmd = vm.hil_run_command("upshift_1_2", tmp_path)
-    assert cmd[0] == sys.executable and "socketcan" in cmd and "upshift_1_2" in cmd
-
-
-def test_compare_frames_allows_interleaving_but_not_per_id_changes():
-    from hil import vm
-    bus = [(0.0, "vcan0", 0x10, b"\x01"), (0.1, "vcan0", 0xA0, b"\x02"), (0.2, "vcan0", 0x10, b"\x03")]
-    # another receiver saw the two senders interleaved differently: the same capture
-    assert vm.compare_frames(bus, [bus[1], bus[0], bus[2]]) == []
-    # one identifier's own order changed, a payload differs, a frame is missing: all caught
-    assert vm.compare_frames(bus, [bus[2], bus[1], bus[0]]) != []
-    assert vm.compare_frames(bus, [bus[0], (0.1, "vcan0", 0xA0, b"\x09"), bus[2]]) != []
-    errors = vm.compare_frames(bus, bus[:2])
-    assert errors and "3 frames on the bus, 2 in the trace" in errors[0]
