@@ -15,7 +15,7 @@ PROG = "hil vm-run"
 
 
 def build_parser(prog: str = PROG) -> argparse.ArgumentParser:
-    from hil.cli import ArgumentParser, positive_float, positive_int as count
+    from canbus.cli import ArgumentParser, positive_float, positive_int as count
     ap = ArgumentParser(
         prog=prog,
         description="Run a command inside a QEMU micro-VM with a real SocketCAN vcan0, "
