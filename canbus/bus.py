@@ -4,7 +4,8 @@ The configuration is python-can's own (:func:`can.util.load_config`): explicit
 arguments first, then ``can.rc``, then the environment (``CAN_INTERFACE``,
 ``CAN_CHANNEL``, ``CAN_BITRATE``, ``CAN_CONFIG``), then ``~/.canrc`` / ``can.ini``,
 whose section ``[NAME]`` a process selects with ``context="NAME"`` (python-can's
-``config_context``). Three interfaces are supported on this bench:
+``config_context``). Any interface python-can supports opens; three are the bench's
+own and get its checks and messages:
 
 =========== ========================== =============================================
 interface   channel                    what it is
@@ -14,6 +15,14 @@ remote      ``ws://127.0.0.1:PORT/``   the python-can-remote loopback hub (canbu
 virtual     any name                   python-can's in-process bus (one process)
 =========== ========================== =============================================
 
+Every other name python-can knows (``slcan``, ``pcan``, ``kvaser``, ``vector``,
+``gs_usb``, ``ixxat``, ``socketcand`` ...) is a real adapter: python-can opens it with
+the configuration as given (values read as text from ``~/.canrc`` get the type of the
+interface's parameter), at the bus's bit rate (:data:`DEFAULT_BITRATE`) unless the
+configuration names one. The loopback guard stays where traffic would leave this
+machine unasked: a hub address must be loopback, and ``udp_multicast`` is refused,
+unless ``allow_non_loopback``.
+
 Anything that goes wrong while opening raises :class:`BusOpenError` whose message is
 one line saying what to do. A bus on the hub is a :class:`HubBus`: it reports a dead
 hub as :class:`BusDeadError` (a ``can.CanOperationError``) on send and receive,
@@ -22,7 +31,9 @@ instead of python-can-remote's silent first send and raw socket tracebacks, and 
 """
 from __future__ import annotations
 
+import difflib
 import errno
+import inspect
 import ipaddress
 import select
 import socket
@@ -34,8 +45,16 @@ from urllib.parse import urlparse
 
 import can
 
-SUPPORTED_INTERFACES = ("socketcan", "remote", "virtual")
-DEFAULT_BITRATE = 500_000
+from dbc.protocol import BITRATE
+
+from .cli import add_bus_arguments  # noqa: F401 - the bus options live with the CLI helpers
+
+BENCH_INTERFACES = ("socketcan", "remote", "virtual")
+"""The interfaces with the bench's own checks; every other python-can interface opens too."""
+NON_LOOPBACK_INTERFACES = ("udp_multicast",)
+"""Interfaces whose frames leave this machine: refused unless ``allow_non_loopback``."""
+DEFAULT_BITRATE = BITRATE
+"""The bus's bit rate (dbc.protocol): the hub's and an adapter's default."""
 VCAN_SETUP = ("sudo modprobe vcan && sudo ip link add dev vcan0 type vcan && "
               "sudo ip link set up vcan0")
 HUB_HINT = ("start one with `python -m hil hub --port PORT` (or `python -m can_remote "
@@ -81,18 +100,27 @@ def resolve_config(interface: str | None = None, channel: Any = None,
         name = given.get("interface")
         if name is None:
             raise BusOpenError(
-                "no CAN interface configured: set CAN_INTERFACE to one of "
-                f"{', '.join(SUPPORTED_INTERFACES)} (and CAN_CHANNEL), put them in "
-                "~/.canrc, or pass --interface/--channel") from None
-        raise BusOpenError(f"unknown CAN interface {name!r}: use one of "
-                           f"{', '.join(SUPPORTED_INTERFACES)} ({exc})") from None
-    name = cfg.get("interface")
-    if name not in SUPPORTED_INTERFACES:
-        why = " (it sends beyond loopback)" if name == "udp_multicast" else ""
-        raise BusOpenError(
-            f"CAN interface {name!r} is not supported on this bench{why}: use one of "
-            f"{', '.join(SUPPORTED_INTERFACES)}")
+                "no CAN interface configured: set CAN_INTERFACE (socketcan, remote, virtual "
+                "or any python-can interface such as slcan, pcan, kvaser, vector) and "
+                "CAN_CHANNEL, put them in ~/.canrc, or pass --interface/--channel") from None
+        raise BusOpenError(unknown_interface_message(str(name))) from None
     return cfg
+
+
+def python_can_interfaces() -> list[str]:
+    """Every interface name python-can can open here (its own and plug-ins such as remote)."""
+    return sorted(can.interfaces.VALID_INTERFACES)
+
+
+def unknown_interface_message(name: str) -> str:
+    """One line for an interface name python-can does not know, with the near ones."""
+    known = python_can_interfaces()
+    near = difflib.get_close_matches(name, known, n=3, cutoff=0.5)
+    if name.lower().startswith("vcan"):
+        near = ["socketcan (channel vcan0)"]
+    hint = f" (did you mean {' or '.join(near)}?)" if near else ""
+    return (f"unknown CAN interface {name!r}{hint}: python-can knows "
+            f"{', '.join(known)}")
 
 
 def open_bus(interface: str | None = None, channel: Any = None,
@@ -103,21 +131,73 @@ def open_bus(interface: str | None = None, channel: Any = None,
     ``context`` selects a ``~/.canrc`` section per process (python-can's
     ``config_context``); other keyword arguments go to the interface (e.g.
     ``receive_own_messages``, ``can_filters``). A hub channel must be a loopback
-    address unless ``allow_non_loopback``. Raises BusOpenError (one line)."""
+    address and ``udp_multicast`` is refused unless ``allow_non_loopback``. Raises
+    BusOpenError (one line)."""
     cfg = resolve_config(interface, channel, bitrate, context, **kw)
     name = cfg.pop("interface")
     chan = cfg.pop("channel", None)
+    if name in NON_LOOPBACK_INTERFACES and not allow_non_loopback:
+        raise BusOpenError(
+            f"CAN interface {name!r} sends beyond loopback (onto the network): refused on "
+            "this bench; use the hub (remote), socketcan, virtual or an adapter")
     try:
         if name == "socketcan":
             return _open_socketcan(chan, cfg)
         if name == "remote":
             return _open_hub(chan, cfg, allow_non_loopback)
-        return can.Bus(interface="virtual", channel=chan if chan is not None else "aclamt",
-                       ignore_config=True, **cfg)
+        if name == "virtual":
+            return can.Bus(interface="virtual", channel=chan if chan is not None else "aclamt",
+                           ignore_config=True, **cfg)
+        return _open_adapter(name, chan, cfg)
     except BusOpenError:
         raise
     except Exception as exc:  # noqa: BLE001 - python-can raises many kinds; a person needs one line
         raise BusOpenError(describe_bus_error(name, chan, exc)) from None
+
+
+def _open_adapter(name: str, chan: Any, cfg: dict[str, Any]) -> can.BusABC:
+    """Any other python-can interface (a real adapter), at the bus's bit rate by default."""
+    cfg = _typed_config(name, cfg)
+    if not any(k in cfg for k in ("bitrate", "timing", "btr", "nom_bitrate")):
+        cfg["bitrate"] = DEFAULT_BITRATE
+    kwargs = {} if chan is None else {"channel": chan}
+    bus = can.Bus(interface=name, ignore_config=True, **kwargs, **cfg)
+    if getattr(bus, "channel_info", "unknown") in ("", "unknown"):   # slcan, serial ...
+        bus.channel_info = f"{name} {'' if chan is None else chan}".strip()
+    return bus
+
+
+def _typed_config(name: str, cfg: dict[str, Any]) -> dict[str, Any]:
+    """``cfg`` with text values (``~/.canrc`` gives only text) converted to the type of the
+    interface's parameter (int, float or bool, from its default and annotation); the
+    rest as it is."""
+    try:
+        from can.interface import _get_class_for_interface
+        params = inspect.signature(_get_class_for_interface(name).__init__).parameters
+    except Exception:  # noqa: BLE001 - no driver: can.Bus says why, with the config as given
+        return cfg
+    out = dict(cfg)
+    for key, value in cfg.items():
+        p = params.get(key)
+        if p is None or not isinstance(value, str) or p.default is None \
+                or p.default is inspect.Parameter.empty:
+            continue
+        kind = type(p.default)
+        annotation = getattr(p.annotation, "__name__", str(p.annotation))
+        if kind is int and "float" in annotation:      # `x: float = 2`
+            kind = float
+        if kind is bool:
+            word = value.strip().lower()
+            if word not in ("1", "0", "true", "false", "yes", "no", "on", "off"):
+                raise BusOpenError(f"{name}: {key} = {value!r} is not true or false")
+            out[key] = word in ("1", "true", "yes", "on")
+        elif kind in (int, float):
+            try:
+                out[key] = kind(value)
+            except ValueError:
+                raise BusOpenError(f"{name}: {key} = {value!r} is not "
+                                   f"{'an integer' if kind is int else 'a number'}") from None
+    return out
 
 
 def _open_socketcan(chan: Any, cfg: dict[str, Any]) -> can.BusABC:
@@ -138,16 +218,26 @@ def _open_socketcan(chan: Any, cfg: dict[str, Any]) -> can.BusABC:
                 "(CAN_INTERFACE=remote, CAN_CHANNEL=ws://127.0.0.1:PORT/, "
                 "`python -m hil hub`) or CAN_INTERFACE=virtual") from None
         if code == errno.ENODEV or "No such device" in text:
+            if not str(chan).startswith("vcan"):
+                raise BusOpenError(f"socketcan: no interface {chan}; is the adapter plugged "
+                                   "in? (`ip link` lists the CAN interfaces)") from None
             raise BusOpenError(f"socketcan: no interface {chan}; create it with "
                                f"`{VCAN_SETUP.replace('vcan0', str(chan))}`") from None
         if code == errno.ENETDOWN or "Network is down" in text:
-            raise BusOpenError(f"socketcan: {chan} is down; `sudo ip link set up "
-                               f"{chan}`") from None
+            raise BusOpenError(_link_down(str(chan))) from None
         raise BusOpenError(f"socketcan {chan}: {exc}") from None
     if not _link_up(str(chan)):
         bus.shutdown()
-        raise BusOpenError(f"socketcan: {chan} is down; `sudo ip link set up {chan}`")
+        raise BusOpenError(_link_down(str(chan)))
     return bus
+
+
+def _link_down(chan: str) -> str:
+    """What to do about a SocketCAN interface that is down: vcan needs no bit rate, an
+    adapter (can0) is brought up at the bus's."""
+    how = (f"sudo ip link set up {chan}" if chan.startswith("vcan") else
+           f"sudo ip link set {chan} up type can bitrate {DEFAULT_BITRATE}")
+    return f"socketcan: {chan} is down; `{how}`"
 
 
 def _link_up(chan: str) -> bool:
@@ -272,22 +362,8 @@ def bus_alive(bus: can.BusABC) -> bool:
     return bool(check()) if check is not None else True
 
 
-def add_bus_arguments(parser: Any) -> None:
-    """``--interface/--channel/--bitrate/--can-context`` for an entry point's argparse
-    parser; unset options fall back to python-can's configuration."""
-    group = parser.add_argument_group("CAN bus (default: python-can configuration: "
-                                      "CAN_INTERFACE, CAN_CHANNEL, ~/.canrc)")
-    group.add_argument("--interface", "-i", default=None,
-                       help=f"one of {', '.join(SUPPORTED_INTERFACES)}")
-    group.add_argument("--channel", "-c", default=None,
-                       help="vcan0 | ws://127.0.0.1:PORT/ | a virtual channel name")
-    group.add_argument("--bitrate", type=int, default=None)
-    group.add_argument("--can-context", default=None,
-                       help="~/.canrc section / CAN_*_<context> variables to use")
-
-
 def open_bus_from_args(args: Any, **kw: Any) -> can.BusABC:
-    """open_bus() with the options :func:`add_bus_arguments` added."""
+    """open_bus() with the options :func:`canbus.cli.add_bus_arguments` added."""
     return open_bus(getattr(args, "interface", None), getattr(args, "channel", None),
                     getattr(args, "bitrate", None),
                     context=getattr(args, "can_context", None), **kw)
@@ -330,7 +406,7 @@ def hub_url(port: int, host: str = HUB_HOST) -> str:
 
 def describe_bus_error(interface: Any, channel: Any, exc: BaseException) -> str:
     """One line for a bus that python-can could not open."""
-    what = f"{interface or '(python-can default)'} {channel or ''}".strip()
+    what = f"{interface or '(python-can default)'} {'' if channel is None else channel}".strip()
     text = str(exc).strip().splitlines()[0] if str(exc).strip() else type(exc).__name__
     if interface == "socketcan":
         if not socketcan_available():
@@ -340,6 +416,12 @@ def describe_bus_error(interface: Any, channel: Any, exc: BaseException) -> str:
                     f"ip link add dev {channel} type vcan; ip link set up {channel})")
     if interface == "remote":
         return f"cannot reach the hub at {channel}: {text} (is `python -m hil hub` or the runner running?)"
+    if interface not in BENCH_INTERFACES:
+        if isinstance(exc, (can.CanInterfaceNotImplementedError, ImportError, NameError)) \
+                or "library" in text.lower():
+            return (f"cannot open {what}: {type(exc).__name__}: {text} (the {interface} driver "
+                    "or its Python package is missing: see python-can's page for it)")
+        return f"cannot open {what}: {type(exc).__name__}: {text} (is the adapter connected?)"
     return f"cannot open {what}: {text}"
 
 

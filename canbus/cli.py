@@ -145,3 +145,22 @@ def out_dir(text: str) -> str:
                 raise argparse.ArgumentTypeError(f"{text}: {parent} is a file, not a directory")
             break
     return text
+
+
+def add_bus_arguments(parser: argparse.ArgumentParser) -> None:
+    """``--interface/--channel/--bitrate/--can-context`` for an entry point's argparse
+    parser; unset options fall back to python-can's configuration
+    (:func:`canbus.bus.open_bus_from_args` opens the bus they name)."""
+    from dbc.protocol import BITRATE
+    group = parser.add_argument_group("CAN bus (default: python-can configuration: "
+                                      "CAN_INTERFACE, CAN_CHANNEL, ~/.canrc)")
+    group.add_argument("--interface", "-i", default=None,
+                       help="socketcan | remote (the hub) | virtual, or any python-can "
+                       "interface of a real adapter: slcan, pcan, kvaser, vector, gs_usb ...")
+    group.add_argument("--channel", "-c", default=None,
+                       help="vcan0 | ws://127.0.0.1:PORT/ | a virtual channel name | the "
+                       "adapter's channel (/dev/ttyACM0, PCAN_USBBUS1, 0 ...)")
+    group.add_argument("--bitrate", type=positive_int, default=None,
+                       help=f"bit/s for an adapter (default {BITRATE}, the bus's)")
+    group.add_argument("--can-context", default=None,
+                       help="~/.canrc section / CAN_*_<context> variables to use")

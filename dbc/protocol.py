@@ -11,6 +11,9 @@ import math
 
 from .enums import RunMode, RunState, Strategy  # noqa: F401 - re-exported protocol enums
 
+BITRATE = 500_000
+"""The bus's bit rate [bit/s] (the DBC's ``Baudrate`` attribute): classic CAN, 500 kbit/s."""
+
 CYCLE_MS = 10
 """The TCU task period and the lockstep step [ms] (GenMsgCycleTime of HIL_Sync)."""
 CYCLE_S = CYCLE_MS / 1000.0

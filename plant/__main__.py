@@ -34,8 +34,6 @@ def build_parser() -> cli.ArgumentParser:
     p.add_argument("--vehicle", default=None, help="vehicle TOML (default the reference sedan)")
     p.add_argument("--dbc", default=None, help="DBC file (default dbc/aclamt.dbc; it must match the "
                    "bus contract, dbc/contract.py)")
-    p.add_argument("--interface", default=None, help="python-can interface (else $CAN_INTERFACE)")
-    p.add_argument("--channel", default=None, help="python-can channel (else $CAN_CHANNEL)")
     p.add_argument("--realtime", action="store_true", help="pace on the wall clock instead of lockstep")
     p.add_argument("--out", type=cli.out_dir, default=None, help="directory for plant.csv and events.json")
     p.add_argument("--echo-timeout", type=cli.positive_float, default=None,
@@ -44,6 +42,7 @@ def build_parser() -> cli.ArgumentParser:
     p.add_argument("--startup-timeout", type=cli.positive_float, default=None,
                    help="lockstep: seconds to wait for the TCU at the start (default 60)")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    cli.add_bus_arguments(p)
     return p
 
 
@@ -55,7 +54,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _on_term)
     from plant import scenario as scn
-    from canbus.bus import BusOpenError, open_bus
+    from canbus.bus import BusOpenError, open_bus_from_args
     try:
         sc = scn.load(args.scenario)
     except scn.ScenarioError as e:
@@ -84,7 +83,7 @@ def main(argv: list[str] | None = None) -> int:
         _say(f"cannot build the plant: {type(e).__name__}: {e}")
         return EXIT_CONFIG
     try:
-        bus = open_bus(args.interface, args.channel)
+        bus = open_bus_from_args(args)
     except BusOpenError as e:
         _say(str(e))
         return EXIT_BUS

@@ -35,8 +35,6 @@ def build_parser() -> cli.ArgumentParser:
                    "bus contract, dbc/contract.py)")
     p.add_argument("--strategy", choices=STRATEGY_NAMES, default=None,
                    help="override the calibration's shift strategy")
-    p.add_argument("--interface", default=None, help="python-can interface (else $CAN_INTERFACE)")
-    p.add_argument("--channel", default=None, help="python-can channel (else $CAN_CHANNEL)")
     p.add_argument("--realtime", action="store_true", help="own 10 ms wall-clock cycle instead of lockstep")
     p.add_argument("--peer-timeout", type=cli.positive_float, default=None,
                    help="seconds without the plant before giving up with exit 2 (lockstep: "
@@ -45,6 +43,7 @@ def build_parser() -> cli.ArgumentParser:
                    help="real time: write each cycle's wake-up time (monotonic s) to FILE, one a line")
     p.add_argument("--first-timeout", type=cli.positive_float, default=None,
                    help="seconds to wait for the plant at the start (default 120)")
+    cli.add_bus_arguments(p)
     return p
 
 
@@ -55,7 +54,7 @@ def _on_term(signum, frame):
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _on_term)
-    from canbus.bus import BusOpenError, open_bus
+    from canbus.bus import BusOpenError, open_bus_from_args
     from tcu import calibration as tcal
     try:
         cal = tcal.load_calibration(args.calibration)
@@ -75,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         _say(f"cannot build the TCU: {type(e).__name__}: {e}")
         return EXIT_CONFIG
     try:
-        bus = open_bus(args.interface, args.channel)
+        bus = open_bus_from_args(args)
     except BusOpenError as e:
         _say(str(e))
         return EXIT_BUS

@@ -93,14 +93,28 @@ def test_wrong_interface_name() -> None:
     with pytest.raises(BusOpenError) as err:
         open_bus("vcan", "vcan0")
     text = one_line(err.value)
-    assert "'vcan'" in text and "socketcan, remote, virtual" in text
-
-
-@pytest.mark.parametrize("name", ["udp_multicast", "pcan"])
-def test_unsupported_interfaces_are_refused(name: str) -> None:
+    assert "'vcan'" in text and "did you mean socketcan (channel vcan0)?" in text
+    assert "slcan, socketcan, socketcand" in text          # python-can's names, all of them
     with pytest.raises(BusOpenError) as err:
-        open_bus(name, "x")
-    assert "not supported" in one_line(err.value)
+        open_bus("sclan", "/dev/ttyACM0")
+    assert "did you mean slcan" in one_line(err.value)
+
+
+def test_multicast_leaves_loopback_and_is_refused() -> None:
+    with pytest.raises(BusOpenError) as err:
+        open_bus("udp_multicast", "239.74.163.2")
+    assert "beyond loopback" in one_line(err.value)
+
+
+@pytest.mark.parametrize("name, channel", [("pcan", "PCAN_USBBUS1"), ("kvaser", 0),
+                                           ("slcan", "/dev/no-such-tty-for-aclamt")])
+def test_an_adapter_that_is_not_there_is_one_line(name, channel) -> None:
+    """Real adapters are opened by python-can (no driver or no device here): one line."""
+    with pytest.raises(BusOpenError) as err:
+        open_bus(name, channel, sleep_after_open=0)
+    text = one_line(err.value)
+    assert text.startswith(f"cannot open {name} {channel}: ")
+    assert "not supported" not in text
 
 
 def test_missing_vcan0_says_what_to_do() -> None:
@@ -114,6 +128,13 @@ def test_missing_vcan0_says_what_to_do() -> None:
             assert "CAN_INTERFACE=remote" in text
     else:                                   # a machine with vcan0: it must work then
         bus.shutdown()
+
+
+def test_a_down_socketcan_interface_says_how_to_raise_it() -> None:
+    from canbus.bus import _link_down
+    assert _link_down("vcan0") == "socketcan: vcan0 is down; `sudo ip link set up vcan0`"
+    assert _link_down("can0") == ("socketcan: can0 is down; "
+                                  "`sudo ip link set can0 up type can bitrate 500000`")
 
 
 def test_missing_socketcan_device_name() -> None:

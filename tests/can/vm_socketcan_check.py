@@ -2,7 +2,7 @@
 
 Opens vcan0 through canbus.bus.open_bus, sends one lockstep cycle of codec frames from
 one socket to another, checks they decode, and checks the one-line errors for a
-missing and a down interface. Prints CHECK lines; exit status 0 when all pass."""
+missing vcan, a missing adapter (can0) and a down interface. Prints CHECK lines; exit status 0 when all pass."""
 from __future__ import annotations
 
 import subprocess
@@ -34,6 +34,13 @@ def main() -> int:
         print(f"CHECK missing: {exc}")
         if "ip link add dev vcan9 type vcan" not in str(exc):
             failures.append(f"missing-device message: {exc}")
+    try:
+        open_bus("socketcan", "can0")
+        failures.append("can0 opened")
+    except BusOpenError as exc:
+        print(f"CHECK missing adapter: {exc}")
+        if "is the adapter plugged in" not in str(exc):
+            failures.append(f"missing-adapter message: {exc}")
     subprocess.run(["ip", "link", "set", "down", "vcan0"], check=True)
     try:
         open_bus("socketcan", "vcan0").shutdown()

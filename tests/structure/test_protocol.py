@@ -19,3 +19,10 @@ def test_strategy_names_are_the_dbc_value_table():
              .get_signal_by_name("Strategy").choices.items()}
     assert sorted(table) == sorted(int(v) for v in protocol.STRATEGY_BY_NAME.values())
     assert protocol.NAME_BY_STRATEGY[int(protocol.STRATEGY_BY_NAME["amt"])] == "amt"
+
+
+def test_bitrate_is_the_dbc_baudrate():
+    """The bit rate adapters and the hub are opened at is the DBC's Baudrate attribute."""
+    from canbus.bus import DEFAULT_BITRATE
+    db = Codec().db
+    assert int(db.dbc.attributes["Baudrate"].value) == protocol.BITRATE == DEFAULT_BITRATE
