@@ -195,7 +195,7 @@ def qemu_argv(vmlinuz: Path, initrd: Path, run_sh: Path, mem_mb: int, smp: int) 
 
 
 @dataclasses.dataclass
-class _Boot:
+class Boot:
     """What the host saw of one VM: the console's marks, QEMU's exit, whether it was killed."""
     console: ConsoleLog
     qemu_rc: int | None
@@ -229,7 +229,7 @@ def _wait_or_kill(proc: subprocess.Popen, timeout_s: float) -> bool:
 
 
 def _boot_and_wait(argv: Sequence[str], console_path: Path, timeout_s: float,
-                   echo: bool) -> _Boot:
+                   echo: bool) -> Boot:
     """Start QEMU, save its console while it runs, wait under the hard timeout."""
     t0 = time.monotonic()
     try:
@@ -241,12 +241,12 @@ def _boot_and_wait(argv: Sequence[str], console_path: Path, timeout_s: float,
     th = start_reader(proc.stdout, console_path, console, echo)
     timed_out = _wait_or_kill(proc, timeout_s)
     th.join(timeout=10)
-    return _Boot(console, proc.returncode, timed_out, round(time.monotonic() - t0, 3))
+    return Boot(console, proc.returncode, timed_out, round(time.monotonic() - t0, 3))
 
 
 # --------------------------------------------------------------------------- the outcome
 
-def judge(result: VmResult, boot: _Boot, rc_file: Path) -> None:
+def judge(result: VmResult, boot: Boot, rc_file: Path) -> None:
     """Fill in ``result``'s return code, outcome and error from what came back: the hard
     timeout first, then the exit code the VM wrote, else a failure inside the VM."""
     fail = boot.console.last_failure
@@ -270,7 +270,7 @@ def judge(result: VmResult, boot: _Boot, rc_file: Path) -> None:
                         "to its end")
 
 
-def _measure(result: VmResult, boot: _Boot, out: Path) -> None:
+def _measure(result: VmResult, boot: Boot, out: Path) -> None:
     """Timings from the console's marks and the size of candump.log into ``result``."""
     result.wall_s = boot.wall_s
     result.boot_s = boot.console.boot_s()

@@ -17,11 +17,11 @@ def _result(timeout_s: float = 30.0) -> run.VmResult:
                         outcome="vm-failure", timeout_s=timeout_s)
 
 
-def _boot(lines=(), *, timed_out=False, qemu_rc=0) -> run._Boot:
+def _boot(lines=(), *, timed_out=False, qemu_rc=0) -> run.Boot:
     log = console.ConsoleLog(t0=100.0)
     for i, line in enumerate(lines):
         log.feed(line, now=101.0 + i)
-    return run._Boot(log, qemu_rc, timed_out, wall_s=9.0)
+    return run.Boot(log, qemu_rc, timed_out, wall_s=9.0)
 
 
 def test_console_marks_give_boot_and_command_time():
