@@ -17,7 +17,7 @@ ROOT = Path(__file__).resolve().parents[2]
 # every command-line entry point: module -> the argv prefix that reaches a parser
 ENTRY_POINTS = {
     "hil.__main__": [], "plant.__main__": [], "tcu.__main__": [], "tcu.diagram": [],
-    "hil.inproc": [], "hil.vm": [], "tools.bench": [],
+    "hil.inproc": [], "hil.vm.cli": [], "tools.bench": [],
     "tools.bench_codec": [], "tools.bench_plant": [], "tools.busload": [],
     "tools.fault_table": [], "tools.fuzz": [], "tools.paper_figures": [], "tools.vm_smoke": [],
     "tools.refdocs": [], "tools.xcp_demo": [], "tcu.xcp.__main__": [],
