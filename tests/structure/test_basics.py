@@ -20,7 +20,7 @@ ENTRY_POINTS = {
     "hil.inproc": [], "hil.vm.cli": [], "tools.bench": [],
     "tools.bench_codec": [], "tools.bench_plant": [], "tools.busload": [],
     "tools.fault_table": [], "tools.fuzz": [], "tools.paper_figures": [], "tools.vm_smoke": [],
-    "tools.refdocs": [], "tools.xcp_demo": [], "tcu.xcp.__main__": [],
+    "tools.refdocs": [], "tools.xcp_demo": [], "tcu.xcp.__main__": [], "tools.slcan_pty": [],
 }
 HIL_VERBS = ("run", "compare", "diff", "report", "calibrate", "scenarios", "hub", "vm-run")
 
@@ -187,6 +187,8 @@ COMMAND = re.compile(r"^\s*(python|cp|mkdir|bash|cantools|candump|sudo|ACLAMT_\w
 def _written_paths(line: str) -> list[str]:
     cmd = line.split("  #")[0]
     out = re.findall(r"--(?:out|timing-out|xcp-save)[ =](\S+)", cmd)
+    if "can.logger" in cmd:
+        out += re.findall(r"\s-f\s+(\S+)", cmd)
     out += [m.split()[-1] for m in re.findall(r"\bcp\s+(\S+\s+[^\s;]+)", cmd)]
     out += re.findall(r"(?<![<2&])>\s*([^\s;]+)", cmd)
     return [p.rstrip(";") for p in out]
