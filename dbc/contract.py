@@ -11,7 +11,7 @@ What must hold, for every message below: the frame id, the length, the cycle tim
 encoders fill every signal of a message, so one more is as wrong as one less), each
 with the same start bit, length, byte order, signedness, scale, offset and integer
 type; and the value tables equal to the enums of :mod:`dbc.enums`
-(``dbc.codec.SIGNAL_ENUMS``). Ranges (``[min|max]``) are the DBC's own and are not
+(``dbc.codec.SIGNAL_ENUMS``); no message on a diagnostic frame id (UDS, dbc/diag.py). Ranges (``[min|max]``) are the DBC's own and are not
 part of the contract. Messages the DBC has beyond these are left alone (the codec still
 needs them to be E2E-protected).
 
@@ -181,6 +181,8 @@ def problems(db: Any) -> list[str]:
                                f"(dbc/enums.py {enum.__name__})")
         for sname in extra:
             out.append(f"{name}.{sname} unexpected (not in the contract: the sender would not fill it)")
+    from . import diag                 # the UDS ids (dbc/diag.py): no DBC frame may take them
+    out.extend(diag.problems(db))
     return out
 
 

@@ -189,6 +189,13 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "acl_response_time": ("float", 0.001, 1.0, "s, first-order model of the ACL pressure response"),
         "cl_slip_time": ("float", 0.01, 10.0, "s, main clutch slipping in DRIVE this long: CLUTCH_NOT_FOLLOWING"),
     },
+    "dtc": {   # the fault memory (tcu/uds/dtc.py, ISO 14229-1 annex D)
+        "fail_step": ("int", 1, 255, "fault detection counter step per failing 10 ms cycle (127: failed)"),
+        "pass_step": ("int", 1, 255, "... per passing cycle (-128: passed)"),
+        "confirm_cycles": ("int", 1, 255, "failed operation cycles in a row that confirm a DTC with the lamp"),
+        "confirm_cycles_no_lamp": ("int", 1, 255, "... a DTC without the warning lamp"),
+        "aging_cycles": ("int", 1, 255, "passed operation cycles after which a confirmed DTC is forgotten"),
+    },
 }
 SCHEMA["mt"] = dict(SCHEMA["amt"])
 
@@ -259,6 +266,7 @@ class Calibration:
     amt: Any
     mt: Any
     supervision: Any
+    dtc: Any
     source: str = field(default="", compare=False)
 
     @property

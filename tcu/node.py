@@ -5,9 +5,14 @@
     TcuOutputs -> tcu.adapter -> signal dicts (+ SyncEcho) -> codec.encode -> frames out
 
 Layers:
-  ``TcuNode``           codec + adapter + core; no bus, no clock
+  ``TcuNode``           codec + adapter + core (+ the diagnostic server, tcu.uds); no bus, no clock
   ``LockstepFollower``  steps once per new HIL_Sync StepCounter (docs/INTERFACES.md)
   ``RealtimeTcu``       steps on absolute 10 ms wall-clock deadlines
+
+Diagnostics (``diag``, a tcu.uds.ecu.DiagEcu): a frame on a UDS id goes to the server, not the
+codec; the server runs after the cycle's command frames are out, on the same clock
+(simulated in lockstep), and reads the controller's state without writing it, so a tester
+never changes a control cycle (tests/diag/test_diag_lockstep.py).
 
 Nothing here raises on a bad frame or a dead peer: a bad frame is counted by the codec
 and ignored. A silent plant: in real time the TCU's own clock goes on, the codec's
@@ -33,6 +38,14 @@ FIRST_FRAME_TIMEOUT_S = 120.0  # wall time to wait for the plant at the start
 STRATEGY_NAMES = {"acl": 0, "amt": 1, "mt": 2}
 
 
+class _DiagResult:
+    """What ``TcuNode.receive`` returns for a diagnostic frame (not the codec's)."""
+    name, ok, reason, values, detail = None, False, None, None, "diagnostic frame"
+
+
+DIAG_RESULT = _DiagResult()
+
+
 class PeerLost(RuntimeError):
     """The plant went silent."""
 
@@ -49,7 +62,7 @@ class TcuNode:
     ``step(now, sync_echo)`` runs one 10 ms cycle and returns the three frames."""
 
     def __init__(self, calibration: Any = None, strategy: str | None = None, codec: Any = None,
-                 adapter: Any = None):
+                 adapter: Any = None, diag: Any = None):
         from tcu import calibration as tcal, core
         if adapter is None:
             from tcu import adapter
@@ -67,20 +80,44 @@ class TcuNode:
         self.outputs = None
         self.steps = 0
         self.saturated = 0
+        self.diag = diag
+        self.resets = 0
 
     def reset(self) -> None:
         self.state = self.core.initial_state(self.cal)
         self.codec.reset_rx()
         self.steps = 0
+        if self.diag is not None:
+            self.diag.new_operation_cycle()
 
     def receive(self, msg: can.Message, now: float):
+        if self.diag is not None and self.diag.wants(msg.arbitration_id, msg.is_extended_id):
+            self.diag.feed(msg.arbitration_id, msg.data, msg.is_extended_id, msg.is_fd)
+            return DIAG_RESULT
         return self.codec.decode(msg, now)
+
+    def diag_frames(self, now: float) -> list[can.Message]:
+        """After the cycle's command frames: the diagnostic server's frames; an ECUReset
+        it granted is carried out after its response."""
+        if self.diag is None:
+            return []
+        frames = [can.Message(arbitration_id=i, data=d, is_extended_id=False)
+                  for i, d in self.diag.cycle(now)]
+        if self.diag.server.reset_requested is not None:
+            self.diag.server.reset_requested = None
+            self.resets += 1
+            self.reset()
+        return frames
 
     def step(self, now: float, sync_echo: int) -> list[can.Message]:
         inputs = _inputs(self.adapter, self.codec, now)
         outputs, self.state = self.core.step(inputs, self.state, self.cal)
         self.outputs = outputs
         self.steps += 1
+        if self.diag is not None:
+            speeds = self.codec.latest("GBX_Speeds")
+            oil = float(speeds["GbxOilTemp"]) if speeds else None
+            self.diag.monitor(now, self.state, inputs, outputs, oil)
         frames = []
         for name, values in _signals(self.adapter, outputs).items():
             if name not in TX_FRAMES:
@@ -152,7 +189,10 @@ class LockstepFollower:
     def handle(self, msg: can.Message) -> bool:
         """Process one received frame; True when it made the TCU send."""
         if msg.arbitration_id != self.sync_id or msg.is_extended_id:
-            self.buffer.append(msg)
+            if self.node.diag is not None and self.node.diag.wants(msg.arbitration_id, msg.is_extended_id):
+                self.node.receive(msg, 0.0)  # queued for the next cycle's server run
+            else:
+                self.buffer.append(msg)
             return False
         if self.last_sync_data is not None and bytes(msg.data) == self.last_sync_data:
             self.buffer.clear()      # the plant's retry, byte for byte: answer it again
@@ -187,6 +227,8 @@ class LockstepFollower:
         for f in frames:
             self.bus.send(f)
         self.last_k, self.last_frames = k, frames
+        for f in self.node.diag_frames(now):
+            self.bus.send(f)
 
     def pump(self, timeout: float) -> bool:
         """Receive and process for at most ``timeout`` s; True if any frame came."""
@@ -318,6 +360,8 @@ class RealtimeTcu:
             if late > CYCLE_S:
                 self.overruns += 1
             for f in self.node.step(now, self.last_k):
+                self.bus.send(f)
+            for f in self.node.diag_frames(now):
                 self.bus.send(f)
             if now - self.last_rx > self.peer_timeout_s:
                 out = self.node.outputs

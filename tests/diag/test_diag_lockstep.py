@@ -1,0 +1,49 @@
+"""The diagnostic server in lockstep: a tester polling at 10 Hz never changes a control
+cycle, and a fault scenario leaves its DTC in the fault memory."""
+import pytest
+
+from dbc.codec import UNKNOWN_MESSAGE
+
+from hil import scenario as scn
+from tcu.uds import dtc as M
+
+import diag_helpers as h
+
+POLL = [bytes.fromhex("22F190"), bytes.fromhex("1902AF"), bytes.fromhex("220100010101020103"),
+        bytes.fromhex("3E00"), bytes.fromhex("190101"), bytes.fromhex("22F195"),
+        bytes.fromhex("1904F0038301")]
+
+
+def _poll_plan(n):
+    """A request every 10 cycles (10 Hz), cycling through reads of every kind."""
+    return {k: POLL[(k // 10) % len(POLL)] for k in range(5, n, 10)}
+
+
+@pytest.mark.parametrize("name", ["one_upshift", "fault_crc"])
+def test_a_tester_polling_at_10_hz_never_changes_a_control_cycle(name):
+    sc = scn.load(name)
+    _, bare, _ = h.run(sc, diag_on=False)
+    node, polled, tester = h.run(sc, tester_factory=lambda b: h.LoopTester(b, _poll_plan(sc.n_cycles)))
+    assert len(polled) == len(bare) == sc.n_cycles + 1
+    assert polled == bare                       # every command frame, byte for byte
+    assert len(tester.responses) >= sc.n_cycles // 10 - 2
+    assert all(r[0] != 0x7F for _, r in tester.responses), [r.hex() for _, r in tester.responses if r[0] == 0x7F]
+    assert UNKNOWN_MESSAGE not in node.codec.failures     # diagnostic frames never reach the codec
+
+
+def test_a_fault_run_leaves_its_dtc_confirmed_with_a_snapshot(tmp_path):
+    sc = scn.load("fault_crc")
+    node, _, tester = h.run(sc, nvm=tmp_path / "nvm.json", tester_factory=lambda b: h.LoopTester(b, {}))
+    mem = node.diag.memory
+    d = M.BY_FAULT[int(M.F.E2E_ECU_ENGINE1)]
+    r = mem.record(d.number)
+    assert r.status & M.TFSLC and r.status & M.CDTC and r.status & M.PDTC
+    assert r.occurrences == 1
+    assert r.snapshot is not None and r.snapshot["0100"] in (0, 1, 2)   # gear at the failure
+    assert r.snapshot["0102"] > 1.0                                     # km/h: rolling
+    others = [M.dtc_code(n) for n, st in mem.by_mask(M.TFSLC) if n != d.number]
+    assert others == []
+    node.diag.close()
+    again = M.FaultMemory(nvm=__import__("tcu.nvm", fromlist=["Nvm"]).Nvm.open(tmp_path / "nvm.json"))
+    r2 = again.record(d.number)
+    assert r2.status & M.CDTC and r2.snapshot == r.snapshot and r2.occurrences == 1
