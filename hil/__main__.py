@@ -36,6 +36,8 @@ def _add_run(sub) -> None:
     p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/SCENARIO)")
     p.add_argument("--check", action="store_true", help="exit 4 if a target of the report fails")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    p.add_argument("--nvm", default=None, metavar="PATH",
+                   help="the TCU's NVM file (fault memory; tcu --nvm), kept across runs")
     p.set_defaults(func=_do_run)
 
 
@@ -44,7 +46,7 @@ def _do_run(args) -> int:
     res = runner.run(runner.RunOptions(
         scenario=args.scenario, vehicle=args.vehicle, calibration=args.calibration,
         strategy=args.strategy, transport=args.transport, realtime=args.realtime,
-        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc))
+        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc, nvm=args.nvm))
     if res.code == 0 and args.check and res.report is not None:
         if not all(c["pass"] for c in res.report.get("targets", [])):
             return runner.EXIT_TARGETS

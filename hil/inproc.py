@@ -35,17 +35,24 @@ class InprocResult:
 def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
         strategy: str | None = None, out: str | Path | None = None,
         progress: Callable[[int, Any], None] | None = None,
-        record: bool = True, bus: str = "local", dbc: str | Path | None = None) -> InprocResult:
+        record: bool = True, bus: str = "local", dbc: str | Path | None = None,
+        nvm: str | Path | None = None) -> InprocResult:
     """Run ``scenario`` to its end; with ``out``, write trace.log, plant.csv and
     events.json there (the report is made by the caller). ``bus``: "virtual" (python-can)
     or "local" (``dbc.bus.LocalBus``: the same behaviour, a quarter of the cost). ``dbc``:
-    a DBC file for both nodes instead of dbc/aclamt.dbc (it must match the contract)."""
+    a DBC file for both nodes instead of dbc/aclamt.dbc (it must match the contract).
+    ``nvm``: the TCU runs its diagnostic server and keeps its fault memory in this file
+    (tcu.uds; without it the TCU has no diagnostic server here, as before)."""
     from plant.restbus import PlantNode, LockstepMaster, LockstepTimeout, TCU_FRAMES
     from tcu.node import TcuNode, LockstepFollower
 
     from dbc.codec import Codec
     plant = PlantNode(scenario, vehicle=vehicle, codec=Codec(dbc))
-    tcu = TcuNode(calibration, strategy=strategy or scenario.strategy, codec=Codec(dbc))
+    diag = None
+    if nvm is not None:
+        from tcu.uds.ecu import DiagEcu
+        diag = DiagEcu(nvm, calibration)
+    tcu = TcuNode(calibration, strategy=strategy or scenario.strategy, codec=Codec(dbc), diag=diag)
     channel = f"hil-inproc-{uuid.uuid4().hex[:8]}"
     if bus == "local":
         from dbc.bus import LocalBus
@@ -96,6 +103,8 @@ def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
         follower.pump(0)
         drain_recorder()
     finally:
+        if diag is not None:
+            diag.close()
         wall = time.monotonic() - t0
         if writer is not None:
             writer.close()

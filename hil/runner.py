@@ -57,6 +57,7 @@ class RunOptions:
     quiet: bool = False
     echo_timeout_s: float | None = None
     dbc: str | None = None                # a DBC file instead of dbc/aclamt.dbc (both children)
+    nvm: str | None = None                # the TCU's NVM file (fault memory), passed to tcu --nvm
     extra_env: dict[str, str] = field(default_factory=dict)
 
 
@@ -361,6 +362,8 @@ def run(opts: RunOptions) -> RunResult:
             tcu_argv.append("--realtime")
         if opts.dbc:
             tcu_argv += ["--dbc", str(opts.dbc)]
+        if opts.nvm:
+            tcu_argv += ["--nvm", str(opts.nvm)]
         plant_argv = [sys.executable, "-m", "plant", *cfg.argv(), "--scenario",
                       str(scn.resolve(opts.scenario)), "--out", str(out), "--quiet"]
         if opts.vehicle:
@@ -574,6 +577,7 @@ def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | N
     t0 = time.monotonic()
     try:
         res = inproc.run(sc, vehicle=vehicle, calibration=cal, strategy=strategy, out=out, dbc=opts.dbc,
+                         nvm=opts.nvm,
                          progress=lambda k, p: progress.update(p.t, None, None, p.model.v_veh * 3.6, 0))
         wall = res.wall_time_s
     except LockstepTimeout as e:

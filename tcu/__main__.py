@@ -44,6 +44,9 @@ def build_parser() -> cli.ArgumentParser:
                    help="real time: write each cycle's wake-up time (monotonic s) to FILE, one a line")
     p.add_argument("--first-timeout", type=cli.positive_float, default=None,
                    help="seconds to wait for the plant at the start (default 120)")
+    p.add_argument("--nvm", default=None, metavar="PATH",
+                   help="NVM file (fault memory, tester-written identification; docs/diag.md); "
+                   "default none: kept in RAM for this run only")
     return p
 
 
@@ -68,8 +71,10 @@ def main(argv: list[str] | None = None) -> int:
         _say(f"refused DBC: {e}")   # e names the file
         return EXIT_CONFIG
     from tcu import node as tnode
+    from tcu.uds.ecu import DiagEcu
     try:
-        node = tnode.TcuNode(cal, strategy=args.strategy, codec=codec)
+        diag = DiagEcu(args.nvm, cal)      # a bad NVM file: the defaults and one line on stderr
+        node = tnode.TcuNode(cal, strategy=args.strategy, codec=codec, diag=diag)
     except Exception as e:
         _say(f"cannot build the TCU: {type(e).__name__}: {e}")
         return EXIT_CONFIG
@@ -123,6 +128,9 @@ def main(argv: list[str] | None = None) -> int:
             raise
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        diag.close()                       # the operation cycle ends: fault memory to the NVM
+        if node.diag.memory.nvm is not None and diag.nvm.write_error:
+            _say(f"NVM {diag.nvm.write_error}")
         if timing is not None:
             timing.close()
         fails = {n: {str(r): c for r, c in d.items()} for n, d in node.codec.failures.items()}

@@ -12,7 +12,8 @@ Each 10 ms cycle :meth:`FaultMemory.monitor` gets the core's fault bits (``fault
   shift completed without its fault (its test did not run otherwise);
 - testFailed: TF, TFTOC, TFSLC, pendingDTC set, TNCTOC, TNCSLC cleared; the first
   failure since the last clear stores the snapshot; the first of an operation cycle
-  counts one occurrence and one failed cycle; ``confirm_cycles`` failed cycles in a row
+  counts one occurrence and one failed cycle (the snapshot holds the values of the first
+  failing sample, before the debounce matured); ``confirm_cycles`` failed cycles in a row
   set confirmedDTC (and warningIndicatorRequested for a DTC with the lamp);
 - testPassed: TF, TNCTOC, TNCSLC cleared;
 - end of an operation cycle (the process ends, the plant starts a new run, ECUReset):
@@ -184,6 +185,7 @@ class FaultMemory:
     last_write: float | None = None
     problem: str | None = None                       # why the stored memory was not used
     _shift_counter: int | None = None
+    _candidate: dict = field(default_factory=dict)   # snapshot at the first failing sample
 
     def __post_init__(self):
         self.records = {d.number: Record() for d in DTCS}
@@ -279,12 +281,12 @@ class FaultMemory:
         for code, d in BY_FAULT.items():
             r = self.records[d.number]
             if fault_bits >> code & 1:
+                if r.fdc <= 0 and r.snapshot is None:
+                    self._candidate[d.number] = snapshot()     # the values when it first showed
                 fdc = r.fdc if r.fdc > 0 else 0
                 r.fdc = min(FDC_MAX, fdc + s.fail_step)
-                if r.fdc >= FDC_MAX and not r.status & TF:
-                    self._failed(d, r, snapshot)
-                elif r.fdc >= FDC_MAX and not r.status & TFTOC:
-                    self._failed(d, r, snapshot)
+                if r.fdc >= FDC_MAX and (not r.status & TF or not r.status & TFTOC):
+                    self._failed(d, r, self._candidate.pop(d.number, None))
             elif d.kind == "continuous" or shifted:
                 if r.fdc == FDC_MIN and not r.status & (TF | TNCTOC):
                     continue                                   # settled: passed
@@ -301,7 +303,7 @@ class FaultMemory:
         first_this_cycle = not r.status & TFTOC
         r.status = (r.status | TF | TFTOC | TFSLC | PDTC) & ~(TNCTOC | TNCSLC)
         if r.snapshot is None and snapshot is not None:
-            r.snapshot = snapshot()
+            r.snapshot = snapshot() if callable(snapshot) else snapshot
         if first_this_cycle:
             r.occurrences = min(255, r.occurrences + 1)
             r.failed_cycles = min(255, r.failed_cycles + 1)

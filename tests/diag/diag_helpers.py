@@ -95,3 +95,62 @@ def run(scenario, nvm=None, tester_factory=None, n_cycles=None, diag_on=True, ca
         for b in (pbus, tbus, xbus):
             b.shutdown()
     return node, commands, tester
+
+
+class BackgroundLoop:
+    """Plant + TCU (with its diagnostic server) in lockstep in a thread on python-can's
+    ``virtual`` bus ``channel``, cycle after cycle until ``stop()``, about 2 ms a cycle so
+    that a tester in another thread (tools.diag on the same channel) gets its answers."""
+
+    def __init__(self, scenario, nvm=None, calibration=None, pace_s=0.002):
+        import threading
+        from plant.restbus import PlantNode, LockstepMaster, TCU_FRAMES
+        self.channel = f"diag-{uuid.uuid4().hex[:8]}"
+        self.pbus = can.Bus(interface="virtual", channel=self.channel)
+        self.tbus = can.Bus(interface="virtual", channel=self.channel)
+        self.plant = PlantNode(scenario, codec=Codec())
+        self.ecu = DiagEcu(nvm, calibration, say=lambda text: None)
+        self.node = TcuNode(calibration, strategy=scenario.strategy, codec=Codec(), diag=self.ecu)
+        self.master, self.follower = LockstepMaster(self.plant, self.pbus), LockstepFollower(self.node, self.tbus)
+        self.n = 10 ** 7          # on past the scenario's end (its last inputs hold) until stop()
+        self.pace_s = pace_s
+        self.k = -1
+        self._stop = threading.Event()
+        self.error = None
+        self._frames = TCU_FRAMES
+        self.thread = threading.Thread(target=self._run, daemon=True)
+
+    def _run(self):
+        import time
+        try:
+            for k in range(self.n + 1):
+                if self._stop.is_set():
+                    break
+                self.master.send_all(self.plant.frames(k))
+                pending = set(self._frames)
+                while pending:
+                    self.follower.pump(0.01)
+                    self.master.poll(k, pending, 0.0)
+                self.k = k
+                time.sleep(self.pace_s)
+        except BaseException as e:           # the test reports it
+            self.error = e
+
+    def wait_for(self, condition, timeout=120.0):
+        """Until ``condition()`` holds (what the loop shows, not a time)."""
+        import time
+        t0 = time.monotonic()
+        while not condition() and self.thread.is_alive() and time.monotonic() - t0 < timeout:
+            time.sleep(0.01)
+        assert condition(), f"not seen by cycle {self.k} ({self.error})"
+
+    def __enter__(self):
+        self.thread.start()
+        return self
+
+    def __exit__(self, *exc):
+        self._stop.set()
+        self.thread.join(30)
+        self.pbus.shutdown()
+        self.tbus.shutdown()
+        self.ecu.close()
