@@ -6,6 +6,8 @@ Decoding puts every frame on the simulated time axis of the lockstep protocol: t
 sensor frames sent before ``HIL_Sync(k)`` belong to cycle k (t = k x 10 ms); a TCU frame
 belongs to the cycle whose counter it echoes (``SyncEcho``, unwrapped from 16 bits).
 The same rule holds in real time, where HIL_Sync still counts the plant's cycles.
+Diagnostic frames (UDS, dbc/diag.py) are not in the DBC: they are counted (``diag``),
+not decoded, and are no undecodable frames.
 """
 from __future__ import annotations
 
@@ -106,6 +108,7 @@ class DecodedTrace:
     frames: int = 0
     undecodable: int = 0
     repeats: int = 0
+    diag: int = 0                      # UDS frames (dbc/diag.py), not decoded
     sequence: list[tuple[str, tuple]] = field(default_factory=list)
     """(message, decoded signal values in DBC order) per frame, timestamps left out:
     what two lockstep runs must have identical."""
@@ -126,8 +129,12 @@ def decode_trace(path: str | Path, db=None, keep_sequence: bool = False,
     times: dict[str, list] = {}
     out = DecodedTrace()
     k_last = -1
+    from dbc.diag import DIAG_IDS
     for wall, fid, data in read_frames(path):
         out.frames += 1
+        if fid in DIAG_IDS:
+            out.diag += 1
+            continue
         if drop_repeats:
             if last_data.get(fid) == data:
                 out.repeats += 1

@@ -1,7 +1,9 @@
 """The fault table of docs/faults.md, measured: every ``fault_*`` scenario run through the
 real processes (``hil run``: TCU and plant as child processes on the loopback hub, or
 vcan0 where it exists, lockstep), its expected reaction checked (hil/expect.py), and one
-row per scenario: fault, detection, detection time measured, reaction, recovery.
+row per scenario: fault, detection, detection time measured, reaction, recovery, and the
+DTCs the TCU's fault memory holds after the run (``hil run --nvm``: the NVM file read
+after the TCU ended; tcu/uds/dtc.py, docs/diag.md).
 
     python -m tools.fault_table [--out DIR] [--write] [--transport auto|hub|socketcan]
                                 [--only NAME ...]
@@ -46,6 +48,43 @@ def _detection_rule(fault: str | None, kill_tcu: bool) -> str:
     return DETECTION.get(fault, "-")
 
 
+def expected_dtc(fault: str | None) -> str | None:
+    """The DTC code the expected FaultCode sets (tcu/uds/dtc.py), None for none."""
+    from tcu.uds import dtc as M
+    if not fault or fault == "NONE":
+        return None
+    return M.BY_FAULT[int(M.F[fault])].code
+
+
+def memory_after(nvm_path: Path) -> list[dict]:
+    """The DTCs failed since the last clear in the NVM file a run left: code, name, status."""
+    from tcu import nvm as tnvm
+    from tcu.uds import dtc as M
+    m = tnvm.Nvm.open(nvm_path)
+    recs = m.section("dtc").get("records", {}) if m.problem is None else {}
+    out = []
+    for d in M.DTCS:
+        r = recs.get(d.code)
+        if r and r.get("status", 0) & M.TFSLC:
+            out.append({"code": d.code, "name": d.name, "status": r["status"],
+                        "bits": M.status_names(r["status"])})
+    return out
+
+
+def _dtc_cell(row: dict) -> str:
+    if row["kill"] and row["kill"]["node"] == "tcu":
+        return "- (the TCU was killed)"
+    found = row.get("dtcs") or []
+    if not found:
+        return "none"
+    parts = []
+    for d in found:
+        st = d["status"]
+        kind = "confirmed" if st & 0x08 else "pending" if st & 0x04 else "stored"
+        parts.append(f"{d['code']} {kind}" + (", lamp" if st & 0x80 else ""))
+    return "; ".join(parts)
+
+
 def _ms(v) -> str:
     return "-" if v is None else f"{v * 1e3:.0f} ms"
 
@@ -62,16 +101,22 @@ def run_all(out: Path, transport: str = "auto", only: list[str] | None = None,
     rows = []
     for name in only or fault_scenarios():
         sc = scn.load(name)
+        nvm = out / name / "tcu-nvm.json"
+        nvm.unlink(missing_ok=True)                     # a fresh fault memory for each run
         res = runner.run(runner.RunOptions(scenario=name, transport=transport, out=str(out / name),
-                                           quiet=True))
+                                           quiet=True, nvm=str(nvm)))
         r = res.report or {}
         checks = [c for c in r.get("targets", []) if c.get("shift") == "fault"]
         failed = [c for c in checks if not c["pass"]]
+        dtcs = memory_after(nvm)
+        want = expected_dtc(sc.expect.fault if sc.expect else None)
+        if want and not (sc.kills and sc.kills[0].node == "tcu") and want not in [d["code"] for d in dtcs]:
+            failed.append({"target": f"DTC {want} in the fault memory", "value": [d["code"] for d in dtcs]})
         row = {"scenario": name, "description": sc.description, "code": res.code,
                "expect": sc.expect.to_dict() if sc.expect else {},
                "kill": sc.kills[0].to_dict() if sc.kills else None,
                "measured": r.get("fault_reaction", {}), "checks": len(checks),
-               "failed": [f"{c['target']} ({c['value']})" for c in failed],
+               "failed": [f"{c['target']} ({c['value']})" for c in failed], "dtcs": dtcs,
                "ok": res.code == 0 and bool(checks) and not failed}
         rows.append(row)
         if not quiet:
@@ -120,9 +165,9 @@ def _recovery(row: dict) -> str:
 
 
 def table(rows: list[dict]) -> str:
-    L = ["| scenario | fault injected | detection | detected as | detection time (measured) | reaction "
-         "(measured) | recovery | checks |",
-         "|---|---|---|---|---|---|---|---|"]
+    L = ["| scenario | fault injected | detection | detected as | DTC (fault memory after the run) "
+         "| detection time (measured) | reaction (measured) | recovery | checks |",
+         "|---|---|---|---|---|---|---|---|---|"]
     for row in rows:
         e, m = row["expect"], row["measured"]
         kill_tcu = bool(row["kill"] and row["kill"]["node"] == "tcu")
@@ -137,7 +182,7 @@ def table(rows: list[dict]) -> str:
                 det_t += f" (limit {_ms(e['detect_within_s'])})"
         checks = f"{row['checks'] - len(row['failed'])}/{row['checks']}" + ("" if row["ok"] else " FAIL")
         L.append(f"| `{row['scenario']}` | {row['description']} | {_detection_rule(e.get('fault'), kill_tcu)} "
-                 f"| {det_as} | {det_t} | {_reaction(row)} | {_recovery(row)} | {checks} |")
+                 f"| {det_as} | {_dtc_cell(row)} | {det_t} | {_reaction(row)} | {_recovery(row)} | {checks} |")
     return "\n".join(L)
 
 

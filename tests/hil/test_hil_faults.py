@@ -43,7 +43,9 @@ def test_the_doc_table_has_one_row_per_fault_scenario():
 @pytest.mark.parametrize("name", FAULT_SCENARIOS)
 def test_fault_scenario_reaction(name, tmp_path):
     sc = scn.load(name)
-    res = runner.run(runner.RunOptions(scenario=name, transport="hub", out=str(tmp_path), quiet=True))
+    nvm = tmp_path / "tcu-nvm.json"
+    res = runner.run(runner.RunOptions(scenario=name, transport="hub", out=str(tmp_path), quiet=True,
+                                       nvm=str(nvm)))
     assert res.report is not None, res.message
     checks = [c for c in res.report["targets"] if c["shift"] == "fault"]
     failed = [f"{c['target']}: {c['value']}" for c in checks if not c["pass"]]
@@ -55,16 +57,26 @@ def test_fault_scenario_reaction(name, tmp_path):
         victim = k.node
         assert res.report["exit_codes"][victim] == -signal.SIGKILL      # really killed
         assert res.report["killed"]["phase"] == k.at_phase
+    # the fault memory the TCU left in its NVM file holds the DTC of the expected fault
+    # (read after the run: tools/fault_table.memory_after; the tester reads the same
+    # memory while the TCU runs, tests/diag/test_diag_processes.py)
+    dtcs = fault_table.memory_after(nvm)
+    want = fault_table.expected_dtc(sc.expect.fault)
+    if not (sc.kills and sc.kills[0].node == "tcu"):
+        if want is None:
+            assert dtcs == [], f"{name}: no fault expected, the memory holds {dtcs}"
+        else:
+            assert want in [d["code"] for d in dtcs], f"{name}: {want} not in {dtcs}"
     # the doc's row says what this run measured (lockstep: the same to the cycle)
     row = _doc_rows()[name]
     rerow = fault_table.table([{
         "scenario": name, "description": sc.description, "expect": sc.expect.to_dict(),
-        "kill": sc.kills[0].to_dict() if sc.kills else None, "measured": m,
+        "kill": sc.kills[0].to_dict() if sc.kills else None, "measured": m, "dtcs": dtcs,
         "checks": len(checks), "failed": [], "ok": True}]).splitlines()[-1]
     cells, recells = row.split(" | "), rerow.split(" | ")
-    # scenario, fault, rule, detected as, detection time, reaction; recovery may differ
+    # scenario, fault, rule, detected as, DTC, detection time, reaction; recovery may differ
     # in a kill run by when the kill landed (the phase is the same, the cycle may not be)
-    n = 6 if not sc.kills else 5
+    n = 7 if not sc.kills else 5
     assert cells[:n] == recells[:n], f"docs/faults.md is stale for {name}: run python -m tools.fault_table --write"
 
 
