@@ -22,7 +22,7 @@ from __future__ import annotations
 import sys
 from typing import Any
 
-from hil import cli
+from canbus import cli
 
 EXIT_OK, EXIT_REFUSED, EXIT_USAGE, EXIT_BUS = 0, 1, 2, 3
 TIMEOUT_S = 2.0
@@ -106,7 +106,7 @@ def open_client(interface: str | None, channel: str | None, timeout: float):
     from udsoncan.client import Client
     from udsoncan.connections import PythonIsoTpConnection
     from dbc import diag
-    from hil.transport import open_bus
+    from canbus.bus import open_bus
     bus = open_bus(interface, channel)
     addr = isotp.Address(isotp.AddressingMode.Normal_11bits, rxid=diag.TCU_RESPONSE_ID,
                          txid=diag.TCU_REQUEST_ID)
@@ -236,10 +236,10 @@ def main(argv: list[str] | None = None, out=print) -> int:
     import logging
     for name in ("UdsClient", "Connection", "isotp"):   # their errors are ours to say, once
         logging.getLogger(name).setLevel(logging.CRITICAL + 1)
-    from hil.transport import TransportError
+    from canbus.bus import BusOpenError
     try:
         bus, client = open_client(args.interface, args.channel, args.timeout)
-    except TransportError as e:
+    except BusOpenError as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return EXIT_BUS
     from udsoncan import exceptions as X

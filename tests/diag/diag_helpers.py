@@ -13,7 +13,7 @@ from collections import deque
 import isotp
 
 from dbc import diag
-from dbc.bus import LocalBus
+from canbus.bus import LocalBus
 from dbc.codec import Codec
 from tcu.node import LockstepFollower, TcuNode, CYCLE_S
 from tcu.uds.ecu import DiagEcu

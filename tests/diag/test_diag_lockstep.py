@@ -4,7 +4,7 @@ import pytest
 
 from dbc.codec import UNKNOWN_MESSAGE
 
-from hil import scenario as scn
+from plant import scenario as scn
 from tcu.uds import dtc as M
 
 import diag_helpers as h

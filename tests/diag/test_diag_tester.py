@@ -3,7 +3,7 @@ import re
 
 import pytest
 
-from hil import scenario as scn
+from plant import scenario as scn
 from tcu.uds import dtc as M
 from tools import diag as tool
 
