@@ -110,11 +110,49 @@ def open_client(interface: str | None, channel: str | None, timeout: float):
     bus = open_bus(interface, channel)
     addr = isotp.Address(isotp.AddressingMode.Normal_11bits, rxid=diag.TCU_RESPONSE_ID,
                          txid=diag.TCU_REQUEST_ID)
-    stack = isotp.CanStack(bus, address=addr, params={
+    link = _BusLink(bus)
+    stack = isotp.TransportLayer(rxfn=link.rx, txfn=link.tx, address=addr, params={
         "tx_padding": diag.PADDING, "tx_data_min_length": 8, "blocksize": 0, "stmin": 0,
         "rx_flowcontrol_timeout": int(timeout * 1000), "rx_consecutive_frame_timeout": int(timeout * 1000)})
     conn = PythonIsoTpConnection(stack)
-    return bus, Client(conn, config=client_config(timeout))
+    client = Client(conn, config=client_config(timeout))
+    client.bus_link = link
+    return bus, client
+
+
+class _BusLink:
+    """can-isotp's rxfn / txfn on a python-can bus (isotp.CanStack's job), except that a
+    bus that dies (the hub ends) is remembered and said once, not a traceback in
+    can-isotp's thread."""
+
+    def __init__(self, bus):
+        self.bus = bus
+        self.error: BaseException | None = None
+
+    def rx(self, timeout: float):
+        import isotp
+        if self.error is not None:
+            return None
+        try:
+            m = self.bus.recv(timeout)
+        except Exception as e:      # noqa: BLE001 - any bus failure ends the conversation
+            self.error = e
+            return None
+        if m is None or m.is_error_frame or m.is_remote_frame:
+            return None
+        return isotp.CanMessage(arbitration_id=m.arbitration_id, data=bytes(m.data), dlc=m.dlc,
+                                extended_id=m.is_extended_id, is_fd=m.is_fd, bitrate_switch=m.bitrate_switch)
+
+    def tx(self, msg) -> None:
+        import can
+        if self.error is not None:
+            return
+        try:
+            self.bus.send(can.Message(arbitration_id=msg.arbitration_id, data=bytes(msg.data),
+                                      is_extended_id=msg.is_extended_id, is_fd=msg.is_fd,
+                                      bitrate_switch=msg.bitrate_switch))
+        except Exception as e:      # noqa: BLE001
+            self.error = e
 
 
 # ------------------------------------------------------------------ the verbs
@@ -257,8 +295,12 @@ def main(argv: list[str] | None = None, out=print) -> int:
               f"{NRC_NAMES.get(r.code, r.code_name)}", file=sys.stderr)
         code = EXIT_REFUSED
     except X.TimeoutException as e:
-        print(f"{prog} {args.verb}: no answer from the TCU ({cli.one_line(e)}); is it running "
-              f"(in lockstep: is the plant stepping)?", file=sys.stderr)
+        dead = getattr(client, "bus_link", None) and client.bus_link.error
+        if dead:
+            print(f"{prog} {args.verb}: the bus failed: {cli.one_line(dead)}", file=sys.stderr)
+        else:
+            print(f"{prog} {args.verb}: no answer from the TCU ({cli.one_line(e)}); is it running "
+                  f"(in lockstep: is the plant stepping)?", file=sys.stderr)
         code = EXIT_BUS
     except (X.InvalidResponseException, X.UnexpectedResponseException) as e:
         print(f"{prog} {args.verb}: bad answer from the TCU: {cli.one_line(e)}", file=sys.stderr)
