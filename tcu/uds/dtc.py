@@ -73,10 +73,10 @@ class DtcDef:
     kind: str           # "continuous" (tested every cycle) or "shift" (tested by each shift)
     lamp: bool          # warningIndicatorRequested once confirmed
     fault: int | None   # the FaultCode that sets it (None: set by the TCU itself)
+    number: int = 0     # the 3-byte DTC (from code)
 
-    @property
-    def number(self) -> int:
-        return dtc_number(self.code)
+    def __post_init__(self):
+        object.__setattr__(self, "number", dtc_number(self.code))
 
 
 # FaultCode -> DTC. Network faults U3001..U3005 per message (FTB 87 missing message,
@@ -111,6 +111,7 @@ DTCS: tuple[DtcDef, ...] = tuple(DtcDef(*row) for row in _T)
 BY_FAULT: dict[int, DtcDef] = {int(d.fault): d for d in DTCS if d.fault is not None}
 BY_NUMBER: dict[int, DtcDef] = {d.number: d for d in DTCS}
 NVM_DTC = DTCS[-1]
+_MONITORS = tuple((int(d.fault), d.number, d.kind == "shift", d) for d in DTCS if d.fault is not None)
 
 # the snapshot record (ReadDTCInformation 0x04, record 0x01): DIDs of tcu/uds/dids.py
 SNAPSHOT_RECORD = 0x01
@@ -186,6 +187,7 @@ class FaultMemory:
     problem: str | None = None                       # why the stored memory was not used
     _shift_counter: int | None = None
     _candidate: dict = field(default_factory=dict)   # snapshot at the first failing sample
+    _settled: bool = False                           # every continuous monitor passed, nothing failing
 
     def __post_init__(self):
         self.records = {d.number: Record() for d in DTCS}
@@ -249,6 +251,7 @@ class FaultMemory:
             r.status = (r.status & ~TFTOC) | TNCTOC
             r.fdc = 0
         self._shift_counter = None
+        self._settled = False
         self.dirty = True
 
     def end_cycle(self, start_next: bool = True) -> None:
@@ -277,26 +280,36 @@ class FaultMemory:
         ``snapshot()``: DID (hex) -> physical value, called at a first failure."""
         shifted = self._shift_counter is not None and shift_counter != self._shift_counter
         self._shift_counter = shift_counter
+        if not fault_bits and not shifted and self._settled:
+            if self.dirty:
+                self._maybe_flush(now)
+            return                                             # the usual cycle: nothing to do
         s = self.settings
-        for code, d in BY_FAULT.items():
-            r = self.records[d.number]
+        settled = True
+        records = self.records
+        for code, number, is_shift, d in _MONITORS:
+            r = records[number]
             if fault_bits >> code & 1:
+                settled = False
                 if r.fdc <= 0 and r.snapshot is None:
                     self._candidate[d.number] = snapshot()     # the values when it first showed
                 fdc = r.fdc if r.fdc > 0 else 0
                 r.fdc = min(FDC_MAX, fdc + s.fail_step)
                 if r.fdc >= FDC_MAX and (not r.status & TF or not r.status & TFTOC):
                     self._failed(d, r, self._candidate.pop(d.number, None))
-            elif d.kind == "continuous" or shifted:
+            elif not is_shift or shifted:
                 if r.fdc == FDC_MIN and not r.status & (TF | TNCTOC):
                     continue                                   # settled: passed
                 fdc = r.fdc if r.fdc < 0 else 0
-                r.fdc = FDC_MIN if d.kind == "shift" else max(FDC_MIN, fdc - s.pass_step)
+                r.fdc = FDC_MIN if is_shift else max(FDC_MIN, fdc - s.pass_step)
                 if r.fdc <= FDC_MIN:
                     old = r.status
                     r.status &= ~(TF | TNCTOC | TNCSLC)
                     if r.status != old:
                         self.dirty = True
+                elif not is_shift:
+                    settled = False
+        self._settled = settled
         self._maybe_flush(now)
 
     def _failed(self, d: DtcDef, r: Record, snapshot: Callable[[], dict] | None) -> None:
@@ -334,6 +347,7 @@ class FaultMemory:
         for n in nums:
             self.records[n] = Record()
         self.dirty = True
+        self._settled = False
         self.flush()
         return True
 

@@ -84,9 +84,12 @@ class DiagEcu:
     def cycle(self, now: float) -> list[tuple[int, bytes]]:
         """ISO-TP in, the requests answered, ISO-TP out: (id, data) frames to send."""
         self.now = now
+        srv = self.server
+        if (not self.queued and not self._functional and srv.routine is None and self.link.idle
+                and srv.session == 0x01 and not srv.security.changed):
+            return []                                  # the usual cycle: nothing to do
         self.queued = 0
         out = self.link.process(now)
-        srv = self.server
         for req in self._functional:
             resp = srv.handle(req, now, functional=True)
             if resp is not None:

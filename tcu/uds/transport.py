@@ -135,8 +135,11 @@ class IsoTpLink:
         self.tp.send(payload)
 
     @property
-    def busy(self) -> bool:
-        return self.tp.transmitting()
+    def idle(self) -> bool:
+        """Nothing received, nothing being received or sent: process() would do nothing."""
+        tp = self.tp
+        return (not self._rx and tp.rx_state == tp.RxState.IDLE and tp.tx_state == tp.TxState.IDLE
+                and tp.tx_queue.empty() and not tp.pending_flow_control_tx)
 
     def reset(self) -> None:
         self._rx.clear()

@@ -89,3 +89,29 @@ def test_tcu_with_a_corrupt_nvm_file_says_one_line(tmp_path):
     m = tnvm.Nvm.open(nvm)                                  # written whole at the end, with P0603
     assert m.problem is None
     assert m.section("dtc")["records"]["P0603-46"]["status"] & M.TFSLC
+
+
+def test_the_tester_in_real_time(tmp_path):
+    """``hil run --realtime``: the TCU on its own 10 ms wall clock answers the tester too
+    (what is asserted does not depend on the machine's load: answers, not their times)."""
+    port = free_port()
+    url = f"ws://127.0.0.1:{port}/"
+    result = {}
+    th = threading.Thread(target=lambda: result.update(res=runner.run(runner.RunOptions(
+        scenario="fault_crc", transport="hub", port=port, realtime=True, out=str(tmp_path), quiet=True,
+        nvm=str(tmp_path / "tcu-nvm.json")))))
+    th.start()
+    answers, found = 0, False
+    try:
+        while th.is_alive():
+            got = []
+            if tool.main(["--interface", "remote", "--channel", url, "--timeout", "1", "dtc"],
+                         out=got.append) == 0:
+                answers += 1
+                found = found or any("U3001-83" in g and "confirmedDTC" in g for g in got)
+            else:
+                time.sleep(0.1)
+    finally:
+        th.join(300)
+    assert result["res"].code == 0, result["res"].message
+    assert answers >= 2 and found
