@@ -4,7 +4,10 @@
     CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ python -m tcu --strategy amt
 
 It follows the plant's HIL_Sync (lockstep, default) or runs its own 10 ms clock
-(--realtime), and ends when the plant sends HIL_Sync RunState=STOP.
+(--realtime), and ends when the plant sends HIL_Sync RunState=STOP. It answers a UDS
+tester on 0x7E1/0x7DF (tcu.uds, docs/diag.md) and keeps its fault memory in the NVM file
+of ``--nvm PATH`` (a corrupt or foreign file: the defaults, DTC P0603-46 and one line on
+stderr; the run goes on).
 
 Exit codes: 0 the plant ended the run, 1 a bad calibration / DBC file (one line naming
 the file, the key and the reason), 2 a wrong argument (one line on stderr, ``canbus.cli``)
