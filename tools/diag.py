@@ -155,6 +155,46 @@ class _BusLink:
             self.error = e
 
 
+def quiet_logs() -> None:
+    """udsoncan and can-isotp log their errors; ours say them once, in one line."""
+    import logging
+    for name in ("UdsClient", "Connection", "isotp"):
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+
+
+def poll_dtcs(interface: str, channel: str, running, period_s: float = 0.1,
+              mask: int = DEFAULT_MASK) -> dict[int, int]:
+    """Read the DTCs by ``mask`` every ``period_s`` while ``running()``, reconnecting when
+    the bus or the TCU is not there (yet, or any more); {DTC number: last status seen}."""
+    import time
+    from udsoncan import exceptions as X
+    from canbus.bus import BusOpenError
+    quiet_logs()
+    seen: dict[int, int] = {}
+    while running():
+        try:
+            bus, client = open_client(interface, channel, 1.0)
+        except BusOpenError:
+            time.sleep(period_s)
+            continue
+        try:
+            with client:
+                while running():
+                    t0 = time.monotonic()
+                    for dtc in client.get_dtc_by_status_mask(mask).service_data.dtcs:
+                        seen[dtc.id] = dtc.status.get_byte_as_int()
+                    time.sleep(max(0.0, period_s - (time.monotonic() - t0)))
+        except (X.TimeoutException, X.NegativeResponseException, X.InvalidResponseException,
+                X.UnexpectedResponseException, OSError):
+            time.sleep(period_s)
+        finally:
+            try:
+                bus.shutdown()
+            except Exception:
+                pass
+    return seen
+
+
 # ------------------------------------------------------------------ the verbs
 def _unlock(client) -> None:
     client.change_session(3)
@@ -271,9 +311,7 @@ VERBS = {"dtc": do_dtc, "clear": do_clear, "read": do_read, "write": do_write,
 def main(argv: list[str] | None = None, out=print) -> int:
     args = build_parser().parse_args(argv)
     prog = "tools.diag"
-    import logging
-    for name in ("UdsClient", "Connection", "isotp"):   # their errors are ours to say, once
-        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
+    quiet_logs()
     from canbus.bus import BusOpenError
     try:
         bus, client = open_client(args.interface, args.channel, args.timeout)

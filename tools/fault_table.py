@@ -3,7 +3,9 @@ real processes (``hil run``: TCU and plant as child processes on the loopback hu
 vcan0 where it exists, lockstep), its expected reaction checked (hil/expect.py), and one
 row per scenario: fault, detection, detection time measured, reaction, recovery, and the
 DTCs the TCU's fault memory holds after the run (``hil run --nvm``: the NVM file read
-after the TCU ended; tcu/uds/dtc.py, docs/diag.md).
+after the TCU ended; tcu/uds/dtc.py, docs/diag.md). During each run the UDS tester
+(tools.diag) reads the running TCU's memory at 10 Hz: a row fails unless the tester saw
+the expected fault's DTC and the file holds it.
 
     python -m tools.fault_table [--out DIR] [--write] [--transport auto|hub|socketcan]
                                 [--only NAME ...]
@@ -71,6 +73,34 @@ def memory_after(nvm_path: Path) -> list[dict]:
     return out
 
 
+def run_with_tester(opts) -> tuple:
+    """``runner.run(opts)`` while the UDS tester (tools.diag) reads the running TCU's fault
+    memory at 10 Hz on the same bus (the hub of the run, or vcan0); the run's result and
+    {DTC code: last status the tester saw}."""
+    import threading
+    from canbus.bus import choose_transport
+    from canbus.hub import free_port
+    from hil import runner
+    from tcu.uds import dtc as M
+    from tools import diag
+    kind, cfg = choose_transport(opts.transport)
+    if kind == "virtual":
+        return runner.run(opts), {}
+    if kind == "hub":
+        opts.port = opts.port or free_port()
+        iface, chan = "remote", f"ws://127.0.0.1:{opts.port}/"
+    else:
+        iface, chan = cfg.interface, cfg.channel
+    box = {}
+    th = threading.Thread(target=lambda: box.update(res=runner.run(opts)), name="fault-run")
+    th.start()
+    try:
+        seen = diag.poll_dtcs(iface, chan, th.is_alive)
+    finally:
+        th.join()
+    return box["res"], {M.dtc_code(n): st for n, st in seen.items()}
+
+
 def _dtc_cell(row: dict) -> str:
     if row["kill"] and row["kill"]["node"] == "tcu":
         return "- (the TCU was killed)"
@@ -104,15 +134,18 @@ def run_all(out: Path, transport: str = "auto", only: list[str] | None = None,
         sc = scn.load(name)
         nvm = out / name / "tcu-nvm.json"
         nvm.unlink(missing_ok=True)                     # a fresh fault memory for each run
-        res = runner.run(runner.RunOptions(scenario=name, transport=transport, out=str(out / name),
-                                           quiet=True, nvm=str(nvm)))
+        res, by_tester = run_with_tester(runner.RunOptions(scenario=name, transport=transport,
+                                                           out=str(out / name), quiet=True, nvm=str(nvm)))
         r = res.report or {}
         checks = [c for c in r.get("targets", []) if c.get("shift") == "fault"]
         failed = [c for c in checks if not c["pass"]]
         dtcs = memory_after(nvm)
         want = expected_dtc(sc.expect.fault if sc.expect else None)
-        if want and not (sc.kills and sc.kills[0].node == "tcu") and want not in [d["code"] for d in dtcs]:
-            failed.append({"target": f"DTC {want} in the fault memory", "value": [d["code"] for d in dtcs]})
+        if want and not (sc.kills and sc.kills[0].node == "tcu"):
+            if want not in [d["code"] for d in dtcs]:
+                failed.append({"target": f"DTC {want} in the fault memory", "value": [d["code"] for d in dtcs]})
+            if want not in by_tester:
+                failed.append({"target": f"DTC {want} read by the tester", "value": sorted(by_tester)})
         row = {"scenario": name, "description": sc.description, "code": res.code,
                "expect": sc.expect.to_dict() if sc.expect else {},
                "kill": sc.kills[0].to_dict() if sc.kills else None,

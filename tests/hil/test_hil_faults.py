@@ -46,8 +46,9 @@ def test_the_doc_table_has_one_row_per_fault_scenario():
 def test_fault_scenario_reaction(name, tmp_path):
     sc = scn.load(name)
     nvm = tmp_path / "tcu-nvm.json"
-    res = runner.run(runner.RunOptions(scenario=name, transport="hub", out=str(tmp_path), quiet=True,
-                                       nvm=str(nvm)))
+    # the UDS tester reads the running TCU's fault memory at 10 Hz throughout the run
+    res, by_tester = fault_table.run_with_tester(runner.RunOptions(
+        scenario=name, transport="hub", out=str(tmp_path), quiet=True, nvm=str(nvm)))
     assert res.report is not None, res.message
     checks = [c for c in res.report["targets"] if c["shift"] == "fault"]
     failed = [f"{c['target']}: {c['value']}" for c in checks if not c["pass"]]
@@ -59,16 +60,16 @@ def test_fault_scenario_reaction(name, tmp_path):
         victim = k.node
         assert res.report["exit_codes"][victim] == -signal.SIGKILL      # really killed
         assert res.report["killed"]["phase"] == k.at_phase
-    # the fault memory the TCU left in its NVM file holds the DTC of the expected fault
-    # (read after the run: tools/fault_table.memory_after; the tester reads the same
-    # memory while the TCU runs, tests/diag/test_diag_processes.py)
+    # the DTC of the expected fault: read by the tester while the TCU ran, and in the
+    # fault memory the TCU left in its NVM file (tools/fault_table.memory_after)
     dtcs = fault_table.memory_after(nvm)
     want = fault_table.expected_dtc(sc.expect.fault)
     if not (sc.kills and sc.kills[0].node == "tcu"):
         if want is None:
-            assert dtcs == [], f"{name}: no fault expected, the memory holds {dtcs}"
+            assert dtcs == [] and by_tester == {}, f"{name}: no fault expected: {dtcs}, tester {by_tester}"
         else:
             assert want in [d["code"] for d in dtcs], f"{name}: {want} not in {dtcs}"
+            assert want in by_tester, f"{name}: the tester saw {by_tester}, not {want}"
     # the doc's row says what this run measured (lockstep: the same to the cycle)
     row = _doc_rows()[name]
     rerow = fault_table.table([{
