@@ -79,7 +79,13 @@ PARAMS = {
     "wftmax": 0,
     "max_frame_size": diag.MAX_PAYLOAD,
     "blocking_send": False,
+    "logger_name": "tcu.uds.isotp",
 }
+# can-isotp logs every protocol error a tester causes as a warning: here they are counted
+# (IsoTpLink.errors), not written to the TCU's stderr
+_log = __import__("logging").getLogger(PARAMS["logger_name"])
+_log.setLevel(__import__("logging").CRITICAL + 1)
+_log.propagate = False
 
 
 class IsoTpLink:

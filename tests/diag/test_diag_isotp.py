@@ -69,6 +69,27 @@ def test_isotp_timeouts_run_on_the_node_clock_not_the_wall():
     assert b.cycle(frame("02 3e 00")) == [(diag.TCU_RESPONSE_ID, frame("02 7e 00"))]
 
 
+def test_flow_control_from_the_tester_stmin_on_the_node_clock_wait_and_overflow():
+    b = Bench()
+    b.cycle(frame("03 22 f1 90"))                                  # 20-byte response: FF
+    sent_at = []
+    out = b.cycle(frame("30 00 32"))                               # go on, STmin 50 ms
+    sent_at += [b.t for f in out if f[1][0] >> 4 == 2]
+    for _ in range(20):
+        out = b.cycle()
+        sent_at += [b.t for f in out if f[1][0] >> 4 == 2]
+    assert len(sent_at) == 2 and sent_at[1] - sent_at[0] >= 0.05 - 1e-9   # node time apart
+    b.cycle(frame("03 22 f1 90"))
+    assert b.cycle(frame("31 00 00")) == []                        # wait (wftmax 0): ignored, counted
+    assert b.e.link.errors.get("UnsupportedWaitFrameError") == 1
+    assert [f[1][0] for f in b.cycle(frame("30 00 00"))] == [0x21, 0x22]   # a CTS goes on
+    b.cycle(frame("03 22 f1 90"))
+    assert b.cycle(frame("32 00 00")) == []                        # overflow: the transfer ends
+    assert b.e.link.errors.get("OverflowError") == 1
+    assert b.cycle(frame("30 00 00")) == []                        # a late CTS: nothing to send
+    assert b.cycle(frame("02 3e 00")) == [(diag.TCU_RESPONSE_ID, frame("02 7e 00"))]
+
+
 def test_functional_single_frames_only():
     b = Bench()
     assert b.cycle(frame("02 3e 00"), fid=diag.FUNCTIONAL_REQUEST_ID) == [(diag.TCU_RESPONSE_ID, frame("02 7e 00"))]
