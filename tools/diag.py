@@ -37,6 +37,17 @@ class NoAnswer(Exception):
     pass
 
 
+def _hex_byte(text: str) -> int:
+    import argparse
+    try:
+        v = int(text, 16)
+    except ValueError:
+        v = -1
+    if not 0 <= v <= 0xFF:
+        raise argparse.ArgumentTypeError(f"{text!r} is not a hex byte (00..FF)")
+    return v
+
+
 def build_parser() -> cli.ArgumentParser:
     p = cli.ArgumentParser(prog="python -m tools.diag", description="UDS tester for the ACL-AMT TCU")
     p.add_argument("--interface", default=None, help="python-can interface (else $CAN_INTERFACE)")
@@ -46,7 +57,7 @@ def build_parser() -> cli.ArgumentParser:
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
     d = sub.add_parser("dtc", help="the fault memory: DTCs, status bits, snapshot, counters")
     d.add_argument("--all", action="store_true", help="every DTC (status mask 0xFF)")
-    d.add_argument("--mask", type=lambda t: int(t, 16), default=None, help="status mask, hex")
+    d.add_argument("--mask", type=_hex_byte, default=None, help="status mask, hex (default AF)")
     c = sub.add_parser("clear", help="ClearDiagnosticInformation (all, or one DTC)")
     c.add_argument("dtc", nargs="?", default=None, help="e.g. P1710-92 (default all)")
     r = sub.add_parser("read", help="ReadDataByIdentifier")
