@@ -7,7 +7,8 @@ It follows the plant's HIL_Sync (lockstep, default) or runs its own 10 ms clock
 (--realtime), and ends when the plant sends HIL_Sync RunState=STOP. It answers a UDS
 tester on 0x7E1/0x7DF (tcu.uds, docs/diag.md) and keeps its fault memory in the NVM file
 of ``--nvm PATH`` (a corrupt or foreign file: the defaults, DTC P0603-46 and one line on
-stderr; the run goes on).
+stderr; the run goes on). ``--xcp`` adds the XCP on CAN measurement and calibration
+slave (docs/xcp.md).
 
 Exit codes: 0 the plant ended the run, 1 a bad calibration / DBC file (one line naming
 the file, the key and the reason), 2 a wrong argument (one line on stderr, ``canbus.cli``)
@@ -51,6 +52,10 @@ def build_parser() -> cli.ArgumentParser:
     p.add_argument("--nvm", default=None, metavar="PATH",
                    help="NVM file (fault memory, tester-written identification; docs/diag.md); "
                    "default none: kept in RAM for this run only")
+    p.add_argument("--xcp", action="store_true",
+                   help="XCP on CAN slave for measurement and calibration (ids in dbc/xcp.py, docs/xcp.md)")
+    p.add_argument("--xcp-save", default=None, metavar="FILE",
+                   help="with --xcp: at the end write the working page as a calibration TOML")
     return p
 
 
@@ -100,6 +105,12 @@ def main(argv: list[str] | None = None) -> int:
             _say(f"cannot write {args.timing_out}: {e}")
             return EXIT_CONFIG
         kw["wakeup_log"] = timing
+    xcp = None
+    if args.xcp:
+        from tcu.xcp.attach import attach
+        bus = xcp = attach(node, bus)
+        from dbc import xcp as xcp_ids
+        _say(f"XCP slave on CAN ids {xcp_ids.CRO_ID:#05x} (commands) / {xcp_ids.DTO_ID:#05x} (responses, DAQ)")
     loop = tnode.RealtimeTcu(node, bus, **kw) if args.realtime else tnode.LockstepFollower(node, bus, **kw)
     mode = "real time" if args.realtime else "lockstep"
     print(f"{READY_LINE} ({mode}, strategy {args.strategy or 'from calibration'}) on "
@@ -137,6 +148,8 @@ def main(argv: list[str] | None = None) -> int:
             _say(f"NVM {diag.nvm.write_error}")
         if timing is not None:
             timing.close()
+        if xcp is not None:
+            _xcp_end(xcp, args.xcp_save)
         fails = {n: {str(r): c for r, c in d.items()} for n, d in node.codec.failures.items()}
         if fails:
             _say(f"frames refused: {fails}")
@@ -145,6 +158,20 @@ def main(argv: list[str] | None = None) -> int:
         except Exception:
             pass
     return code
+
+
+def _xcp_end(xcp, save: str | None) -> None:
+    s = xcp.slave
+    _say(f"XCP: {s.commands} commands, {s.errors} refused, {s.image.writes} calibration writes, "
+         f"{s.daq_packets} DAQ packets" + (f", {s.internal_errors} internal errors (last: "
+                                           f"{s.last_internal_error})" if s.internal_errors else ""))
+    if save:
+        try:
+            with open(save, "w") as f:
+                f.write(s.image.to_toml())
+            _say(f"XCP: working page saved as {save}")
+        except OSError as e:
+            _say(f"XCP: cannot write {save}: {e.strerror or e}")
 
 
 if __name__ == "__main__":
