@@ -47,3 +47,27 @@ def test_a_fault_run_leaves_its_dtc_confirmed_with_a_snapshot(tmp_path):
     again = M.FaultMemory(nvm=__import__("tcu.nvm", fromlist=["Nvm"]).Nvm.open(tmp_path / "nvm.json"))
     r2 = again.record(d.number)
     assert r2.status & M.CDTC and r2.snapshot == r.snapshot and r2.occurrences == 1
+
+
+def test_two_runs_on_one_nvm_file_confirm_a_dtc_without_lamp(tmp_path):
+    """fault_sleeve_stuck twice with the same NVM file: P1701-07 (no lamp) is pending after
+    the first operation cycle and confirmed in the second."""
+    sc = scn.load("fault_sleeve_stuck")
+    d = M.BY_FAULT[int(M.F.SLEEVE_NOT_MOVING)]
+    node, _, _ = h.run(sc, nvm=tmp_path / "nvm.json")
+    r = node.diag.memory.record(d.number)
+    assert r.status & M.PDTC and not r.status & M.CDTC
+    node.diag.close()
+    node2, _, _ = h.run(sc, nvm=tmp_path / "nvm.json")
+    r2 = node2.diag.memory.record(d.number)
+    assert node2.diag.memory.operation_cycle == 2
+    assert r2.status & M.CDTC and r2.occurrences == 2 and not r2.status & M.WIR
+
+
+def test_ecu_reset_at_standstill_restarts_the_controller_and_the_operation_cycle():
+    sc = scn.load("one_upshift")          # starts at standstill
+    plan = {3: bytes.fromhex("1101")}
+    node, cmds, tester = h.run(sc, n_cycles=20, tester_factory=lambda b: h.LoopTester(b, plan))
+    assert [r.hex() for _, r in tester.responses] == ["5101"]
+    assert node.resets == 1 and node.diag.memory.operation_cycle == 2
+    assert node.steps < 20                 # counted again from the reset
