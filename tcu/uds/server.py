@@ -166,8 +166,7 @@ class UdsServer:
             raise Negative(NRC_SFNS)
         if len(req) != 2:
             raise Negative(NRC_IMLOIF)
-        if sub == DEFAULT or sub != self.session:
-            self._enter(sub)
+        self._enter(sub)                 # every transition locks SecurityAccess again (ISO 14229-1 9.2)
         if spr:
             return None
         return bytes((0x50, sub)) + P2_MS.to_bytes(2, "big") + (P2_STAR_MS // 10).to_bytes(2, "big")

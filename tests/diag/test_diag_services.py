@@ -52,6 +52,14 @@ def test_session_control_and_tester_present():
     assert t("AA") == nrc(0xAA, 0x11)
 
 
+def test_a_session_transition_locks_again():
+    t = Srv()
+    t.unlock()
+    assert t.s.security.unlocked
+    assert t("1003").startswith("5003")                  # extended -> extended
+    assert not t.s.security.unlocked
+
+
 def test_s3_timer_follows_the_node_clock():
     t = Srv()
     t.unlock()
