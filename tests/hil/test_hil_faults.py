@@ -64,7 +64,10 @@ def test_fault_scenario_reaction(name, tmp_path):
     # fault memory the TCU left in its NVM file (tools/fault_table.memory_after)
     dtcs = fault_table.memory_after(nvm)
     want = fault_table.expected_dtc(sc.expect.fault)
-    if not (sc.kills and sc.kills[0].node == "tcu"):
+    if sc.kills and sc.kills[0].node == "tcu":
+        from tcu import nvm as tnvm           # SIGKILL in the middle of the run: the file is whole
+        assert nvm.exists() and tnvm.Nvm.open(nvm).problem is None
+    else:
         if want is None:
             assert dtcs == [] and by_tester == {}, f"{name}: no fault expected: {dtcs}, tester {by_tester}"
         else:
