@@ -71,3 +71,38 @@ def test_ecu_reset_at_standstill_restarts_the_controller_and_the_operation_cycle
     assert [r.hex() for _, r in tester.responses] == ["5101"]
     assert node.resets == 1 and node.diag.memory.operation_cycle == 2
     assert node.steps < 20                 # counted again from the reset
+
+
+class FuzzTester:
+    """Random frames on 0x7E1 and 0x7DF every cycle (seeded): every PCI kind, any length,
+    guessed keys; only ECUReset (0x11), which may restart the controller at standstill by
+    design, is left out."""
+
+    def __init__(self, bus, seed=11):
+        import random
+        self.bus, self.rnd = bus, random.Random(seed)
+
+    def before(self, k):
+        import can
+        from dbc import diag
+        r = self.rnd
+        for _ in range(r.randrange(0, 4)):
+            n = r.randrange(0, 9)
+            data = bytearray(r.getrandbits(8) for _ in range(n))
+            if n >= 2 and data[0] >> 4 in (0, 1) and 0x11 in data[1:3]:
+                data[1] = data[2] = 0x22
+            fid = r.choice([diag.TCU_REQUEST_ID, diag.TCU_REQUEST_ID, diag.FUNCTIONAL_REQUEST_ID])
+            self.bus.send(can.Message(arbitration_id=fid, data=bytes(data), is_extended_id=False))
+
+    def after(self, k):
+        while self.bus.recv(0) is not None:
+            pass
+
+
+def test_a_fuzzing_tester_never_changes_a_control_cycle():
+    sc = scn.load("one_upshift")
+    _, bare, _ = h.run(sc, diag_on=False)
+    node, fuzzed, _ = h.run(sc, tester_factory=FuzzTester)
+    assert fuzzed == bare
+    assert node.diag.server.counts                          # it did answer things
+    assert node.resets == 0
