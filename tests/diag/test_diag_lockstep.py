@@ -87,9 +87,22 @@ class FuzzTester:
         from dbc import diag
         r = self.rnd
         for _ in range(r.randrange(0, 4)):
-            n = r.randrange(0, 9)
-            data = bytearray(r.getrandbits(8) for _ in range(n))
-            if n >= 2 and data[0] >> 4 in (0, 1) and 0x11 in data[1:3]:
+            u = r.random()
+            if u < 0.3:                           # a valid request (guessed keys included)
+                body = r.choice([b"\x22\xf1\x90", b"\x19\x02\xaf", b"\x3e\x00", b"\x10\x03", b"\x27\x01",
+                                 b"\x19\x01\xff", b"\x14\xff\xff\xff", b"\x22\x01\x00\x01\x01",
+                                 b"\x27\x02" + bytes(r.getrandbits(8) for _ in range(4))])
+                data = bytearray((len(body),)) + body
+                data += bytes((0xCC,)) * (8 - len(data))
+            elif u < 0.6:                         # a single frame of a real service, random body
+                body = bytes((r.choice([0x10, 0x14, 0x19, 0x22, 0x27, 0x2E, 0x31, 0x3E]),)) + bytes(
+                    r.getrandbits(8) for _ in range(r.randrange(0, 7)))
+                data = bytearray((len(body),)) + body
+                data += bytes((0xCC,)) * (8 - len(data))
+            else:
+                n = r.randrange(0, 9)
+                data = bytearray(r.getrandbits(8) for _ in range(n))
+            if len(data) >= 2 and data[0] >> 4 in (0, 1) and 0x11 in data[1:3]:
                 data[1] = data[2] = 0x22
             fid = r.choice([diag.TCU_REQUEST_ID, diag.TCU_REQUEST_ID, diag.FUNCTIONAL_REQUEST_ID])
             self.bus.send(can.Message(arbitration_id=fid, data=bytes(data), is_extended_id=False))
@@ -104,5 +117,5 @@ def test_a_fuzzing_tester_never_changes_a_control_cycle():
     _, bare, _ = h.run(sc, diag_on=False)
     node, fuzzed, _ = h.run(sc, tester_factory=FuzzTester)
     assert fuzzed == bare
-    assert node.diag.server.counts                          # it did answer things
+    assert sum(node.diag.server.counts.values()) > 100      # it did answer many requests
     assert node.resets == 0
