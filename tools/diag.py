@@ -9,8 +9,8 @@
     python -m tools.diag ... session extended
     python -m tools.diag ... reset [hard|soft]
 
-The bus comes from --interface / --channel (else $CAN_INTERFACE / $CAN_CHANNEL), as
-for ``tcu`` and ``plant``. ``write`` and ``routine`` open the extended session and unlock
+The bus comes from --interface / --channel / --bitrate / --can-context (else
+$CAN_INTERFACE / $CAN_CHANNEL, ~/.canrc), as for ``tcu`` and ``plant`` (canbus.cli). ``write`` and ``routine`` open the extended session and unlock
 SecurityAccess level 1 first (the key function of tcu/uds/security.py). The TCU answers
 while it runs: in lockstep while the plant steps it.
 
@@ -50,8 +50,7 @@ def _hex_byte(text: str) -> int:
 
 def build_parser() -> cli.ArgumentParser:
     p = cli.ArgumentParser(prog="python -m tools.diag", description="UDS tester for the ACL-AMT TCU")
-    p.add_argument("--interface", default=None, help="python-can interface (else $CAN_INTERFACE)")
-    p.add_argument("--channel", default=None, help="python-can channel (else $CAN_CHANNEL)")
+    cli.add_bus_arguments(p)
     p.add_argument("--timeout", type=cli.positive_float, default=TIMEOUT_S,
                    help=f"seconds to wait for an answer (default {TIMEOUT_S:g})")
     sub = p.add_subparsers(dest="verb", required=True, metavar="VERB")
@@ -112,13 +111,14 @@ def client_config(timeout: float) -> dict:
     return cfg
 
 
-def open_client(interface: str | None, channel: str | None, timeout: float):
+def open_client(interface: str | None, channel: str | None, timeout: float, bitrate: int | None = None,
+                context: str | None = None):
     import isotp
     from udsoncan.client import Client
     from udsoncan.connections import PythonIsoTpConnection
     from dbc import diag
     from canbus.bus import open_bus
-    bus = open_bus(interface, channel)
+    bus = open_bus(interface, channel, bitrate, context=context)
     addr = isotp.Address(isotp.AddressingMode.Normal_11bits, rxid=diag.TCU_RESPONSE_ID,
                          txid=diag.TCU_REQUEST_ID)
     link = _BusLink(bus)
@@ -325,7 +325,7 @@ def main(argv: list[str] | None = None, out=print) -> int:
     quiet_logs()
     from canbus.bus import BusOpenError
     try:
-        bus, client = open_client(args.interface, args.channel, args.timeout)
+        bus, client = open_client(args.interface, args.channel, args.timeout, args.bitrate, args.can_context)
     except BusOpenError as e:
         print(f"{prog}: {e}", file=sys.stderr)
         return EXIT_BUS
