@@ -43,6 +43,8 @@ def _add_run(sub) -> None:
     p.add_argument("--allow-mismatch", action="store_true",
                    help="run although the calibration's car model disagrees with the vehicle file "
                    "(one warning line instead of the refusal; hil calibrate derives one that agrees)")
+    p.add_argument("--nvm", default=None, metavar="PATH",
+                   help="the TCU's NVM file (fault memory; tcu --nvm), kept across runs")
     p.set_defaults(func=_do_run)
 
 
@@ -51,7 +53,7 @@ def _do_run(args) -> int:
     res = runner.run(runner.RunOptions(
         scenario=args.scenario, vehicle=args.vehicle, calibration=args.calibration,
         strategy=args.strategy, transport=args.transport, realtime=args.realtime,
-        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc,
+        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc, nvm=args.nvm,
         allow_mismatch=args.allow_mismatch))
     if res.code == 0 and args.check and res.report is not None:
         if not all(c["pass"] for c in res.report.get("targets", [])):
