@@ -3,6 +3,8 @@
     hil run [--scenario NAME|PATH] [--vehicle PATH] [--calibration PATH] [--dbc PATH]
             [--transport auto|socketcan|hub|virtual] [--realtime] [--out DIR]
     hil compare [--out DIR] [--transport ...] [--vehicle PATH] [--calibration PATH]
+    hil campaign FILE.toml [--workers N] [--scheduler ADDRESS|local] [--out DIR] [--resume]
+    hil tune FILE.toml [--workers N] [--scheduler ADDRESS|local] [--out DIR]
     hil report DIR              rebuild report.json, report.md and plot.png from a run's files
     hil scenarios               list the shipped scenarios
     hil hub [--port N]          a loopback hub in the foreground (127.0.0.1), for hand use
@@ -75,6 +77,36 @@ def _do_compare(args) -> int:
                           vehicle=args.vehicle, calibration=args.calibration)
 
 
+def _add_campaign(sub) -> None:
+    p = sub.add_parser("campaign", help="many lockstep runs over a grid of scenarios, vehicles, "
+                       "calibrations and tolerances (docs/campaign.md)")
+    p.add_argument("file", help="campaign TOML file")
+    _executor_args(p)
+    p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/campaign/NAME)")
+    p.add_argument("--resume", action="store_true", help="run only the points without a result in --out")
+    p.add_argument("--transport", choices=("virtual", "hub", "socketcan", "auto"), default=None,
+                   help="transport of every point (default: the file's, else virtual)")
+    p.add_argument("--check", action="store_true", help="exit 4 if a point fails a target")
+    p.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    p.set_defaults(func=_do_campaign)
+
+
+def _executor_args(p) -> None:
+    p.add_argument("--workers", type=cli.positive_int, default=None,
+                   help="processes (default: one per core; 1: serial in this process); with "
+                   "--scheduler local the LocalCluster's workers")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS|local",
+                   help="run the points on dask.distributed: a scheduler address "
+                   "(tcp://host:8786) or 'local' (a LocalCluster here)")
+
+
+def _do_campaign(args) -> int:
+    from hil import campaign
+    return campaign.run_file(args.file, workers=args.workers, scheduler=args.scheduler, out=args.out,
+                             resume=args.resume, quiet=args.quiet, transport=args.transport,
+                             check=args.check)
+
+
 def _add_report(sub) -> None:
     p = sub.add_parser("report", help="rebuild the report and the plot of a run directory")
     p.add_argument("dir")
@@ -136,6 +168,7 @@ def build_parser() -> cli.ArgumentParser:
     sub = p.add_subparsers(dest="verb", metavar="VERB")
     _add_run(sub)
     _add_compare(sub)
+    _add_campaign(sub)
     _add_report(sub)
     _add_scenarios(sub)
     _add_hub(sub)

@@ -59,6 +59,7 @@ class RunOptions:
     echo_timeout_s: float | None = None
     dbc: str | None = None                # a DBC file instead of dbc/aclamt.dbc (both children)
     extra_env: dict[str, str] = field(default_factory=dict)
+    plot: bool = True                     # plot.png (a campaign's points leave it out: it costs a run)
 
 
 @dataclass
@@ -548,7 +549,8 @@ def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | N
         say(f"no report: {type(e).__name__}: {e}")
         return None
     try:
-        plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, {kind}, {mode})")
+        if opts.plot:
+            plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, {kind}, {mode})")
     except Exception as e:
         say(f"no plot: {type(e).__name__}: {e}")
     if not opts.quiet:
@@ -588,7 +590,8 @@ def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | N
             "mode": "lockstep", "wall_time_s": wall, "strategy": strategy,
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
     r = report.write_report(out, meta)
-    plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, virtual, lockstep)")
+    if opts.plot:
+        plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, virtual, lockstep)")
     if not opts.quiet:
         for line in report.summary_lines(r):
             print(line)

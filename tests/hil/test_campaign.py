@@ -1,0 +1,217 @@
+"""hil campaign: points, results, resume, executors, bad input (issue 14, points 1-3, 7).
+
+Campaigns here are a few points of one_upshift (3 s simulated, about a second each)."""
+from __future__ import annotations
+
+import concurrent.futures as cf
+import csv
+import json
+import os
+import time
+from pathlib import Path
+
+import pytest
+
+from hil import campaign as cp
+from hil import runner
+
+SHIPPED_CAL = Path(runner.__file__).resolve().parent.parent / "tcu" / "data" / "calibration.toml"
+
+
+def _file(tmp_path: Path, text: str, name: str = "c.toml") -> Path:
+    p = tmp_path / name
+    p.write_text(text)
+    return p
+
+
+TWO_KP = """
+name = "two_kp"
+scenarios = ["one_upshift"]
+[grid]
+"calibration.sync.kp" = [2.0, 6.0]
+"""
+
+
+# ------------------------------------------------------------------- the points
+def test_points_are_the_product_of_the_axes_and_keyed_by_their_inputs(tmp_path):
+    cal_b = tmp_path / "cal_b.toml"
+    cal_b.write_text(SHIPPED_CAL.read_text().replace("kp = 4.0 ", "kp = 3.0 "))
+    f = _file(tmp_path, """
+scenarios = ["one_upshift", "kickdown"]
+calibrations = ["default", "cal_b.toml"]
+repeats = 2
+[grid]
+"calibration.sync.ki" = [10.0, 20.0, 30.0]
+""")
+    c = cp.load(f)
+    assert len(c.points) == 2 * 2 * 3 * 2
+    assert len({p.key for p in c.points}) == len(c.points)
+    assert c.axes == ["scenario", "calibration", "calibration.sync.ki", "repeat"]
+    assert [p.key for p in cp.load(f).points] == [p.key for p in c.points]     # stable
+    # the key follows the file's content, not its name
+    cal_b.write_text(SHIPPED_CAL.read_text().replace("kp = 4.0 ", "kp = 3.5 "))
+    c2 = cp.load(f)
+    same = {p.key for p in c2.points} & {p.key for p in c.points}
+    assert len(same) == len(c.points) // 2       # the default-calibration half only
+
+
+def test_latin_hypercube_samples_are_seeded_and_stratified(tmp_path):
+    text = """
+scenarios = ["one_upshift"]
+[sample]
+method = "lhs"
+n = 10
+seed = 7
+ranges = { "calibration.sync.kp" = [1.0, 9.0], "calibration.sync.ki" = [5.0, 40.0] }
+"""
+    a = cp.load(_file(tmp_path, text))
+    b = cp.load(_file(tmp_path, text, "d.toml"))
+    kp = [dict(p.cal_overrides)["sync.kp"] for p in a.points]
+    assert kp == [dict(p.cal_overrides)["sync.kp"] for p in b.points]
+    # one sample in each tenth of the range: what makes it a Latin hypercube
+    assert sorted(int((v - 1.0) / 0.8) for v in kp) == list(range(10))
+    other = cp.load(_file(tmp_path, text.replace("seed = 7", "seed = 8"), "e.toml"))
+    assert [dict(p.cal_overrides)["sync.kp"] for p in other.points] != kp
+
+
+# ---------------------------------------------------------- results and resume
+def test_campaign_results_summary_and_resume(tmp_path, capsys):
+    f = _file(tmp_path, TWO_KP)
+    out = tmp_path / "out"
+    assert cp.run_file(f, workers=1, out=out) == 0
+    text = capsys.readouterr().out
+    assert "campaign two_kp: 2/2 points with a result" in text
+    rows = list(csv.DictReader(open(out / "results.csv")))
+    assert [r["calibration.sync.kp"] for r in rows] == ["2.0", "6.0"]
+    assert rows[0]["target:1->2 engage slip <= 30 rpm"] in ("pass", "FAIL")
+    assert rows[0]["shift1.duration_s"] != rows[1]["shift1.duration_s"]     # kp acts
+    lines = (out / "results.jsonl").read_text().splitlines()
+    assert len(lines) == 2 and json.loads(lines[0])["report"]["shifts"]
+    summary = (out / "summary.md").read_text()
+    assert "| 1->2 no clash | 2 | 2 | 100.0 % |" in summary
+    for name in ("pass_fail.png", "distributions.png"):
+        assert (out / name).stat().st_size > 1000
+    # the summary's command reproduces the point
+    rec = json.loads(lines[1])
+    cmd = next(l for l in summary.splitlines() if rec["key"] in l and "hil run" in l).strip().strip("`")
+    argv = cmd.split()[4:]
+    args = dict(zip(argv[::2], argv[1::2]))
+    res = runner.run(runner.RunOptions(scenario=args["--scenario"], calibration=args["--calibration"],
+                                       transport=args["--transport"], out=str(tmp_path / "repro"),
+                                       quiet=True, plot=False))
+    assert res.report["shifts"] == rec["report"]["shifts"]
+    capsys.readouterr()
+
+    # without --resume an OUT with results is refused, in one line, and kept
+    keys = sorted(p.name for p in (out / "points").iterdir())
+    assert cp.run_file(f, workers=1, out=out) == cp.EXIT_CONFIG
+    err = capsys.readouterr().out.strip().splitlines()
+    assert len(err) == 1 and "--resume" in err[0]
+    # a lost result: --resume runs that point only, the other file is untouched
+    keep, lose = (out / "points" / keys[0]), (out / "points" / keys[1])
+    mtime = keep.stat().st_mtime_ns
+    lose.unlink()
+    assert cp.run_file(f, workers=1, out=out, resume=True) == 0
+    assert "(1 run now, 1 resumed, 0 missing)" in capsys.readouterr().out
+    assert keep.stat().st_mtime_ns == mtime and lose.is_file()
+
+
+class _InterruptSecond(cf.Executor):
+    """Runs the first point, then Ctrl-C: a campaign killed midway."""
+
+    def __init__(self):
+        self.n = 0
+
+    def submit(self, fn, /, *args, **kwargs):
+        self.n += 1
+        if self.n > 1:
+            raise KeyboardInterrupt
+        return cp.SerialExecutor().submit(fn, *args, **kwargs)
+
+
+def test_an_interrupted_campaign_keeps_every_finished_point(tmp_path):
+    camp = cp.load(_file(tmp_path, TWO_KP))
+    out = tmp_path / "out"
+    o = cp.execute(camp, out, _InterruptSecond(), n_workers=1)
+    assert o.code == cp.EXIT_INT and len(o.records) == 1 and o.missing == 1
+    assert cp.read_point(out, o.records[0]["key"]) == o.records[0]
+    assert not list((out / "points").glob(".*"))            # no half-written file
+    o2 = cp.execute(camp, out, cp.SerialExecutor(), resume=True)
+    assert (o2.code, o2.run_now, o2.resumed, o2.missing) == (0, 1, 1, 0)
+
+
+# ------------------------------------------------------------------ executors
+def test_serial_pool_and_dask_give_the_same_results_point_by_point(tmp_path):
+    pytest.importorskip("distributed")
+    from distributed import Client, LocalCluster
+    camp = cp.load(_file(tmp_path, TWO_KP))
+    serial = cp.execute(camp, tmp_path / "serial", cp.SerialExecutor())
+    with cp.make_executor(2) as (ex, n):
+        assert n == 2 and isinstance(ex, cf.ProcessPoolExecutor)
+        pooled = cp.execute(camp, tmp_path / "pool", ex, n_workers=n)
+    with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                      host="127.0.0.1") as cluster, Client(cluster) as client:
+        where = client.run(lambda: __import__("hil.campaign").__file__)
+        assert len(where) == 2
+        dasked = cp.execute(camp, tmp_path / "dask", client.get_executor(pure=False), n_workers=2)
+    for o in (serial, pooled, dasked):
+        assert o.code == 0 and len(o.records) == 2
+    for a, b, c in zip(serial.records, pooled.records, dasked.records):
+        assert cp.comparable(a) == cp.comparable(b) == cp.comparable(c)
+    # and the files on disk are the records
+    assert cp.read_point(tmp_path / "dask", dasked.records[0]["key"]) == dasked.records[0]
+
+
+# ------------------------------------------------------------------ bad input
+@pytest.mark.parametrize("text, words", [
+    ('scenarios = ["one_upshift"]\nscenaros = 1\n', "key 'scenaros': unknown"),
+    ('scenarios = []\n', "key 'scenarios' is empty"),
+    ('scenarios = ["one_upshift"]\n[grid]\n"calibration.sync.kp" = []\n', "empty grid"),
+    ('scenarios = ["one_upshift"]\n[grid]\n"calibration.sync.kp" = [2.0, 500.0]\n', "sync.kp"),
+    ('scenarios = ["one_upshift"]\n[grid]\n"acl.mu_scale" = [1.0, 7.5]\n', "'acl.mu_scale'"),
+    ('scenarios = ["one_upshift"]\n[grid]\n"acl.no_such_key" = [1.0]\n', "'acl.no_such_key'"),
+    ('scenarios = ["no_such_scenario"]\n', "no_such_scenario"),
+    ('scenarios = ["one_upshift"]\nvehicles = ["missing.toml"]\n', "missing.toml"),
+    ('scenarios = ["one_upshift"]\n[sample]\nn = 0\nranges = {"calibration.sync.kp" = [1.0, 2.0]}\n',
+     "key 'n'"),
+    ('scenarios = ["one_upshift"]\n[plot]\nx = "nothing"\n', "not an axis"),
+])
+def test_a_bad_campaign_file_is_one_line_and_loses_nothing(tmp_path, capsys, text, words):
+    out = tmp_path / "out"
+    (out / "points").mkdir(parents=True)
+    kept = out / "points" / "0123456789abcdef.json"
+    kept.write_text('{"key": "0123456789abcdef"}\n')
+    rc = cp.run_file(_file(tmp_path, text), workers=1, out=out, resume=True)
+    said = capsys.readouterr().out.strip().splitlines()
+    assert rc == cp.EXIT_CONFIG
+    assert len(said) == 1 and said[0].startswith("hil: refused: campaign") and words in said[0], said
+    assert kept.read_text() == '{"key": "0123456789abcdef"}\n'
+
+
+def test_an_out_of_range_tolerance_is_refused_before_any_run(tmp_path):
+    with pytest.raises(cp.CampaignError, match=r"'acl.mu_scale'.*7.5"):
+        cp.load(_file(tmp_path, 'scenarios = ["one_upshift"]\n[grid]\n"acl.mu_scale" = [7.5]\n'))
+
+
+def test_an_unreachable_scheduler_is_one_line_and_loses_nothing(tmp_path, capsys, monkeypatch):
+    pytest.importorskip("distributed")
+    monkeypatch.setattr(cp, "SCHEDULER_TIMEOUT_S", 2.0)
+    f = _file(tmp_path, TWO_KP)
+    out = tmp_path / "out"
+    camp = cp.load(f)
+    o = cp.execute(camp, out, _InterruptSecond(), n_workers=1)       # one finished point
+    assert len(o.records) == 1
+    before = {p.name: p.read_text() for p in (out / "points").iterdir()}
+    import socket
+    s = socket.socket()
+    s.bind(("127.0.0.1", 0))
+    port = s.getsockname()[1]
+    s.close()                                                         # nobody listens there
+    t0 = time.monotonic()
+    rc = cp.run_file(f, scheduler=f"tcp://127.0.0.1:{port}", out=out, resume=True)
+    said = [l for l in capsys.readouterr().out.strip().splitlines() if l.startswith("hil:")]
+    assert rc == cp.EXIT_SCHEDULER
+    assert said[-1].startswith(f"hil: scheduler tcp://127.0.0.1:{port}: cannot connect")
+    assert len(said[-1].splitlines()) == 1
+    assert {p.name: p.read_text() for p in (out / "points").iterdir()} == before
+    assert time.monotonic() - t0 < 120
