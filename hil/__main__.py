@@ -107,6 +107,22 @@ def _do_campaign(args) -> int:
                              check=args.check)
 
 
+def _add_tune(sub) -> None:
+    p = sub.add_parser("tune", help="calibration parameters chosen by an optimiser over a campaign grid "
+                       "(docs/campaign.md): best_calibration.toml, convergence.png")
+    p.add_argument("file", help="tune TOML file")
+    _executor_args(p)
+    p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/tune/NAME)")
+    p.add_argument("--quiet", action="store_true", help="no line per candidate")
+    p.set_defaults(func=_do_tune)
+
+
+def _do_tune(args) -> int:
+    from hil import tune
+    return tune.run_file(args.file, workers=args.workers, scheduler=args.scheduler, out=args.out,
+                         quiet=args.quiet)
+
+
 def _add_report(sub) -> None:
     p = sub.add_parser("report", help="rebuild the report and the plot of a run directory")
     p.add_argument("dir")
@@ -169,6 +185,7 @@ def build_parser() -> cli.ArgumentParser:
     _add_run(sub)
     _add_compare(sub)
     _add_campaign(sub)
+    _add_tune(sub)
     _add_report(sub)
     _add_scenarios(sub)
     _add_hub(sub)

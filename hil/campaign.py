@@ -383,6 +383,13 @@ def load(path: str | Path, transport: str | None = None) -> Campaign:
         raw = tomllib.loads(text)
     except tomllib.TOMLDecodeError as e:
         raise CampaignError(f"campaign {src}: not valid TOML ({e})") from None
+    return from_dict(raw, path, transport=transport)
+
+
+def from_dict(raw: dict[str, Any], path: Path, transport: str | None = None,
+              src: str | None = None) -> Campaign:
+    """A campaign from a parsed file (``path``: where its relative paths start)."""
+    src = src or str(path)
     for k in raw:
         if k not in _TOP_KEYS:
             raise CampaignError(f"campaign {src}: key '{k}': unknown (known: {', '.join(sorted(_TOP_KEYS))})")
