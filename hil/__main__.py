@@ -2,6 +2,7 @@
 
     hil run [--scenario NAME|PATH] [--vehicle PATH] [--calibration PATH] [--dbc PATH]
             [--transport auto|socketcan|hub|virtual] [--realtime] [--out DIR]
+            [--log-format candump|mf4]
     hil compare [--out DIR] [--transport ...] [--vehicle PATH] [--calibration PATH]
     hil campaign FILE.toml [--workers N] [--scheduler ADDRESS|local] [--out DIR] [--resume]
     hil tune FILE.toml [--workers N] [--scheduler ADDRESS|local] [--out DIR]
@@ -39,6 +40,9 @@ def _add_run(sub) -> None:
     p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/SCENARIO)")
     p.add_argument("--check", action="store_true", help="exit 4 if a target of the report fails")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    p.add_argument("--log-format", choices=("candump", "mf4"), default="candump",
+                   help="mf4: also trace.mf4 (the bus, ASAM MDF4) and decoded.mf4 (the DBC's "
+                   "signals and the plant's truth) beside trace.log")
     p.set_defaults(func=_do_run)
 
 
@@ -47,7 +51,7 @@ def _do_run(args) -> int:
     res = runner.run(runner.RunOptions(
         scenario=args.scenario, vehicle=args.vehicle, calibration=args.calibration,
         strategy=args.strategy, transport=args.transport, realtime=args.realtime,
-        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc))
+        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc, log_format=args.log_format))
     if res.code == 0 and args.check and res.report is not None:
         if not all(c["pass"] for c in res.report.get("targets", [])):
             return runner.EXIT_TARGETS

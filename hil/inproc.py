@@ -35,11 +35,13 @@ class InprocResult:
 def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
         strategy: str | None = None, out: str | Path | None = None,
         progress: Callable[[int, Any], None] | None = None,
-        record: bool = True, bus: str = "local", dbc: str | Path | None = None) -> InprocResult:
+        record: bool = True, bus: str = "local", dbc: str | Path | None = None,
+        mf4: bool = False) -> InprocResult:
     """Run ``scenario`` to its end; with ``out``, write trace.log, plant.csv and
     events.json there (the report is made by the caller). ``bus``: "virtual" (python-can)
     or "local" (``canbus.bus.LocalBus``: the same behaviour, a quarter of the cost). ``dbc``:
-    a DBC file for both nodes instead of dbc/aclamt.dbc (it must match the contract)."""
+    a DBC file for both nodes instead of dbc/aclamt.dbc (it must match the contract).
+    The trace is stamped with simulated time; ``mf4``: the bus also as DIR/trace.mf4."""
     from plant.restbus import PlantNode, LockstepMaster, LockstepTimeout, TCU_FRAMES
     from tcu.node import TcuNode, LockstepFollower
 
@@ -64,7 +66,8 @@ def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         if rbus is not None:
-            writer = TraceWriter(out_dir / "trace.log", channel="virtual0")
+            writer = TraceWriter(out_dir / "trace.log", channel="virtual0", sim_time=True,
+                                 mf4=(out_dir / "trace.mf4") if mf4 else None)
     if out_dir is not None:
         plant.stream_truth(out_dir)              # plant.csv as the run goes: flat memory
     master = LockstepMaster(plant, pbus)

@@ -60,6 +60,7 @@ class RunOptions:
     dbc: str | None = None                # a DBC file instead of dbc/aclamt.dbc (both children)
     extra_env: dict[str, str] = field(default_factory=dict)
     plot: bool = True                     # plot.png (a campaign's points leave it out: it costs a run)
+    log_format: str = "candump"           # "mf4": trace.mf4 (the bus) and decoded.mf4 (hil.mdf) too
 
 
 @dataclass
@@ -315,7 +316,8 @@ def run(opts: RunOptions) -> RunResult:
         return RunResult(e.code, Path(opts.out or "."), None, str(e))
     out = Path(opts.out) if opts.out else default_out(sc)
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("trace.log", "plant.csv", "events.json", "report.json", "report.md", "plot.png"):
+    for stale in ("trace.log", "plant.csv", "events.json", "report.json", "report.md", "plot.png",
+                  "trace.mf4", "decoded.mf4"):
         try:
             (out / stale).unlink()
         except FileNotFoundError:
@@ -351,7 +353,8 @@ def run(opts: RunOptions) -> RunResult:
             say(f"hub on {hub.url}")
         bus = canbus_bus.open_bus(cfg.interface, cfg.channel)
         recorder = Recorder(bus, TraceWriter(out / "trace.log",
-                                             channel=cfg.channel if kind == "socketcan" else "hub0"))
+                                             channel=cfg.channel if kind == "socketcan" else "hub0",
+                                             sim_time=not opts.realtime, mf4=_mf4_path(out, opts)))
         recorder.start()
         env = _child_env(cfg, opts.extra_env)
         tcu_argv = [sys.executable, "-m", "tcu", *cfg.argv()]
@@ -548,6 +551,7 @@ def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | N
     except Exception as e:  # a report of a broken run must not hide the run's own message
         say(f"no report: {type(e).__name__}: {e}")
         return None
+    _write_mdf(out, opts)
     try:
         if opts.plot:
             plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, {kind}, {mode})")
@@ -558,6 +562,21 @@ def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | N
             print(line)
         print(f"files: {out}/report.md, report.json, plot.png, trace.log")
     return r
+
+
+def _mf4_path(out: Path, opts: RunOptions) -> Path | None:
+    return out / "trace.mf4" if opts.log_format == "mf4" else None
+
+
+def _write_mdf(out: Path, opts: RunOptions) -> None:
+    """--log-format mf4: decoded.mf4 beside the bus's trace.mf4 (hil.mdf)."""
+    if opts.log_format != "mf4":
+        return
+    from hil import mdf
+    try:
+        mdf.write_decoded(out, dbc=opts.dbc)
+    except Exception as e:    # a broken run's trace must not hide the run's own message
+        say(f"no decoded.mf4: {type(e).__name__}: {e}")
 
 
 def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | None) -> RunResult:
@@ -577,6 +596,7 @@ def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | N
     t0 = time.monotonic()
     try:
         res = inproc.run(sc, vehicle=vehicle, calibration=cal, strategy=strategy, out=out, dbc=opts.dbc,
+                         mf4=opts.log_format == "mf4",
                          progress=lambda k, p: progress.update(p.t, None, None, p.model.v_veh * 3.6, 0))
         wall = res.wall_time_s
     except LockstepTimeout as e:
@@ -590,6 +610,7 @@ def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | N
             "mode": "lockstep", "wall_time_s": wall, "strategy": strategy,
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
     r = report.write_report(out, meta)
+    _write_mdf(out, opts)
     if opts.plot:
         plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, virtual, lockstep)")
     if not opts.quiet:

@@ -2,6 +2,10 @@
 
     (1702425600.123456) vcan0 110#A10300A00F000050
 
+In lockstep the time stamps themselves are simulated time (``SimClock``: the run's start
+plus the HIL_Sync step x 10 ms), so ``cantools plot`` and ``can.player`` show the true
+axis; real-time runs keep the wall clock.
+
 Decoding puts every frame on the simulated time axis of the lockstep protocol: the
 sensor frames sent before ``HIL_Sync(k)`` belong to cycle k (t = k x 10 ms); a TCU frame
 belongs to the cycle whose counter it echoes (``SyncEcho``, unwrapped from 16 bits).
@@ -31,15 +35,74 @@ def load_db():
     return cantools.database.load_file(str(DBC_PATH))
 
 
+def _echo_fields() -> dict[int, tuple[int, int]]:
+    """Frame id -> (start bit, length) of SyncEcho in each TCU frame (dbc.contract)."""
+    from dbc.contract import MESSAGES
+    from dbc.protocol import SYNC_ECHO_SIGNAL, TCU_FRAMES
+    out = {}
+    for name in TCU_FRAMES:
+        fid, _, _, _, sigs = MESSAGES[name]
+        start, length = sigs[SYNC_ECHO_SIGNAL].split("@")[0].split("|")
+        out[fid] = (int(start), int(length))
+    return out
+
+
+class SimClock:
+    """Lockstep time stamps: every frame at t0 + k x CYCLE_S on the simulated axis, by
+    the rule that :func:`decode_trace` decodes with: HIL_Sync(k) at its k, a TCU frame at
+    the cycle whose counter it echoes (unwrapped near the latest HIL_Sync), any other
+    frame (the plant's sensor frames, sent before their HIL_Sync) at the latest k + 1;
+    a byte-identical repeat (a lockstep retry) keeps the time of the frame it repeats."""
+
+    def __init__(self, t0: float):
+        self.t0 = t0
+        self.k = -1                      # the latest HIL_Sync step (INIT / RUN)
+        self._echo = _echo_fields()
+        self._last: dict[int, tuple[bytes, float]] = {}
+
+    def stamp(self, msg: can.Message) -> float:
+        fid, d = msg.arbitration_id, bytes(msg.data)
+        last = self._last.get(fid)
+        if last is not None and last[0] == d:
+            return last[1]
+        if fid == SYNC_ID and len(d) >= 6:
+            k = int.from_bytes(d[2:6], "little")
+            if (d[1] >> 6) & 0x3 != 2:   # RunState STOP carries k + 1 and ends nothing
+                self.k = k
+        elif fid in self._echo and len(d) == 8:
+            start, length = self._echo[fid]
+            echo = (int.from_bytes(d, "little") >> start) & ((1 << length) - 1)
+            base = max(self.k, 0)
+            k = base + (((echo - base + 0x8000) & 0xFFFF) - 0x8000)
+            if k < 0:
+                k = echo
+        else:
+            k = self.k + 1
+        t = self.t0 + k * CYCLE_S
+        self._last[fid] = (d, t)
+        return t
+
+
 class TraceWriter:
     """Every frame to a candump -L file (``canbus.log``'s writer), flushed often enough
-    that a crash keeps the trace."""
+    that a crash keeps the trace. ``sim_time`` (lockstep): each frame stamped on the
+    simulated axis from the run's start (:class:`SimClock`) instead of the wall clock.
+    ``mf4``: the same frames also to an MDF4 bus log (python-can's MF4Writer, asammdf)."""
 
-    def __init__(self, path: str | Path, channel: str = "vcan0", flush_every: int = 200):
+    def __init__(self, path: str | Path, channel: str = "vcan0", flush_every: int = 200,
+                 sim_time: bool = False, mf4: str | Path | None = None):
+        import time
         from canbus import log as dbc_log
         self.path = Path(path)
         self.channel = channel
         self._w = dbc_log.open_writer(self.path, channel=channel)
+        self._mf4 = None
+        if mf4 is not None:
+            from can.io.mf4 import MF4Writer
+            self._mf4 = MF4Writer(str(mf4))
+        # after the MF4 writer: its file starts at or before t0 (python-can issue 1629:
+        # it counts from its own start and clamps anything earlier to it)
+        self.clock = SimClock(time.time()) if sim_time else None
         self.n = 0
         self.flush_every = flush_every
         self.lock = threading.Lock()
@@ -50,7 +113,11 @@ class TraceWriter:
             if self.closed:
                 return
             msg.channel = self.channel      # one name per trace, as candump shows it
+            if self.clock is not None:
+                msg.timestamp = self.clock.stamp(msg)
             self._w.on_message_received(msg)
+            if self._mf4 is not None:
+                self._mf4.on_message_received(msg)
             self.n += 1
             if self.n % self.flush_every == 0:
                 self._flush()
@@ -70,6 +137,8 @@ class TraceWriter:
             if not self.closed:
                 self.closed = True
                 self._w.stop()
+                if self._mf4 is not None:
+                    self._mf4.stop()
 
 
 def read_frames(path: str | Path) -> Iterator[tuple[float, int, bytes]]:
