@@ -696,9 +696,10 @@ def execute(camp: Campaign, out: Path, executor: cf.Executor, resume: bool = Fal
     futures: dict[cf.Future, Point] = {}
     keep = camp.keep_runs
     pending = list(todo)
+    errors: list[str] = []
+    window = max(2 * n_workers, 4)
     try:
         # a bounded window of futures: a Ctrl-C leaves little queued work to cancel
-        window = max(2 * n_workers, 4)
         while pending or futures:
             while pending and len(futures) < window:
                 p = pending.pop(0)
@@ -708,6 +709,11 @@ def execute(camp: Campaign, out: Path, executor: cf.Executor, resume: bool = Fal
             for f in done:
                 p = futures.pop(f)
                 rec = _record(f, p)
+                if rec.get("code") == POINT_RAISED:
+                    errors.append(rec["message"])
+                    if run_now == 0 and len(errors) >= max(3, window):
+                        raise SchedulerError(f"every point raised so far ({len(errors)}): {errors[0]}")
+                    continue
                 _store(out, p, rec, by_key, on_result)
                 run_now += 1
     except KeyboardInterrupt:
@@ -723,12 +729,19 @@ def execute(camp: Campaign, out: Path, executor: cf.Executor, resume: bool = Fal
                 f.cancel()
     records = [by_key[p.key] for p in _unique(camp.points) if by_key.get(p.key) is not None]
     missing = len(seen) - len(records)
+    if errors and code == EXIT_OK:
+        code, message = EXIT_SCHEDULER, (f"{len(errors)} point(s) raised instead of running and have no "
+                                         f"result (--resume retries them); the first: {errors[0]}")
     return Outcome(code, out, records, run_now, resumed, missing, time.monotonic() - t0, message)
 
 
+POINT_RAISED = -1
+
+
 def _record(f: cf.Future, p: Point) -> dict[str, Any]:
-    """The record of a finished future; a point that raised is a result too (it would
-    raise again), a lost executor is not (SchedulerError: the point stays missing)."""
+    """The record of a finished future. A run that failed is a result (the runner's exit
+    code says how); a point that raised is not (an environment, a worker, a bug: code
+    POINT_RAISED, never written, --resume retries it); a lost executor stops the campaign."""
     try:
         return f.result()
     except (KeyboardInterrupt, cf.CancelledError):
@@ -736,7 +749,7 @@ def _record(f: cf.Future, p: Point) -> dict[str, Any]:
     except Exception as e:
         if _executor_lost(e):
             raise SchedulerError(f"the executor was lost: {_one(e)}") from None
-        return {"key": p.key, "inputs": p.inputs(), "axes": p.axes(), "code": -1,
+        return {"key": p.key, "inputs": p.inputs(), "axes": p.axes(), "code": POINT_RAISED,
                 "message": f"{type(e).__name__}: {_one(e)}", "report": None, "targets": [],
                 "pass": False, "point_wall_s": None}
 

@@ -31,6 +31,11 @@ re-implements a node or a loop):
                        the plant and TCU processes over the hub, sampled as they go
   --experiments        the real-time run with SCHED_FIFO (TCU / all), and the hub server
                        without its per-receiver deepcopy (what the hub's cost is made of)
+  experiment_campaign  (with --experiments, or --only experiment_campaign) one campaign of
+                       one_upshift points (hil.campaign, a calibration.sync.kp grid) run
+                       serially, on a 2-process pool and on a 2-worker dask LocalCluster:
+                       points per hour, the pool's parallel efficiency, dask's overhead
+                       per point, and the wall time of a 1,000-point campaign from those
 
 ``--quick`` shortens the real-time and RSS runs and repeats less (about a minute);
 the full run takes about 8 minutes (11 with the experiments). Medians over repeats
@@ -79,14 +84,17 @@ class Budget:
     rss_sim_s: float = 600.0
     rss_hub_sim_s: float = 600.0     # 0: skip the two-process RSS run
     runner_check: bool = True        # one `hil run` through hil.runner, for comparison
+    campaign_points: int = 24        # experiment_campaign: one_upshift points per executor
 
 
 FULL = Budget()
 QUICK = Budget(plant_repeat=3, inproc_repeat=3, hub_repeat=3, rtt_cycles=800, rtt_repeat=2,
-               realtime_s=20.0, rss_sim_s=120.0, rss_hub_sim_s=0.0, runner_check=False)
+               realtime_s=20.0, rss_sim_s=120.0, rss_hub_sim_s=0.0, runner_check=False,
+               campaign_points=12)
 TINY = Budget(plant_repeat=1, plant_duration_s=3.0, inproc_repeat=1, inproc_scenario="one_upshift",
               hub_repeat=1, hub_scenario="one_upshift", rtt_cycles=100, rtt_repeat=1,
-              realtime_s=3.0, rss_sim_s=20.0, rss_hub_sim_s=0.0, runner_check=False)
+              realtime_s=3.0, rss_sim_s=20.0, rss_hub_sim_s=0.0, runner_check=False,
+              campaign_points=2)
 
 
 # ----------------------------------------------------------------------- helpers
@@ -952,6 +960,8 @@ def run_bench(budget: Budget, out: Path, only: set[str] | None = None,
         steps.append(("rss_hub", lambda: bench_rss_hub(budget, work / "rss_hub")))
     if budget.runner_check:
         steps.append(("runner_check", lambda: bench_runner_check(budget, work)))
+    if experiments or (only and "experiment_campaign" in only):
+        steps.append(("experiment_campaign", lambda: bench_campaign(budget, work / "campaign")))
     if experiments:
         steps.append(("experiment_realtime_fifo_tcu",
                       lambda: bench_realtime(budget, work / "realtime_fifo_tcu", fifo="tcu")))
@@ -978,6 +988,72 @@ def run_bench(budget: Budget, out: Path, only: set[str] | None = None,
     res["work_dir"] = str(work)
     (out / "bench.json").write_text(json.dumps(res, indent=1) + "\n")
     (out / "bench.md").write_text(format_markdown(res))
+    return res
+
+
+def bench_campaign(b: Budget, out: Path) -> dict[str, Any]:
+    """EXPERIMENT: the same campaign of ``b.campaign_points`` one_upshift points (3 s
+    simulated each) serially in this process, on a 2-process pool and on a 2-worker dask
+    LocalCluster (hil.campaign.execute, one code path); every point's result compared
+    across the three. The pool's and the cluster's start are timed apart; each executor
+    gets a warm-up point first (imports) that is not counted."""
+    from hil import campaign as cp
+    n = b.campaign_points
+    kp = [round(1.0 + 8.0 * i / max(n - 1, 1), 4) for i in range(n)]
+    spec = out / "bench_campaign.toml"
+    out.mkdir(parents=True, exist_ok=True)
+    spec.write_text('name = "bench"\nscenarios = ["one_upshift"]\nkeep_runs = "none"\n[grid]\n'
+                    f'"calibration.sync.kp" = {kp}\n')
+    camp = cp.load(spec)
+    p0 = camp.points[0]
+    sim_s = 3.0
+    res: dict[str, Any] = {"points": n, "scenario": "one_upshift", "sim_s_per_point": sim_s}
+
+    def warm(workers: int) -> cp.Campaign:
+        # as many points as workers, submitted together: each worker takes one and imports
+        return cp.Campaign(name="warm", source=spec, axes=[], plot_axes=("scenario", None), keep_runs="none",
+                           points=[cp.Point(p0.scenario, p0.vehicle, p0.calibration,
+                                            (("sync.kp", 4.5 + 0.01 * i),)) for i in range(workers)])
+
+    def timed(name: str, ex, workers: int) -> list[dict]:
+        cp.execute(warm(workers), out / f"{name}_warm", ex, n_workers=workers)
+        t0 = time.monotonic()
+        o = cp.execute(camp, out / name, ex, n_workers=workers)
+        wall = time.monotonic() - t0
+        res[name] = {"wall_s": round(wall, 2), "points_per_hour": round(n / wall * 3600.0, 0),
+                     "wall_per_point_s": round(wall / n, 3), "workers": workers,
+                     "failed_points": sum(r.get("code") != 0 for r in o.records)}
+        return o.records
+
+    serial = timed("serial", cp.SerialExecutor(), 1)
+    t0 = time.monotonic()
+    with cp.make_executor(2) as (ex, w):
+        res["pool_start_s"] = round(time.monotonic() - t0, 2)
+        pooled = timed("pool", ex, w)
+    try:
+        from distributed import Client, LocalCluster
+    except ImportError:
+        dasked = None
+        res["dask"] = None
+    else:
+        t0 = time.monotonic()
+        with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
+                          host="127.0.0.1") as cluster, Client(cluster) as client:
+            res["dask_start_s"] = round(time.monotonic() - t0, 2)
+            dasked = timed("dask", client.get_executor(pure=False), 2)
+    same = [cp.comparable(a) == cp.comparable(b2) for a, b2 in zip(serial, pooled)]
+    if dasked is not None:
+        same += [cp.comparable(a) == cp.comparable(b2) for a, b2 in zip(serial, dasked)]
+    res["identical_results"] = all(same) and len(serial) == len(pooled) == n
+    s_rate, p_rate = res["serial"]["points_per_hour"], res["pool"]["points_per_hour"]
+    res["parallel_efficiency_2"] = round(p_rate / (2 * s_rate), 3)
+    if res.get("dask"):
+        # a worker's time per point on dask minus on the pool: what dask adds to a point
+        res["dask_overhead_per_point_s"] = round(
+            (res["dask"]["wall_s"] - res["pool"]["wall_s"]) * 2 / n, 3)
+    for name in ("serial", "pool", "dask"):
+        if res.get(name):
+            res[f"campaign_1000_wall_min_{name}"] = round(1000 * res[name]["wall_per_point_s"] / 60.0, 1)
     return res
 
 
@@ -1038,6 +1114,14 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
             "hub_cpu_ms_per_cycle_std_with_recorder": e["lockstep_std_with_recorder"]["cpu_ms_per_cycle"].get("hub"),
             "hub_cpu_ms_per_cycle_fast_with_recorder": e["lockstep_fast_with_recorder"]["cpu_ms_per_cycle"].get("hub"),
             "trace_identical": e["trace_identical"], "plant_trace_identical": e["plant_trace_identical"]}
+    if "experiment_campaign" in res:
+        c = res["experiment_campaign"]
+        s["experiment_campaign"] = {k: c.get(k) for k in (
+            "points", "parallel_efficiency_2", "dask_overhead_per_point_s", "identical_results",
+            "campaign_1000_wall_min_serial", "campaign_1000_wall_min_pool", "campaign_1000_wall_min_dask",
+            "pool_start_s", "dask_start_s")}
+        for name in ("serial", "pool", "dask"):
+            s["experiment_campaign"][f"points_per_hour_{name}"] = (c.get(name) or {}).get("points_per_hour")
     if "rss_hub" in res:
         for n in ("plant", "tcu"):
             if n in res["rss_hub"]:
@@ -1102,6 +1186,19 @@ def goal_checks(s: dict[str, Any]) -> list[tuple[str, str, str, bool | None]]:
             f"{f(e['lockstep_rt_std_plant_trace'])}x / {f(e['lockstep_rt_fast_plant_trace'])}x", "(experiment)", None)
         add("hub without deepcopy: round trip rec/no rec", f"{f(e['round_trip_ms_with_recorder'], 3)} / "
             f"{f(e['round_trip_ms_without_recorder'], 3)} ms", "(experiment)", None)
+    if "experiment_campaign" in s:
+        c = s["experiment_campaign"]
+        add(f"campaign ({c['points']} x one_upshift): points/h serial / 2-process pool / 2 dask workers",
+            f"{f(c['points_per_hour_serial'], 0)} / {f(c['points_per_hour_pool'], 0)} / "
+            f"{f(c['points_per_hour_dask'], 0)}", "(experiment)", None)
+        add("campaign: parallel efficiency, 2 processes", f(100 * c["parallel_efficiency_2"], 0) + " %",
+            ">= 85 %", c["parallel_efficiency_2"] >= 0.85)
+        add("campaign: dask overhead per point / results identical",
+            f"{f(c['dask_overhead_per_point_s'], 3)} s / {'yes' if c['identical_results'] else 'NO'}",
+            "(experiment)", None)
+        add("campaign: 1,000 points wall serial / pool / dask",
+            f"{f(c['campaign_1000_wall_min_serial'])} / {f(c['campaign_1000_wall_min_pool'])} / "
+            f"{f(c['campaign_1000_wall_min_dask'])} min", "(experiment)", None)
     if "busload_pct" in s:
         b = s["busload_pct"]
         ok = b["measured"] is not None and abs(b["measured"] - b["computed"]) <= 2.0 and b["measured"] <= 35
@@ -1289,7 +1386,7 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--tiny", action="store_true", help=argparse.SUPPRESS)   # tests: seconds
     ap.add_argument("--out", default="hil-out/bench", type=cli.out_dir, help="directory for bench.json (default hil-out/bench)")
     ap.add_argument("--only", default=None, help="comma-separated: plant_only, lockstep_inproc, "
-                    "lockstep_hub, round_trip, realtime, rss, rss_hub, runner_check")
+                    "lockstep_hub, round_trip, realtime, rss, rss_hub, runner_check, experiment_campaign")
     ap.add_argument("--child", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--channel", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--scenario", default=None, help=argparse.SUPPRESS)

@@ -215,3 +215,22 @@ def test_an_unreachable_scheduler_is_one_line_and_loses_nothing(tmp_path, capsys
     assert len(said[-1].splitlines()) == 1
     assert {p.name: p.read_text() for p in (out / "points").iterdir()} == before
     assert time.monotonic() - t0 < 120
+
+
+class _Raising(cf.Executor):
+    """A worker whose environment cannot run the points (a cluster without this package)."""
+
+    def submit(self, fn, /, *args, **kwargs):
+        f: cf.Future = cf.Future()
+        f.set_exception(RuntimeError("Error during deserialization of the task graph"))
+        return f
+
+
+def test_a_point_that_raises_has_no_result_and_is_retried(tmp_path):
+    camp = cp.load(_file(tmp_path, TWO_KP))
+    out = tmp_path / "out"
+    o = cp.execute(camp, out, _Raising(), n_workers=1)
+    assert o.code == cp.EXIT_SCHEDULER and "deserialization" in o.message and "--resume" in o.message
+    assert o.records == [] and not list((out / "points").glob("*.json"))
+    o2 = cp.execute(camp, out, cp.SerialExecutor(), resume=True)
+    assert (o2.code, o2.run_now, o2.missing) == (0, 2, 0)
