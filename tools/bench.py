@@ -1015,21 +1015,29 @@ def bench_campaign(b: Budget, out: Path) -> dict[str, Any]:
                            points=[cp.Point(p0.scenario, p0.vehicle, p0.calibration,
                                             (("sync.kp", 4.5 + 0.01 * i),)) for i in range(workers)])
 
-    def timed(name: str, ex, workers: int) -> list[dict]:
+    def cpu(pids: list[int]) -> float:
+        return sum(cpu_s(p) or 0.0 for p in pids)
+
+    def timed(name: str, ex, workers: int, pids) -> list[dict]:
         cp.execute(warm(workers), out / f"{name}_warm", ex, n_workers=workers)
-        t0 = time.monotonic()
+        ps = pids()
+        c0, t0 = cpu(ps), time.monotonic()
         o = cp.execute(camp, out / name, ex, n_workers=workers)
         wall = time.monotonic() - t0
+        c = cpu(ps) - c0
         res[name] = {"wall_s": round(wall, 2), "points_per_hour": round(n / wall * 3600.0, 0),
                      "wall_per_point_s": round(wall / n, 3), "workers": workers,
+                     # CPU of the processes that ran the points: what a point costs when the
+                     # machine is shared (the wall time then says more about the others)
+                     "cpu_per_point_s": round(c / n, 3), "processes": len(ps),
                      "failed_points": sum(r.get("code") != 0 for r in o.records)}
         return o.records
 
-    serial = timed("serial", cp.SerialExecutor(), 1)
+    serial = timed("serial", cp.SerialExecutor(), 1, lambda: [os.getpid()])
     t0 = time.monotonic()
     with cp.make_executor(2) as (ex, w):
         res["pool_start_s"] = round(time.monotonic() - t0, 2)
-        pooled = timed("pool", ex, w)
+        pooled = timed("pool", ex, w, lambda: [os.getpid(), *ex._processes])   # the pool's workers
     try:
         from distributed import Client, LocalCluster
     except ImportError:
@@ -1040,17 +1048,23 @@ def bench_campaign(b: Budget, out: Path) -> dict[str, Any]:
         with LocalCluster(n_workers=2, threads_per_worker=1, processes=True, dashboard_address=None,
                           host="127.0.0.1") as cluster, Client(cluster) as client:
             res["dask_start_s"] = round(time.monotonic() - t0, 2)
-            dasked = timed("dask", client.get_executor(pure=False), 2)
+            dasked = timed("dask", client.get_executor(pure=False), 2,
+                           lambda: [os.getpid(), *client.run(os.getpid).values()])
     same = [cp.comparable(a) == cp.comparable(b2) for a, b2 in zip(serial, pooled)]
     if dasked is not None:
         same += [cp.comparable(a) == cp.comparable(b2) for a, b2 in zip(serial, dasked)]
     res["identical_results"] = all(same) and len(serial) == len(pooled) == n
     s_rate, p_rate = res["serial"]["points_per_hour"], res["pool"]["points_per_hour"]
     res["parallel_efficiency_2"] = round(p_rate / (2 * s_rate), 3)
+    # the same from CPU time: serial CPU per point over the pool's (its overhead alone)
+    res["parallel_efficiency_2_cpu"] = round(res["serial"]["cpu_per_point_s"] /
+                                             max(res["pool"]["cpu_per_point_s"], 1e-9), 3)
     if res.get("dask"):
         # a worker's time per point on dask minus on the pool: what dask adds to a point
         res["dask_overhead_per_point_s"] = round(
             (res["dask"]["wall_s"] - res["pool"]["wall_s"]) * 2 / n, 3)
+        res["dask_overhead_cpu_per_point_s"] = round(
+            res["dask"]["cpu_per_point_s"] - res["pool"]["cpu_per_point_s"], 3)
     for name in ("serial", "pool", "dask"):
         if res.get(name):
             res[f"campaign_1000_wall_min_{name}"] = round(1000 * res[name]["wall_per_point_s"] / 60.0, 1)
@@ -1117,11 +1131,13 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
     if "experiment_campaign" in res:
         c = res["experiment_campaign"]
         s["experiment_campaign"] = {k: c.get(k) for k in (
-            "points", "parallel_efficiency_2", "dask_overhead_per_point_s", "identical_results",
+            "points", "parallel_efficiency_2", "parallel_efficiency_2_cpu", "dask_overhead_per_point_s",
+            "dask_overhead_cpu_per_point_s", "identical_results",
             "campaign_1000_wall_min_serial", "campaign_1000_wall_min_pool", "campaign_1000_wall_min_dask",
             "pool_start_s", "dask_start_s")}
         for name in ("serial", "pool", "dask"):
             s["experiment_campaign"][f"points_per_hour_{name}"] = (c.get(name) or {}).get("points_per_hour")
+            s["experiment_campaign"][f"cpu_per_point_s_{name}"] = (c.get(name) or {}).get("cpu_per_point_s")
     if "rss_hub" in res:
         for n in ("plant", "tcu"):
             if n in res["rss_hub"]:
@@ -1191,11 +1207,15 @@ def goal_checks(s: dict[str, Any]) -> list[tuple[str, str, str, bool | None]]:
         add(f"campaign ({c['points']} x one_upshift): points/h serial / 2-process pool / 2 dask workers",
             f"{f(c['points_per_hour_serial'], 0)} / {f(c['points_per_hour_pool'], 0)} / "
             f"{f(c['points_per_hour_dask'], 0)}", "(experiment)", None)
-        add("campaign: parallel efficiency, 2 processes", f(100 * c["parallel_efficiency_2"], 0) + " %",
+        add("campaign: parallel efficiency, 2 processes (wall / CPU time)",
+            f(100 * c["parallel_efficiency_2"], 0) + " % / " + f(100 * c["parallel_efficiency_2_cpu"], 0) + " %",
             ">= 85 %", c["parallel_efficiency_2"] >= 0.85)
-        add("campaign: dask overhead per point / results identical",
-            f"{f(c['dask_overhead_per_point_s'], 3)} s / {'yes' if c['identical_results'] else 'NO'}",
-            "(experiment)", None)
+        add("campaign: CPU per point serial / pool / dask",
+            f"{f(c['cpu_per_point_s_serial'], 3)} / {f(c['cpu_per_point_s_pool'], 3)} / "
+            f"{f(c['cpu_per_point_s_dask'], 3)} s", "(experiment)", None)
+        add("campaign: dask overhead per point, wall / CPU; results identical",
+            f"{f(c['dask_overhead_per_point_s'], 3)} / {f(c['dask_overhead_cpu_per_point_s'], 3)} s; "
+            f"{'yes' if c['identical_results'] else 'NO'}", "(experiment)", None)
         add("campaign: 1,000 points wall serial / pool / dask",
             f"{f(c['campaign_1000_wall_min_serial'])} / {f(c['campaign_1000_wall_min_pool'])} / "
             f"{f(c['campaign_1000_wall_min_dask'])} min", "(experiment)", None)
