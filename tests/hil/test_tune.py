@@ -73,3 +73,10 @@ def test_a_bad_tune_file_is_one_line(tmp_path, capsys, edit, words):
     assert tune.run_file(f, workers=1, out=tmp_path / "out") == cp.EXIT_CONFIG
     said = capsys.readouterr().out.strip().splitlines()
     assert len(said) == 1 and said[0].startswith("hil: refused: tune") and words in said[0], said
+
+
+def test_the_example_files_in_the_docs_load():
+    root = Path(__file__).resolve().parents[2] / "docs" / "examples"
+    assert len(cp.load(root / "upshift_sweep.toml").points) == 12
+    spec = tune.load(root / "tune_sync.toml")
+    assert [k for k, _, _ in spec.params] == ["sync.kp", "sync.ki"]
