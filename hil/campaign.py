@@ -697,7 +697,9 @@ def execute(camp: Campaign, out: Path, executor: cf.Executor, resume: bool = Fal
     keep = camp.keep_runs
     pending = list(todo)
     errors: list[str] = []
-    window = max(2 * n_workers, 4)
+    # serial: one at a time, so that each result is on disk before the next point runs
+    window = 1 if isinstance(executor, SerialExecutor) else max(2 * n_workers, 4)
+    interrupted = False
     try:
         # a bounded window of futures: a Ctrl-C leaves little queued work to cancel
         while pending or futures:
@@ -709,6 +711,8 @@ def execute(camp: Campaign, out: Path, executor: cf.Executor, resume: bool = Fal
             for f in done:
                 p = futures.pop(f)
                 rec = _record(f, p)
+                if rec.get("code") == INTERRUPTED:      # the worker got the Ctrl-C first
+                    raise KeyboardInterrupt
                 if rec.get("code") == POINT_RAISED:
                     errors.append(rec["message"])
                     if run_now == 0 and len(errors) >= max(3, window):
@@ -718,17 +722,21 @@ def execute(camp: Campaign, out: Path, executor: cf.Executor, resume: bool = Fal
                 run_now += 1
     except KeyboardInterrupt:
         code, message = EXIT_INT, "interrupted (Ctrl-C): every finished point is in points/; --resume goes on"
+        interrupted = True
     except SchedulerError as e:
         code, message = EXIT_SCHEDULER, f"{e}; every finished point is in points/; --resume goes on"
     finally:
         for f, p in list(futures.items()):   # finished but not collected yet: keep them too
-            if f.done() and not f.cancelled() and f.exception() is None:
+            if f.done() and not f.cancelled() and f.exception() is None and _is_result(f.result()):
                 _store(out, p, f.result(), by_key, on_result)
                 run_now += 1
             else:
                 f.cancel()
+        if interrupted:
+            _abandon(executor)
     records = [by_key[p.key] for p in _unique(camp.points) if by_key.get(p.key) is not None]
     missing = len(seen) - len(records)
+    run_now = len(records) - resumed       # counted here: a Ctrl-C may fall between store and count
     if errors and code == EXIT_OK:
         code, message = EXIT_SCHEDULER, (f"{len(errors)} point(s) raised instead of running and have no "
                                          f"result (--resume retries them); the first: {errors[0]}")
@@ -736,6 +744,25 @@ def execute(camp: Campaign, out: Path, executor: cf.Executor, resume: bool = Fal
 
 
 POINT_RAISED = -1
+INTERRUPTED = EXIT_INT          # the runner's code of a run stopped by Ctrl-C: not a result
+
+
+def _is_result(rec: dict[str, Any]) -> bool:
+    return rec.get("code") not in (POINT_RAISED, INTERRUPTED)
+
+
+def _abandon(executor: cf.Executor) -> None:
+    """Ctrl-C: drop the queued points and stop a process pool's workers now (their runs
+    are lost anyway; a finished point is on disk already)."""
+    try:
+        executor.shutdown(wait=False, cancel_futures=True)
+    except Exception:
+        pass
+    for proc in list((getattr(executor, "_processes", None) or {}).values()):
+        try:
+            proc.terminate()
+        except Exception:
+            pass
 
 
 def _record(f: cf.Future, p: Point) -> dict[str, Any]:
@@ -883,10 +910,10 @@ def run_file(path: str | Path, workers: int | None = None, scheduler: str | None
         say("interrupted (Ctrl-C) while starting the executor; finished points are kept")
         return EXIT_INT
     progress.close()
-    (out_dir / "campaign.toml").write_text(Path(path).read_text())
-    campaign_results.write_all(camp, outcome, out_dir, lambda r: hil_run_command(r, camp, out_dir))
     if outcome.message:
         say(outcome.message)
+    (out_dir / "campaign.toml").write_text(Path(path).read_text())
+    campaign_results.write_all(camp, outcome, out_dir, lambda r: hil_run_command(r, camp, out_dir))
     if not quiet:
         for line in campaign_results.screen_lines(camp, outcome, out_dir):
             print(line)

@@ -234,3 +234,30 @@ def test_a_point_that_raises_has_no_result_and_is_retried(tmp_path):
     assert o.records == [] and not list((out / "points").glob("*.json"))
     o2 = cp.execute(camp, out, cp.SerialExecutor(), resume=True)
     assert (o2.code, o2.run_now, o2.missing) == (0, 2, 0)
+
+
+def test_a_campaign_killed_midway_keeps_whole_files_and_resumes(tmp_path):
+    """SIGKILL of `hil campaign` once the first point is on disk: what is there is whole,
+    and --resume runs only what is missing."""
+    import signal
+    import subprocess
+    import sys
+    f = _file(tmp_path, TWO_KP.replace("[2.0, 6.0]", "[2.0, 4.0, 6.0]"))
+    out = tmp_path / "out"
+    root = Path(runner.__file__).resolve().parent.parent
+    p = subprocess.Popen([sys.executable, "-m", "hil", "campaign", str(f), "--workers", "1", "--out", str(out),
+                          "--quiet"], cwd=str(root), stdout=subprocess.DEVNULL, stderr=subprocess.DEVNULL)
+    try:
+        t0 = time.monotonic()
+        while not list((out / "points").glob("*.json")) if (out / "points").is_dir() else True:
+            assert p.poll() is None and time.monotonic() - t0 < 300
+            time.sleep(0.05)
+        os.kill(p.pid, signal.SIGKILL)
+    finally:
+        p.wait(30)
+    done = list((out / "points").glob("*.json"))
+    assert 1 <= len(done) < 3
+    for d in done:
+        assert json.loads(d.read_text())["code"] == 0         # whole, never half a file
+    o = cp.execute(cp.load(f), out, cp.SerialExecutor(), resume=True)
+    assert (o.code, o.resumed, o.run_now, o.missing) == (0, len(done), 3 - len(done), 0)
