@@ -37,6 +37,7 @@ from __future__ import annotations
 import concurrent.futures as cf
 import contextlib
 import copy
+import functools
 import hashlib
 import io
 import itertools
@@ -173,7 +174,7 @@ class Point:
                 "set": dict(self.set_values), "repeat": self.repeat, "transport": self.transport,
                 "strategy": self.strategy}
 
-    @property
+    @functools.cached_property
     def key(self) -> str:
         h = hashlib.sha256()
         doc = self.inputs()
@@ -604,6 +605,7 @@ def make_executor(workers: int | None = None, scheduler: str | None = None):
         from distributed import Client, LocalCluster
     except ImportError:
         raise SchedulerError("--scheduler needs dask.distributed: pip install 'aclamt[dask]'") from None
+    _quiet_dask()
     cluster = None
     try:
         if scheduler == "local":
@@ -623,6 +625,15 @@ def make_executor(workers: int | None = None, scheduler: str | None = None):
         client.close()
         if cluster is not None:
             cluster.close()
+
+
+def _quiet_dask() -> None:
+    """distributed logs a lost connection as tracebacks on stderr (its loggers each have
+    their own level); the campaign says it in one line instead."""
+    import logging
+    names = [n for n in logging.root.manager.loggerDict if n.split(".")[0] in ("distributed", "tornado")]
+    for name in {"distributed", "distributed.client", "tornado", *names}:
+        logging.getLogger(name).setLevel(logging.CRITICAL + 1)
 
 
 def _one(e: BaseException) -> str:
@@ -771,8 +782,10 @@ def _record(f: cf.Future, p: Point) -> dict[str, Any]:
     POINT_RAISED, never written, --resume retries it); a lost executor stops the campaign."""
     try:
         return f.result()
-    except (KeyboardInterrupt, cf.CancelledError):
+    except KeyboardInterrupt:
         raise
+    except cf.CancelledError:
+        raise SchedulerError("a point was cancelled by the executor (its scheduler or workers went away)") from None
     except Exception as e:
         if _executor_lost(e):
             raise SchedulerError(f"the executor was lost: {_one(e)}") from None
