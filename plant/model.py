@@ -690,7 +690,8 @@ class Plant:
                 p_acl += (p_tgt - p_acl) * a_acl                 # ACL pressure lag
             cap_a = k_acl * (p_acl - p_kiss) if p_acl > p_kiss else 0.0
             # ======== torques of the non-rigid elements and the rigid clusters
-            for _it in range(5):
+            broke = 0                     # elements that broke away in this step (bits CL, ACL, W, E)
+            for _it in range(20):
                 TE = 0.0 if e_stuck else T_e
                 TP = 0.0
                 TS = 0.0
@@ -724,12 +725,6 @@ class Plant:
                     TP -= Tsyn1 / tj
                 else:
                     Tsyn1 = 0.0
-                if comp:
-                    rel = ws / tf - ww                          # half-shaft twist rate
-                    Tk = k_ds * (th + 0.5 * rel * dt)           # spring at the predicted mid-step twist
-                    Td = c_ds * rel
-                    TS -= (Tk + Td) / tf
-                    TW += Tk + Td
                 # wheel friction (rolling + brakes) when sliding
                 if not w_stuck:
                     sg = 1.0 if ww > 0.0 else (-1.0 if ww < 0.0 else m_w)
@@ -740,6 +735,25 @@ class Plant:
                 Tc[cS] += TS * kS
                 Tc[cP] += TP * kP
                 Tc[cE] += TE * kE
+                if comp:
+                    # half-shaft spring and damper, implicit midpoint (trapezoidal) rule:
+                    # T = k_ds (theta + rel_mid dt / 2) + c_ds rel_mid with the mid-step twist
+                    # rate rel_mid of this step, so its work equals the change of the spring's
+                    # potential energy plus the damper's loss exactly. rel_mid is affine in T
+                    # (the clusters S and W are distinct here, kS = 1); held clusters
+                    # (tie-up, stuck wheels, stuck engine) do not move.
+                    free_S = not ((tie and cP == cS) or (e_stuck and cE == cS))
+                    rel = ws / tf - ww
+                    r0 = rel + 0.5 * dt * ((Tc[cS] * ic[cS] if free_S else 0.0) / tf
+                                           - (0.0 if w_stuck else Tc[3] * ic[3]))
+                    r1 = -0.5 * dt * ((ic[cS] / (tf * tf) if free_S else 0.0)
+                                      + (0.0 if w_stuck else ic[3]))
+                    q = 0.5 * k_ds * dt + c_ds
+                    T_sd = (k_ds * th + q * r0) / (1.0 - q * r1)
+                    rel_m = r0 + r1 * T_sd
+                    Td = c_ds * rel_m
+                    Tc[cS] -= T_sd / tf
+                    Tc[3] += T_sd
                 A[0] = Tc[0] * ic[0]
                 A[1] = Tc[1] * ic[1]
                 A[2] = Tc[2] * ic[2]
@@ -755,6 +769,7 @@ class Plant:
                     if hold > cap_t or hold < -cap_t or not g:
                         tie = False
                         m_acl = 1.0 if hold > 0.0 else -1.0
+                        broke |= 2
                         if cP == 3:
                             w_stuck = False
                             m_w = m_acl
@@ -765,11 +780,12 @@ class Plant:
                         T_a = (hold + T_wf) / kt
                     else:
                         T_a = hold / kt
-                elif w_stuck:
+                if w_stuck and not (tie and cP == 3):
                     hold = Tc[3]
                     if hold > cap_w or hold < -cap_w:
                         w_stuck = False                         # vehicle breaks away
                         m_w = 1.0 if hold > 0.0 else -1.0
+                        broke |= 4
                         continue
                     A[3] = 0.0
                     T_wf = -hold
@@ -782,6 +798,7 @@ class Plant:
                     if hold > cap_e or hold < -cap_e:
                         e_stuck = False                         # a stopped engine is turned over
                         m_e = 1.0 if hold > 0.0 else -1.0
+                        broke |= 8
                         T_e = -cap_e * m_e
                         continue
                     A[cE] = 0.0
@@ -797,6 +814,7 @@ class Plant:
                     if Tla > lim or Tla < -lim:
                         cl_lk = False                           # break-away
                         m_cl = 1.0 if Tla > 0.0 else -1.0
+                        broke |= 1
                         events.append(Event(k * dt, "break_away", "CL", Tla))
                         topo = _topology(J, cl_lk, g or acl_lk, rb, c_rigid, tf)
                         cE, cP, cS, kE, kP, kS, i0, i1, i2, i3 = topo
@@ -812,6 +830,7 @@ class Plant:
                         if Tlb > lim or Tlb < -lim:
                             acl_lk = False
                             m_acl = 1.0 if Tlb > 0.0 else -1.0
+                            broke |= 2
                             events.append(Event(k * dt, "break_away", "ACL", Tlb))
                             topo = _topology(J, cl_lk, g, rb, c_rigid, tf)
                             cE, cP, cS, kE, kP, kS, i0, i1, i2, i3 = topo
@@ -822,7 +841,99 @@ class Plant:
                         Tgi = Tlb                                # T_gi (eq. 5, 9), primary side
                 else:
                     Tgi = 0.0
+                if not _settle and _it < 19:
+                    # a sliding friction element whose torque would reverse its slip within
+                    # this step (or, at zero slip, drive it against the direction it slides
+                    # in) sticks now (its slip crosses zero inside the step; Modelica
+                    # PartialFriction: forward/backward sliding -> stuck): momentum-conserving
+                    # merge at the start of the step, the kinetic energy of the slip booked as
+                    # the element's loss, then the stuck mode is solved again (it breaks away
+                    # there if it cannot hold). Friction never does positive work.
+                    ev = 0
+                    if not cl_lk and cap_cl > 1e-3:
+                        s = we - wp
+                        s1 = s + (aE - aP) * dt
+                        if s * s1 < 0.0 or (s == 0.0 and not broke & 1 and (m_cl * s1 < 0.0 or (m_cl == 0.0 and s1 != 0.0))):
+                            ev = 1
+                    if not ev and not acl_lk and not tie and cap_a > 1e-3:
+                        s = wp - tV * ws
+                        s1 = s + (aP - tV * aS) * dt
+                        if s * s1 < 0.0 or (s == 0.0 and not broke & 2 and (m_acl * s1 < 0.0 or (m_acl == 0.0 and s1 != 0.0))):
+                            ev = 2
+                    if not ev and not w_stuck and cap_w > 0.0:
+                        s1 = ww + aW * dt
+                        if ww * s1 < 0.0 or (ww == 0.0 and not broke & 4 and (m_w * s1 < 0.0 or (m_w == 0.0 and s1 != 0.0))):
+                            ev = 3
+                    if not ev and stalled and not e_stuck and cE != 3:
+                        s1 = we + aE * dt
+                        if we * s1 < 0.0 or (we == 0.0 and not broke & 8 and (m_e * s1 < 0.0 or (m_e == 0.0 and s1 != 0.0))):
+                            ev = 4
+                    if not ev and (blk[0] or blk[1]):
+                        for r in (0, 1):
+                            if blk[r]:
+                                tj = tau[blk[r] - 1]
+                                s = wp / tj - ws                # cone slip (eq. 10)
+                                s1 = s + (aP / tj - aS) * dt
+                                if s * s1 < 0.0:
+                                    ev = 5 + r
+                                    break
+                    if ev:
+                        if ev >= 5:
+                            # the cone synchronises within this step: the blocker ring
+                            # indexes through and the gear engages now
+                            r = ev - 5
+                            jb = blk[r]
+                            blk[r] = 0
+                            if acl_lk:
+                                acl_lk = False
+                                events.append(Event((k + 1) * dt, "unlock_tieup", "ACL", jb))
+                            g = jb
+                            rb = tau[jb - 1]
+                            rails_idle = False
+                            events.append(Event((k + 1) * dt, "engage", "rail12" if r == 0 else "rail34", jb))
+                        elif ev == 1:
+                            cl_lk = True
+                            m_cl = 0.0
+                            events.append(Event((k + 1) * dt, "lock_up", "CL", cap_cl))
+                        elif ev == 2 and g:
+                            tie = True                          # shafts to rest, ACL in gear
+                            m_acl = 0.0
+                            if cP == 3:
+                                w_stuck = True
+                                m_w = 0.0
+                            events.append(Event((k + 1) * dt, "lock_up", "ACL_tieup", cap_a))
+                        elif ev == 2:
+                            acl_lk = True
+                            m_acl = 0.0
+                            rb = tV
+                            events.append(Event((k + 1) * dt, "lock_up", "ACL", cap_a))
+                        elif ev == 3:
+                            w_stuck = True                      # the vehicle comes to rest
+                            m_w = 0.0
+                        else:
+                            e_stuck = True                      # the stalled engine comes to rest
+                            m_e = 0.0
+                        topo = _topology(J, cl_lk, g or acl_lk, rb, c_rigid, tf)
+                        cE, cP, cS, kE, kP, kS, i0, i1, i2, i3 = topo
+                        ic[0] = i0; ic[1] = i1; ic[2] = i2; ic[3] = i3
+                        wv = [we, wp, ws, ww]
+                        lost = _merge(J, topo, wv, w_stuck, tie, e_stuck)
+                        we, wp, ws, ww = wv
+                        if ev >= 5:
+                            E_syn += lost
+                        elif ev == 1:
+                            E_cl += lost
+                        elif ev == 2:
+                            E_acl += lost
+                        elif ev == 3:
+                            E_brk += lost * share_brake
+                            E_roll += lost * (1.0 - share_brake)
+                        else:
+                            E_e -= lost                         # absorbed by engine friction
+                        continue
                 break
+            else:
+                raise RuntimeError(f"plant: the friction modes did not settle in 20 iterations at t={k * dt:.3f} s")
             if _settle:
                 break
 
@@ -881,15 +992,18 @@ class Plant:
             if comp:
                 th += (mS / tf - mW) * dt                       # trapezoidal twist: energy-consistent
 
-            # ---- zero crossings: lock-up, standstill, synchronisation
+            # ---- zero crossings: lock-up, standstill, synchronisation. Each event
+            # changes the topology at once (later checks of this step see it) and
+            # merges the speeds momentum-conserving; the kinetic energy lost is booked
+            # to the element that caused it.
             if not cl_lk and cap_cl > 1e-3:
                 s0 = we - wp
                 s1 = we_n - wp_n
                 if (s0 > 0.0 and s1 <= 0.0) or (s0 < 0.0 and s1 >= 0.0):
                     cl_lk = True
                     m_cl = 0.0
-                    dirty = True
                     topo = _topology(J, True, g or acl_lk, rb, c_rigid, tf)
+                    cE, cP, cS, kE, kP, kS, i0, i1, i2, i3 = topo
                     wv = [we_n, wp_n, ws_n, ww_n]
                     E_cl += _merge(J, topo, wv, w_stuck, tie, e_stuck)
                     we_n, wp_n, ws_n, ww_n = wv
@@ -901,17 +1015,12 @@ class Plant:
                     # shafts come to rest with the ACL pressed in gear: tie-up sticks
                     tie = True
                     m_acl = 0.0
-                    lost = 0.5 * J_P * wp_n * wp_n + 0.5 * J_S * ws_n * ws_n
-                    wp_n = ws_n = 0.0
-                    if cE == cP:
-                        lost += 0.5 * J_E * we_n * we_n
-                        we_n = 0.0
                     if cP == 3:
-                        lost += 0.5 * J_W * ww_n * ww_n
-                        ww_n = 0.0
                         w_stuck = True
                         m_w = 0.0
-                    E_acl += lost
+                    wv = [we_n, wp_n, ws_n, ww_n]
+                    E_acl += _merge(J, topo, wv, w_stuck, tie, e_stuck)
+                    we_n, wp_n, ws_n, ww_n = wv
                     events.append(Event((k + 1) * dt, "lock_up", "ACL_tieup", cap_a))
             if not acl_lk and not g and cap_a > 1e-3:
                 s0 = wp - tV * ws
@@ -920,26 +1029,18 @@ class Plant:
                     acl_lk = True
                     m_acl = 0.0
                     rb = tV
-                    dirty = True
                     topo = _topology(J, cl_lk, True, rb, c_rigid, tf)
+                    cE, cP, cS, kE, kP, kS, i0, i1, i2, i3 = topo
                     wv = [we_n, wp_n, ws_n, ww_n]
                     E_acl += _merge(J, topo, wv, w_stuck, tie, e_stuck)
                     we_n, wp_n, ws_n, ww_n = wv
                     events.append(Event((k + 1) * dt, "lock_up", "ACL", cap_a))
             if not w_stuck and cap_w > 0.0 and ((ww > 0.0 and ww_n <= 0.0) or (ww < 0.0 and ww_n >= 0.0)):
-                w_stuck = True
+                w_stuck = True                                  # the vehicle comes to rest
                 m_w = 0.0
-                lost = 0.5 * J_W * ww_n * ww_n
-                ww_n = 0.0
-                if cS == 3:
-                    lost += 0.5 * J_S * ws_n * ws_n
-                    ws_n = 0.0
-                if cP == 3:
-                    lost += 0.5 * J_P * wp_n * wp_n
-                    wp_n = 0.0
-                if cE == 3:
-                    lost += 0.5 * J_E * we_n * we_n
-                    we_n = 0.0
+                wv = [we_n, wp_n, ws_n, ww_n]
+                lost = _merge(J, topo, wv, w_stuck, tie, e_stuck)
+                we_n, wp_n, ws_n, ww_n = wv
                 E_brk += lost * share_brake
                 E_roll += lost * (1.0 - share_brake)
             for r in ((0, 1) if (blk[0] or blk[1]) else ()):
@@ -956,8 +1057,8 @@ class Plant:
                             events.append(Event((k + 1) * dt, "unlock_tieup", "ACL", jb))
                         g = jb
                         rb = tj
-                        dirty = True
                         topo = _topology(J, cl_lk, True, rb, c_rigid, tf)
+                        cE, cP, cS, kE, kP, kS, i0, i1, i2, i3 = topo
                         wv = [we_n, wp_n, ws_n, ww_n]
                         E_syn += _merge(J, topo, wv, w_stuck, tie, e_stuck)
                         we_n, wp_n, ws_n, ww_n = wv
@@ -969,15 +1070,10 @@ class Plant:
             if stalled and not e_stuck and cE != 3 and ((we > 0.0 and we_n <= 0.0) or (we < 0.0 and we_n >= 0.0)):
                 e_stuck = True
                 m_e = 0.0
-                lost = 0.5 * J_E * we_n * we_n
-                we_n = 0.0
-                if cP == cE:
-                    lost += 0.5 * J_P * wp_n * wp_n
-                    wp_n = 0.0
-                if cS == cE:
-                    lost += 0.5 * J_S * ws_n * ws_n
-                    ws_n = 0.0
-                E_e -= lost                                     # absorbed by engine friction
+                wv = [we_n, wp_n, ws_n, ww_n]
+                E_e -= _merge(J, topo, wv, w_stuck, tie, e_stuck)   # absorbed by engine friction
+                we_n, wp_n, ws_n, ww_n = wv
+            ic[0] = i0; ic[1] = i1; ic[2] = i2; ic[3] = i3
             we, wp, ws, ww = we_n, wp_n, ws_n, ww_n
             k += 1
             if not stalled and we < w_stall:
@@ -1012,6 +1108,13 @@ class Plant:
                                     rb = tV
                                     dirty = True
                                     events.append(Event(k * dt, "disengage", "rail12" if r == 0 else "rail34", rail_gear))
+                                    if tie:
+                                        # the shafts rest with the ACL stuck at zero slip: without
+                                        # the gear the tie-up becomes a locked ACL (break-away
+                                        # against its static capacity from the next step)
+                                        tie = False
+                                        acl_lk = True
+                                        m_acl = 0.0
                                     armed[r] = True
                     elif blk[r]:
                         side = 1.0 if x > 0.0 else -1.0

@@ -20,7 +20,7 @@ def test_energy_balance_closes_over_a_60s_drive():
     assert "clash" not in kinds and "stall" not in kinds
     assert e.E_e > 5e5 and e.E_d_ACL > 1e4 and e.E_d_CL > 1e3 and e.E_brake > 1e4
     assert e.closure() < 0.005                             # the issue's 0.5 %
-    assert e.closure() < 1e-4                              # what the scheme actually achieves
+    assert e.closure() < 1e-9                              # what the scheme actually achieves
 
 
 def test_energy_conserved_with_friction_and_losses_off():
@@ -56,3 +56,49 @@ def test_energy_conserved_with_friction_and_losses_off():
     period = (crossings[-1] - crossings[0]) / (len(crossings) - 1)
     assert 1.0 / period == pytest.approx(f, rel=0.02)
     assert 2.0 < f < 6.0                                  # a shuffle mode, a few hertz
+
+
+@pytest.mark.parametrize("T_CL, brake_bar", [(30.0, 0.0), (380.0, 40.0), (120.0, 10.0)])
+def test_a_tie_up_holds_the_car_and_books_its_loss(T_CL, brake_bar):
+    """Issue 12: 1st engaged at standstill, the ACL pressed (a tie-up) and the main
+    clutch closing: the compliant half-shafts must not let the car roll backwards (the
+    wheels were flagged stuck but moved without their brake torque), and the balance
+    closes. Before the fix: -0.0006 m/s, E_d_ACL < 0, closure 1.4e-6 and worse."""
+    p = Plant(load_vehicle(), gear=1, v0=0.0)
+    p.advance(2)
+    p.cmd.T_ACL_req = 150.0
+    p.advance(38)
+    p.cmd.T_CL_req, p.driver.brake_pressure = T_CL, brake_bar
+    v_min = 0.0
+    for _ in range(400):
+        p.advance(1)
+        v_min = min(v_min, p.v_veh)
+        if p.w_stuck:
+            assert p.omega_w == 0.0
+    assert any(ev.kind == "lock_up" and ev.where == "ACL_tieup" for ev in p.events)
+    assert v_min == 0.0
+    e = p.energy
+    assert e.E_d_ACL >= 0.0 and e.E_d_CL >= 0.0
+    assert e.closure() < 1e-9
+
+
+def test_a_spring_step_books_its_work_exactly():
+    """One step of the main clutch pulling the primary against stuck wheels: the
+    half-shaft spring's work equals its potential energy (implicit midpoint)."""
+    p = Plant(load_vehicle(), gear=1, v0=0.0)
+    p.cmd.T_CL_req = 120.0
+    p.advance(1)
+    assert p.energy.E_spring > 0.0
+    assert abs(p.energy.residual) < 1e-12
+
+
+def test_friction_never_reverses_its_slip_within_a_step():
+    """A clutch whose full capacity would reverse its slip in one step locks in that
+    step instead (Modelica PartialFriction: sliding -> stuck): its loss is >= 0."""
+    p = Plant(load_vehicle(), gear=1, v0=0.0)
+    p.cmd.T_CL_req, p.cmd.T_ACL_req = 30.0, 300.0
+    for _ in range(50):
+        before = p.energy.E_d_ACL
+        p.advance(1)
+        assert p.energy.E_d_ACL >= before - 1e-12
+    assert p.energy.closure() < 1e-9

@@ -25,7 +25,8 @@ segment = st.fixed_dictionaries({
 })
 
 
-@settings(max_examples=40, deadline=None, suppress_health_check=[HealthCheck.too_slow])
+@settings(max_examples=60, deadline=None, derandomize=True, database=None,
+          suppress_health_check=[HealthCheck.too_slow])
 @given(start=st.sampled_from([(1, 0.0), (2, 12.0), (4, 30.0), (0, 10.0), (5, 35.0)]),
        segments=st.lists(segment, min_size=1, max_size=8))
 def test_random_commands_keep_the_model_consistent(start, segments):
@@ -56,4 +57,9 @@ def test_random_commands_keep_the_model_consistent(start, segments):
         x_eng = VEH.synchroniser.x_engaged_mm * 1e-3
         assert abs(p.x_12) <= x_eng + 1e-12 and abs(p.x_34) <= x_eng + 1e-12
         assert not (abs(p.x_12) > VEH.synchroniser.x_blocker_mm * 1e-3 and abs(p.x_34) > VEH.synchroniser.x_blocker_mm * 1e-3)
-    assert p.energy.closure() < 0.005
+    # every event's loss is booked: the balance closes to rounding, and no friction
+    # element, brake or damper ever gives energy back (issue 12: 0.506 % in a tie-up)
+    e = p.energy
+    for name in ("E_d_CL", "E_d_ACL", "E_d_syn", "E_brake", "E_rolling", "E_damping"):
+        assert getattr(e, name) >= -1e-9, name
+    assert e.closure() < 1e-6
