@@ -27,17 +27,14 @@ This module has no dependency on the CAN layer.
 from __future__ import annotations
 
 import math
-from collections import namedtuple
 
+from .engine import (ENG_IDLE_CONTROL, ENG_OFF, ENG_REV_LIMIT, ENG_RUNNING, ENG_STALLED,  # noqa: F401
+                     PATH_FAST, PATH_SLOW, RAD_S, RPM, TQ_EXACT, TQ_LIMIT_DOWN, TQ_NONE, TQ_RAISE,
+                     Engine)
+from .events import Event
 from .params import Vehicle, load_vehicle
 
-RPM = 30.0 / math.pi          # rad/s -> rpm
-RAD_S = math.pi / 30.0        # rpm -> rad/s
-
 # DBC value tables
-TQ_NONE, TQ_LIMIT_DOWN, TQ_RAISE, TQ_EXACT = 0, 1, 2, 3
-PATH_SLOW, PATH_FAST = 0, 1
-ENG_OFF, ENG_RUNNING, ENG_IDLE_CONTROL, ENG_REV_LIMIT, ENG_STALLED = 0, 1, 2, 3, 4
 CL_OPEN, CL_SLIPPING, CL_LOCKED = 0, 1, 2
 SLEEVE_NEUTRAL, SLEEVE_LOW, SLEEVE_HIGH = 0, 1, 2
 
@@ -57,25 +54,6 @@ FAULTS = {
     "cl_actuator_stuck": "the main clutch capacity freezes at its present value",
     "engine_stall": "combustion stops now (the engine stalls)",
 }
-
-Event = namedtuple("Event", "t kind where value")
-Event.__doc__ = ("A discrete event: t [s]; kind in {lock_up, break_away, clash, stall, engage, "
-                 "disengage, blocker, interlock, rev_limit, unlock_tieup}; where = element "
-                 "('CL', 'ACL', 'rail12', 'rail34', 'engine'); value = a number (gear, slip rpm, ...)")
-
-_N_MAP = 256                  # uniform resampling of the engine curves
-
-
-def _interp(xs, ys, x):
-    if x <= xs[0]:
-        return ys[0]
-    if x >= xs[-1]:
-        return ys[-1]
-    for i in range(1, len(xs)):
-        if x <= xs[i]:
-            f = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
-            return ys[i - 1] + f * (ys[i] - ys[i - 1])
-    return ys[-1]
 
 
 class Commands:
@@ -215,15 +193,13 @@ class Plant:
         # configuration
         "vehicle", "dt", "cmd", "driver", "energy", "events", "faults", "fault_params",
         "_J", "_tau", "_tau_V", "_tau_f", "_R", "_comp", "_k_ds", "_c_ds",
-        "_fl", "_ml", "_inv_dw", "_imax", "_ped_x", "_ped_y",
-        "_a_air", "_a_fast", "_a_cl", "_a_acl", "_w_idle", "_w_idle_cold", "_cold_below",
-        "_Kp", "_Ki", "_isc_max", "_w_rev", "_w_rev_lo", "_w_stall",
+        "engine", "_a_cl", "_a_acl", "_w_idle",
         "_cl_max", "_cl_static", "_k_acl", "_acl_static", "_p_kiss", "_p_max", "_acl_Tmax",
         "_acl_drag", "_x_blk", "_x_eng", "_x_il", "_v_perN", "_v_max", "_k_cone",
         "_blk_holds_ratio", "_worn", "_sync_tol", "_dog_k", "_th",
         # state
         "k", "t", "omega_e", "omega_p", "omega_s", "omega_w", "theta_ds",
-        "T_air", "T_e", "I_isc", "stalled", "rev_cut",
+        "T_e",
         "T_CL_cap", "p_ACL", "cl_locked", "acl_locked", "w_stuck",
         "_m_cl", "_m_acl", "_m_w", "_e_stuck", "_m_e", "_tie",
         "x_12", "x_34", "_blk", "_d_prev", "_clash_armed", "g_mech", "T_oil",
@@ -266,29 +242,10 @@ class Plant:
         self._comp = bool(dl.compliance)
         self._k_ds = dl.k_ds
         self._c_ds = dl.c_ds
-        # engine curves resampled on a uniform speed grid (O(1) lookup in the step)
-        w_top = en.speed_rpm[-1] * RAD_S
-        xs = [x * RAD_S for x in en.speed_rpm]
-        self._inv_dw = (_N_MAP - 1) / w_top
-        self._imax = _N_MAP - 2
-        grid = [w_top * i / (_N_MAP - 1) for i in range(_N_MAP)]
-        self._fl = [_interp(xs, en.full_load_Nm, g) for g in grid]
-        self._ml = [_interp(xs, en.motoring_Nm, g) for g in grid]
-        self._ped_x = list(en.pedal)
-        self._ped_y = list(en.pedal_fraction)
-        self._a_air = 1.0 - math.exp(-dt / en.tau_air_s)
-        self._a_fast = 1.0 - math.exp(-dt / en.tau_fast_s)
+        self.engine = Engine(en, dt)
+        self._w_idle = self.engine.w_idle_warm
         self._a_cl = 1.0 - math.exp(-dt / cl.tau_s)
         self._a_acl = 1.0 - math.exp(-dt / acl.tau_s)
-        self._w_idle = en.idle_rpm * RAD_S
-        self._w_idle_cold = (en.idle_rpm + en.idle_cold_extra_rpm) * RAD_S
-        self._cold_below = en.idle_cold_below_C
-        self._Kp = en.idle_Kp
-        self._Ki = en.idle_Ki
-        self._isc_max = en.idle_T_max_Nm
-        self._w_rev = en.rev_limit_rpm * RAD_S
-        self._w_rev_lo = (en.rev_limit_rpm - en.rev_limit_hyst_rpm) * RAD_S
-        self._w_stall = en.stall_rpm * RAD_S
         self._cl_max = cl.T_max_Nm
         self._cl_static = cl.static_factor
         self._k_acl = v.k_ACL                       # Nm/Pa at mu_kinetic
@@ -367,37 +324,35 @@ class Plant:
         self._m_cl = self._m_acl = self._m_w = self._m_e = 0.0
         self._e_stuck = False
         self._tie = False
-        self.stalled = False
-        self.rev_cut = False
         self.T_oil = self.vehicle.thermal.T_oil_init_C
         # engine torque states: air path at the driver demand of the initial speed
-        T_max, T_min = self._maps(self.omega_e)
-        if self.omega_e <= self._w_idle * 1.05:
-            self.I_isc = min(-T_min, self._isc_max)   # idle controller holds idle
-        else:
-            self.I_isc = 0.0
-        T_drv = max(T_min, T_min + self.I_isc) if self.omega_e <= self._w_idle * 1.05 else T_min
-        self.T_air = T_drv
-        self.T_e = T_drv
+        eng = self.engine
+        eng.start(self.omega_e)
+        self.T_e = eng.T_e
         self.T_ACL = self.T_CL = self.T_gi = self.T_syn_12 = self.T_syn_34 = 0.0
         self.domega_e = self.domega_p = self.domega_s = 0.0
         self.P_e = self.P_d = self.P_s = self.P_in = 0.0
         self.a_veh = 0.0
         e = self.energy
         e.KE0_pt, e.KE0_veh, e.PE0 = self._energies()
-        self._outputs(T_drv, T_max, T_min, 0)
+        self._outputs()
 
-    def _maps(self, w):
-        """Full-load and motoring torque at engine speed w [rad/s]."""
-        x = w * self._inv_dw
-        if x < 0.0:
-            x = 0.0
-        i = int(x)
-        if i > self._imax:
-            i = self._imax
-        f = x - i
-        fl, ml = self._fl, self._ml
-        return fl[i] + (fl[i + 1] - fl[i]) * f, ml[i] + (ml[i + 1] - ml[i]) * f
+    # the engine's state, kept by plant.engine.Engine
+    @property
+    def T_air(self) -> float:
+        return self.engine.T_air
+
+    @property
+    def I_isc(self) -> float:
+        return self.engine.I_isc
+
+    @property
+    def stalled(self) -> bool:
+        return self.engine.stalled
+
+    @property
+    def rev_cut(self) -> bool:
+        return self.engine.rev_cut
 
     def _energies(self):
         J_E, J_P, J_S, J_W = self._J
@@ -406,11 +361,12 @@ class Plant:
         pe = 0.5 * self._k_ds * self.theta_ds ** 2 if self._comp else 0.0
         return ke_pt, ke_v, pe
 
-    def _outputs(self, T_drv, T_max, T_min, interv) -> None:
-        self.T_e_driver = T_drv
-        self.T_e_max = T_max
-        self.T_e_min = T_min
-        self.interv_state = interv
+    def _outputs(self) -> None:
+        eng = self.engine
+        self.T_e_driver = eng.T_drv
+        self.T_e_max = eng.T_max
+        self.T_e_min = eng.T_min
+        self.interv_state = eng.interv
         self.T_ACL_cap = self._k_acl * max(0.0, self.p_ACL - self._p_kiss)
         self.v_veh = self.omega_w * self._R
         if self.cl_locked:
@@ -431,19 +387,8 @@ class Plant:
             self.gear_engaged = 5
         else:
             self.gear_engaged = 0
-        self.n_idle_target = (self._w_idle_cold if self.T_oil < self._cold_below else self._w_idle) * RPM
-        if self.stalled:
-            self.engine_state = ENG_STALLED
-        elif self.rev_cut:
-            self.engine_state = ENG_REV_LIMIT
-        elif self.I_isc > 0.5 and T_drv > self._ped_torque(T_max, T_min) + 0.5:
-            self.engine_state = ENG_IDLE_CONTROL
-        else:
-            self.engine_state = ENG_RUNNING
-
-    def _ped_torque(self, T_max, T_min):
-        pf = _interp(self._ped_x, self._ped_y, min(max(self.driver.pedal, 0.0), 1.0))
-        return T_min + pf * (T_max - T_min)
+        self.n_idle_target = eng.w_idle(self.T_oil) * RPM
+        self.engine_state = eng.state_code(self.driver.pedal)
 
     # ------------------------------------------------------------------ API
     def inject_fault(self, name: str, **params) -> None:
@@ -508,10 +453,10 @@ class Plant:
         J = self._J
         tau, tV, tf, R = self._tau, self._tau_V, self._tau_f, self._R
         comp, k_ds, c_ds = self._comp, self._k_ds, self._c_ds
-        fl, ml, inv_dw, imax = self._fl, self._ml, self._inv_dw, self._imax
-        a_air, a_fast, a_cl, a_acl = self._a_air, self._a_fast, self._a_cl, self._a_acl
-        Kp, Ki, isc_max = self._Kp, self._Ki, self._isc_max
-        w_rev, w_rev_lo, w_stall = self._w_rev, self._w_rev_lo, self._w_stall
+        eng = self.engine
+        eng_step = eng.step
+        a_cl, a_acl = self._a_cl, self._a_acl
+        w_stall = eng.w_stall
         cl_static, acl_static, k_acl, p_kiss = self._cl_static, self._acl_static, self._k_acl, self._p_kiss
         acl_drag = self._acl_drag
         cap_e = self.vehicle.engine.stalled_friction_Nm
@@ -521,7 +466,7 @@ class Plant:
 
         # ---- inputs constant over this call
         pedal = min(max(drv.pedal, 0.0), 1.0)
-        pf = _interp(self._ped_x, self._ped_y, pedal)
+        pf = eng.pedal_fraction(pedal)
         grade = drv.grade
         m_g = veh.mass_kg * veh.g
         T_grade = R * m_g * math.sin(grade)                          # at the wheels
@@ -534,8 +479,8 @@ class Plant:
         rq_type = TQ_NONE if ignore else int(cmd.tq_req_type)
         rq_fast = int(cmd.tq_req_path) == PATH_FAST
         rq_val = float(cmd.tq_req_value)
-        if "engine_stall" in faults and not self.stalled:
-            self.stalled = True
+        if "engine_stall" in faults and not eng.stalled:
+            eng.stalled = True
             events.append(Event(self.t, "stall", "engine", self.omega_e * RPM))
         cl_tgt = min(max(float(cmd.T_CL_req), 0.0), self._cl_max)
         cl_frozen = "cl_actuator_stuck" in faults
@@ -566,8 +511,8 @@ class Plant:
         # ---- state into locals
         k = self.k
         we, wp, ws, ww, th = self.omega_e, self.omega_p, self.omega_s, self.omega_w, self.theta_ds
-        T_air, T_e, I_isc = self.T_air, self.T_e, self.I_isc
-        stalled, rev_cut = self.stalled, self.rev_cut
+        T_e = self.T_e
+        stalled = eng.stalled
         cap_cl, p_acl = self.T_CL_cap, self.p_ACL
         cl_lk, acl_lk, w_stuck = self.cl_locked, self.acl_locked, self.w_stuck
         m_cl, m_acl, m_w = self._m_cl, self._m_acl, self._m_w
@@ -577,7 +522,7 @@ class Plant:
         d_prev = self._d_prev
         armed = self._clash_armed
         T_oil = self.T_oil
-        w_idle = self._w_idle_cold if T_oil < self._cold_below else self._w_idle
+        w_idle = eng.w_idle(T_oil)
         E_e = en.E_e; E_e_abs = en.E_e_abs; E_cl = en.E_d_CL; E_acl = en.E_d_ACL; E_syn = en.E_d_syn
         E_s = en.E_s; E_damp = en.E_damping; E_roll = en.E_rolling; E_brk = en.E_brake
         E_aero = en.E_aero; E_grd = en.E_grade
@@ -591,8 +536,6 @@ class Plant:
         tie = self._tie
         ic = [i0, i1, i2, i3]
         rails_idle = (xr[0] == x_tgt[0] and not blk[0]) and (xr[1] == x_tgt[1] and not blk[1])
-        T_max = T_min = T_drv = 0.0
-        interv = 0
         T_cl = T_a = Tsyn0 = Tsyn1 = Tgi = 0.0
         aE = aP = aS = aW = 0.0
         P_e = P_d = P_s = 0.0
@@ -601,87 +544,7 @@ class Plant:
 
         for _ in range(steps):
             # ======== engine and its ECU
-            x = we * inv_dw
-            if x < 0.0:
-                x = 0.0
-            i = int(x)
-            if i > imax:
-                i = imax
-            f = x - i
-            T_max = fl[i] + (fl[i + 1] - fl[i]) * f            # full-load curve
-            T_min = ml[i] + (ml[i + 1] - ml[i]) * f            # motoring curve (< 0)
-            if stalled:
-                T_drv = 0.0
-                interv = 0
-                T_air = 0.0
-                I_isc = 0.0
-                # a stalled engine is friction only: the motoring curve against the
-                # rotation, static friction of the same size at zero speed (below)
-                sgn_e = 1.0 if we > 0.0 else (-1.0 if we < 0.0 else m_e)
-                T_e = (T_min if T_min < -cap_e else -cap_e) * sgn_e
-            else:
-                T_ped = T_min + pf * (T_max - T_min)            # pedal-to-torque map
-                e_isc = w_idle - we                             # idle speed control (PI)
-                I_isc += Ki * e_isc * dt
-                if I_isc < 0.0:
-                    I_isc = 0.0
-                elif I_isc > isc_max:
-                    I_isc = isc_max
-                u = Kp * e_isc + I_isc
-                if u < 0.0:
-                    u = 0.0
-                elif u > isc_max:
-                    u = isc_max
-                T_isc = T_min + u
-                T_drv = T_ped if T_ped > T_isc else T_isc
-                # torque intervention (type, value, path)
-                if rq_type == TQ_NONE:
-                    air_t = T_drv
-                    fast_t = 1e9
-                    interv = 0
-                else:
-                    if rq_type == TQ_LIMIT_DOWN:
-                        tq = rq_val if rq_val < T_drv else T_drv
-                        interv = 1 if rq_val < T_drv else 0
-                    elif rq_type == TQ_RAISE:
-                        tq = rq_val if rq_val > T_drv else T_drv
-                        interv = 2 if rq_val > T_drv else 0
-                    else:
-                        tq = rq_val
-                        interv = 3
-                    if rq_fast:
-                        # spark path: the air keeps the driver's charge (or more), spark cuts
-                        air_t = T_drv if rq_type == TQ_LIMIT_DOWN else (rq_val if rq_val > T_drv else T_drv)
-                        fast_t = tq
-                    else:
-                        air_t = tq
-                        fast_t = 1e9
-                if air_t > T_max:
-                    air_t = T_max
-                elif air_t < T_min:
-                    air_t = T_min
-                T_air += (air_t - T_air) * a_air                # slow air path, first order
-                if _settle:
-                    T_air = air_t
-                tgt = T_air if T_air < fast_t else fast_t       # spark can only reduce
-                if tgt < T_isc and we < w_idle + 50.0:          # idle governor has priority
-                    tgt = T_isc
-                # rev limiter (fuel cut with hysteresis)
-                if rev_cut:
-                    if we < w_rev_lo:
-                        rev_cut = False
-                elif we > w_rev:
-                    rev_cut = True
-                    events.append(Event(k * dt, "rev_limit", "engine", we * RPM))
-                if rev_cut:
-                    tgt = T_min
-                if tgt > T_max:
-                    tgt = T_max
-                elif tgt < T_min:
-                    tgt = T_min
-                T_e += (tgt - T_e) * a_fast                      # fast (spark) path
-                if _settle:
-                    T_e = tgt
+            T_e = eng_step(we, m_e, pf, w_idle, rq_type, rq_fast, rq_val, _settle, events, k * dt)
 
             # ======== actuators
             if not cl_frozen:
@@ -1077,7 +940,7 @@ class Plant:
             we, wp, ws, ww = we_n, wp_n, ws_n, ww_n
             k += 1
             if not stalled and we < w_stall:
-                stalled = True
+                stalled = eng.stalled = True
                 events.append(Event(k * dt, "stall", "engine", we * RPM))
 
             # ======== sleeves (only while one moves or blocks)
@@ -1181,8 +1044,7 @@ class Plant:
         self.k = k
         self.t = k * dt
         self.omega_e, self.omega_p, self.omega_s, self.omega_w, self.theta_ds = we, wp, ws, ww, th
-        self.T_air, self.T_e, self.I_isc = T_air, T_e, I_isc
-        self.stalled, self.rev_cut = stalled, rev_cut
+        self.T_e = eng.T_e = T_e
         self.T_CL_cap, self.p_ACL = cap_cl, p_acl
         self.cl_locked, self.acl_locked, self.w_stuck = cl_lk, acl_lk, w_stuck
         self._m_cl, self._m_acl, self._m_w = m_cl, m_acl, m_w
@@ -1206,4 +1068,4 @@ class Plant:
         en.E_in = ke_pt - en.KE0_pt
         en.E_veh = ke_v - en.KE0_veh
         en.E_spring = pe - en.PE0
-        self._outputs(T_drv, T_max, T_min, interv)
+        self._outputs()

@@ -1,0 +1,68 @@
+"""The plant's components alone, without the driveline around them (issue 13 point 1)."""
+import math
+
+import pytest
+
+from plant.engine import PATH_FAST, PATH_SLOW, RAD_S, TQ_LIMIT_DOWN, TQ_NONE, Engine
+from plant.params import load_vehicle
+
+VEH = load_vehicle()
+DT = 0.001
+
+
+def engine_at(w):
+    e = Engine(VEH.engine, DT)
+    e.start(w)
+    return e
+
+
+def test_engine_air_path_is_a_first_order_lag():
+    e = engine_at(2000 * RAD_S)
+    T0 = e.T_e
+    n = int(round(VEH.engine.tau_air_s / DT))
+    for _ in range(n):
+        e.step(2000 * RAD_S, 0.0, 1.0, e.w_idle(90.0), TQ_NONE, False, 0.0, False, [], 0.0)
+    T_max = e.T_max
+    assert e.T_air == pytest.approx(T0 + (T_max - T0) * (1 - math.exp(-1)), rel=1e-3)
+
+
+def test_engine_fast_path_cuts_but_never_raises_above_the_air():
+    e = engine_at(2500 * RAD_S)
+    w = 2500 * RAD_S
+    for _ in range(2000):
+        e.step(w, 0.0, 0.5, e.w_idle(90.0), TQ_NONE, False, 0.0, False, [], 0.0)
+    T_air = e.T_air
+    for _ in range(30):
+        e.step(w, 0.0, 0.5, e.w_idle(90.0), TQ_LIMIT_DOWN, True, 20.0, False, [], 0.0)
+    assert e.T_e == pytest.approx(20.0, abs=1.0) and e.T_air == pytest.approx(T_air, rel=1e-6)
+    assert e.interv == 1
+    for _ in range(30):
+        e.step(w, 0.0, 0.5, e.w_idle(90.0), TQ_LIMIT_DOWN, PATH_FAST, 900.0, False, [], 0.0)
+    assert e.T_e <= e.T_air + 1e-9 and e.interv == 0
+
+
+def test_engine_rev_limiter_has_hysteresis():
+    en = VEH.engine
+    e = engine_at(3000 * RAD_S)
+    ev = []
+    e.step((en.rev_limit_rpm + 10) * RAD_S, 0.0, 1.0, e.w_idle(90.0), TQ_NONE, PATH_SLOW, 0.0, False, ev, 1.0)
+    assert e.rev_cut and ev[0].kind == "rev_limit"
+    e.step((en.rev_limit_rpm - en.rev_limit_hyst_rpm / 2) * RAD_S, 0.0, 1.0, e.w_idle(90.0), TQ_NONE, False, 0.0, False, ev, 1.0)
+    assert e.rev_cut                               # still cut inside the band
+    e.step((en.rev_limit_rpm - en.rev_limit_hyst_rpm - 10) * RAD_S, 0.0, 1.0, e.w_idle(90.0), TQ_NONE, False, 0.0, False, ev, 1.0)
+    assert not e.rev_cut
+
+
+def test_stalled_engine_is_friction_against_the_rotation():
+    e = engine_at(800 * RAD_S)
+    e.stalled = True
+    cap = VEH.engine.stalled_friction_Nm
+    assert e.step(50.0, 0.0, 1.0, 80.0, TQ_NONE, False, 0.0, False, [], 0.0) < -cap + 1e-9
+    assert e.step(-5.0, 0.0, 1.0, 80.0, TQ_NONE, False, 0.0, False, [], 0.0) >= cap - 1e-9
+    assert e.step(0.0, -1.0, 1.0, 80.0, TQ_NONE, False, 0.0, False, [], 0.0) == pytest.approx(cap)
+    assert e.T_drv == 0.0 and e.interv == 0
+
+
+def test_cold_oil_raises_the_idle_target():
+    e = engine_at(800 * RAD_S)
+    assert e.w_idle(VEH.engine.idle_cold_below_C - 1) > e.w_idle(VEH.engine.idle_cold_below_C + 1)
