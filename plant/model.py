@@ -32,6 +32,7 @@ from .engine import (ENG_IDLE_CONTROL, ENG_OFF, ENG_REV_LIMIT, ENG_RUNNING, ENG_
                      PATH_FAST, PATH_SLOW, RAD_S, RPM, TQ_EXACT, TQ_LIMIT_DOWN, TQ_NONE, TQ_RAISE,
                      Engine)
 from .events import Event
+from .friction import breaks_away, sticks
 from .params import Vehicle, load_vehicle
 
 # DBC value tables
@@ -629,7 +630,8 @@ class Plant:
                     if cP == 3:
                         cap_t = cap_t + cap_w if w_stuck else cap_t
                     hold = Tc[cP]
-                    if hold > cap_t or hold < -cap_t or not g:
+                    d = breaks_away(hold, cap_t)
+                    if d or not g:
                         tie = False
                         m_acl = 1.0 if hold > 0.0 else -1.0
                         broke |= 2
@@ -645,9 +647,10 @@ class Plant:
                         T_a = hold / kt
                 if w_stuck and not (tie and cP == 3):
                     hold = Tc[3]
-                    if hold > cap_w or hold < -cap_w:
+                    d = breaks_away(hold, cap_w)
+                    if d:
                         w_stuck = False                         # vehicle breaks away
-                        m_w = 1.0 if hold > 0.0 else -1.0
+                        m_w = d
                         broke |= 4
                         continue
                     A[3] = 0.0
@@ -658,9 +661,10 @@ class Plant:
                         m_e = 0.0
                         continue
                     hold = Tc[cE] / kE                          # torque at the crank to hold still
-                    if hold > cap_e or hold < -cap_e:
+                    d = breaks_away(hold, cap_e)
+                    if d:
                         e_stuck = False                         # a stopped engine is turned over
-                        m_e = 1.0 if hold > 0.0 else -1.0
+                        m_e = d
                         broke |= 8
                         T_e = -cap_e * m_e
                         continue
@@ -673,10 +677,10 @@ class Plant:
                 if cl_lk:
                     Tla = TE - J_E * aE                          # torque the locked CL carries
                     T_cl = Tla
-                    lim = cap_cl * cl_static
-                    if Tla > lim or Tla < -lim:
+                    d = breaks_away(Tla, cap_cl * cl_static)
+                    if d:
                         cl_lk = False                           # break-away
-                        m_cl = 1.0 if Tla > 0.0 else -1.0
+                        m_cl = d
                         broke |= 1
                         events.append(Event(k * dt, "break_away", "CL", Tla))
                         topo = _topology(J, cl_lk, g or acl_lk, rb, c_rigid, tf)
@@ -689,10 +693,10 @@ class Plant:
                     Tlb = Tla + TP - J_P * aP                    # torque of the rigid P-S link
                     if acl_lk:
                         T_a = Tlb
-                        lim = cap_a * acl_static
-                        if Tlb > lim or Tlb < -lim:
+                        d = breaks_away(Tlb, cap_a * acl_static)
+                        if d:
                             acl_lk = False
-                            m_acl = 1.0 if Tlb > 0.0 else -1.0
+                            m_acl = d
                             broke |= 2
                             events.append(Event(k * dt, "break_away", "ACL", Tlb))
                             topo = _topology(J, cl_lk, g, rb, c_rigid, tf)
@@ -716,20 +720,20 @@ class Plant:
                     if not cl_lk and cap_cl > 1e-3:
                         s = we - wp
                         s1 = s + (aE - aP) * dt
-                        if s * s1 < 0.0 or (s == 0.0 and not broke & 1 and (m_cl * s1 < 0.0 or (m_cl == 0.0 and s1 != 0.0))):
+                        if sticks(s, s1, m_cl, not broke & 1):
                             ev = 1
                     if not ev and not acl_lk and not tie and cap_a > 1e-3:
                         s = wp - tV * ws
                         s1 = s + (aP - tV * aS) * dt
-                        if s * s1 < 0.0 or (s == 0.0 and not broke & 2 and (m_acl * s1 < 0.0 or (m_acl == 0.0 and s1 != 0.0))):
+                        if sticks(s, s1, m_acl, not broke & 2):
                             ev = 2
                     if not ev and not w_stuck and cap_w > 0.0:
                         s1 = ww + aW * dt
-                        if ww * s1 < 0.0 or (ww == 0.0 and not broke & 4 and (m_w * s1 < 0.0 or (m_w == 0.0 and s1 != 0.0))):
+                        if sticks(ww, s1, m_w, not broke & 4):
                             ev = 3
                     if not ev and stalled and not e_stuck and cE != 3:
                         s1 = we + aE * dt
-                        if we * s1 < 0.0 or (we == 0.0 and not broke & 8 and (m_e * s1 < 0.0 or (m_e == 0.0 and s1 != 0.0))):
+                        if sticks(we, s1, m_e, not broke & 8):
                             ev = 4
                     if not ev and (blk[0] or blk[1]):
                         for r in (0, 1):
@@ -737,7 +741,7 @@ class Plant:
                                 tj = tau[blk[r] - 1]
                                 s = wp / tj - ws                # cone slip (eq. 10)
                                 s1 = s + (aP / tj - aS) * dt
-                                if s * s1 < 0.0:
+                                if sticks(s, s1, 0.0, False):
                                     ev = 5 + r
                                     break
                     if ev:
@@ -855,57 +859,9 @@ class Plant:
             if comp:
                 th += (mS / tf - mW) * dt                       # trapezoidal twist: energy-consistent
 
-            # ---- zero crossings: lock-up, standstill, synchronisation. Each event
-            # changes the topology at once (later checks of this step see it) and
-            # merges the speeds momentum-conserving; the kinetic energy lost is booked
-            # to the element that caused it.
-            if not cl_lk and cap_cl > 1e-3:
-                s0 = we - wp
-                s1 = we_n - wp_n
-                if (s0 > 0.0 and s1 <= 0.0) or (s0 < 0.0 and s1 >= 0.0):
-                    cl_lk = True
-                    m_cl = 0.0
-                    topo = _topology(J, True, g or acl_lk, rb, c_rigid, tf)
-                    cE, cP, cS, kE, kP, kS, i0, i1, i2, i3 = topo
-                    wv = [we_n, wp_n, ws_n, ww_n]
-                    E_cl += _merge(J, topo, wv, w_stuck, tie, e_stuck)
-                    we_n, wp_n, ws_n, ww_n = wv
-                    events.append(Event((k + 1) * dt, "lock_up", "CL", cap_cl))
-            if g and not tie and cap_a > 1e-3:
-                s0 = wp - tV * ws
-                s1 = wp_n - tV * ws_n
-                if (s0 > 0.0 and s1 <= 0.0) or (s0 < 0.0 and s1 >= 0.0):
-                    # shafts come to rest with the ACL pressed in gear: tie-up sticks
-                    tie = True
-                    m_acl = 0.0
-                    if cP == 3:
-                        w_stuck = True
-                        m_w = 0.0
-                    wv = [we_n, wp_n, ws_n, ww_n]
-                    E_acl += _merge(J, topo, wv, w_stuck, tie, e_stuck)
-                    we_n, wp_n, ws_n, ww_n = wv
-                    events.append(Event((k + 1) * dt, "lock_up", "ACL_tieup", cap_a))
-            if not acl_lk and not g and cap_a > 1e-3:
-                s0 = wp - tV * ws
-                s1 = wp_n - tV * ws_n
-                if (s0 > 0.0 and s1 <= 0.0) or (s0 < 0.0 and s1 >= 0.0):
-                    acl_lk = True
-                    m_acl = 0.0
-                    rb = tV
-                    topo = _topology(J, cl_lk, True, rb, c_rigid, tf)
-                    cE, cP, cS, kE, kP, kS, i0, i1, i2, i3 = topo
-                    wv = [we_n, wp_n, ws_n, ww_n]
-                    E_acl += _merge(J, topo, wv, w_stuck, tie, e_stuck)
-                    we_n, wp_n, ws_n, ww_n = wv
-                    events.append(Event((k + 1) * dt, "lock_up", "ACL", cap_a))
-            if not w_stuck and cap_w > 0.0 and ((ww > 0.0 and ww_n <= 0.0) or (ww < 0.0 and ww_n >= 0.0)):
-                w_stuck = True                                  # the vehicle comes to rest
-                m_w = 0.0
-                wv = [we_n, wp_n, ws_n, ww_n]
-                lost = _merge(J, topo, wv, w_stuck, tie, e_stuck)
-                we_n, wp_n, ws_n, ww_n = wv
-                E_brk += lost * share_brake
-                E_roll += lost * (1.0 - share_brake)
+            # ---- synchronisation within the tolerance (the cone's zero crossing is the
+            # stick test above): the blocker ring indexes through, the gear engages;
+            # a momentum-conserving merge, its loss booked to the cone
             for r in ((0, 1) if (blk[0] or blk[1]) else ()):
                 jb = blk[r]
                 if jb:
@@ -929,13 +885,6 @@ class Plant:
                         rails_idle = False
                     else:
                         d_prev[r] = d1
-            # a stalled engine coming to rest sticks (its friction holds it)
-            if stalled and not e_stuck and cE != 3 and ((we > 0.0 and we_n <= 0.0) or (we < 0.0 and we_n >= 0.0)):
-                e_stuck = True
-                m_e = 0.0
-                wv = [we_n, wp_n, ws_n, ww_n]
-                E_e -= _merge(J, topo, wv, w_stuck, tie, e_stuck)   # absorbed by engine friction
-                we_n, wp_n, ws_n, ww_n = wv
             ic[0] = i0; ic[1] = i1; ic[2] = i2; ic[3] = i3
             we, wp, ws, ww = we_n, wp_n, ws_n, ww_n
             k += 1

@@ -66,3 +66,62 @@ def test_stalled_engine_is_friction_against_the_rotation():
 def test_cold_oil_raises_the_idle_target():
     e = engine_at(800 * RAD_S)
     assert e.w_idle(VEH.engine.idle_cold_below_C - 1) > e.w_idle(VEH.engine.idle_cold_below_C + 1)
+
+
+# ---- the friction element alone (plant.friction, after Modelica PartialFriction)
+from plant.friction import Friction, breaks_away, lock_loss, sliding_sign, sticks  # noqa: E402
+
+
+def test_friction_locks_momentum_conserving_and_books_the_loss():
+    J1, J2 = 0.2, 0.05
+    f = Friction(T_kin=40.0, T_static=44.0)
+    w1, w2 = 100.0, 0.0
+    p0 = J1 * w1 + J2 * w2
+    ke0 = 0.5 * (J1 * w1 ** 2 + J2 * w2 ** 2)
+    for _ in range(2000):
+        w1, w2 = f.step(J1, J2, w1, w2, 0.0, 0.0, DT)
+        if f.locked:
+            break
+    assert f.locked and w1 == w2
+    assert J1 * w1 + J2 * w2 == pytest.approx(p0, rel=1e-12)          # momentum kept
+    ke1 = 0.5 * (J1 + J2) * w1 ** 2
+    assert f.E_d == pytest.approx(ke0 - ke1, rel=1e-12)                 # loss booked
+    assert f.E_d == pytest.approx(lock_loss(J1, J2, 100.0), rel=1e-12)
+
+
+def test_friction_breaks_away_above_static_capacity_only():
+    J1, J2 = 0.2, 0.05
+    f = Friction(T_kin=40.0, T_static=44.0)
+    f.locked = True
+    # T1 such that the element must carry T1 J2 / (J1 + J2)
+    w1 = w2 = 10.0
+    T_hold_ok = 43.9 * (J1 + J2) / J2
+    w1, w2 = f.step(J1, J2, w1, w2, T_hold_ok, 0.0, DT)
+    assert f.locked and f.T == pytest.approx(43.9)
+    T_hold_bad = 44.1 * (J1 + J2) / J2
+    w1, w2 = f.step(J1, J2, w1, w2, T_hold_bad, 0.0, DT)
+    assert not f.locked and f.m == 1.0 and f.T == pytest.approx(40.0)  # slides forward
+    assert w1 > w2
+
+
+def test_friction_never_does_positive_work():
+    import random
+    rnd = random.Random(7)
+    for _ in range(200):
+        f = Friction(T_kin=rnd.uniform(0.0, 50.0), T_static=60.0)
+        w1, w2 = rnd.uniform(-50, 50), rnd.uniform(-50, 50)
+        for _ in range(50):
+            E = f.E_d
+            w1, w2 = f.step(0.1, 0.02, w1, w2, rnd.uniform(-80, 80), rnd.uniform(-80, 80), DT)
+            assert f.E_d >= E - 1e-12
+
+
+def test_friction_mode_rules():
+    assert sliding_sign(2.0, -1.0) == 1.0 and sliding_sign(0.0, -1.0) == -1.0
+    assert sticks(1.0, -0.5, 1.0) and sticks(1.0, 0.0, 1.0) and not sticks(1.0, 0.5, 1.0)
+    assert sticks(0.0, -0.1, 1.0) and not sticks(0.0, 0.1, 1.0)
+    assert not sticks(0.0, -0.1, 1.0, may_stick=False)        # broke away in this step
+    assert breaks_away(10.0, 9.0) == 1.0 and breaks_away(-10.0, 9.0) == -1.0
+    assert breaks_away(8.9, 9.0) == 0.0
+    with pytest.raises(ValueError):
+        Friction(T_kin=5.0, T_static=4.0)
