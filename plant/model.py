@@ -33,6 +33,7 @@ from .engine import (ENG_IDLE_CONTROL, ENG_OFF, ENG_REV_LIMIT, ENG_RUNNING, ENG_
                      Engine)
 from .events import Event
 from .friction import breaks_away, sticks
+from .sleeves import DISENGAGED, ENGAGE, RAIL_NAMES, Rails
 from .params import Vehicle, load_vehicle
 
 # DBC value tables
@@ -196,14 +197,14 @@ class Plant:
         "_J", "_tau", "_tau_V", "_tau_f", "_R", "_comp", "_k_ds", "_c_ds",
         "engine", "_a_cl", "_a_acl", "_w_idle",
         "_cl_max", "_cl_static", "_k_acl", "_acl_static", "_p_kiss", "_p_max", "_acl_Tmax",
-        "_acl_drag", "_x_blk", "_x_eng", "_x_il", "_v_perN", "_v_max", "_k_cone",
-        "_blk_holds_ratio", "_worn", "_sync_tol", "_dog_k", "_th",
+        "_acl_drag", "_x_blk", "_x_eng", "_k_cone",
+        "_blk_holds_ratio", "_worn", "_sync_tol", "_th",
         # state
         "k", "t", "omega_e", "omega_p", "omega_s", "omega_w", "theta_ds",
         "T_e",
         "T_CL_cap", "p_ACL", "cl_locked", "acl_locked", "w_stuck",
         "_m_cl", "_m_acl", "_m_w", "_e_stuck", "_m_e", "_tie",
-        "x_12", "x_34", "_blk", "_d_prev", "_clash_armed", "g_mech", "T_oil",
+        "rails", "g_mech", "T_oil",
         # outputs
         "T_e_driver", "T_e_max", "T_e_min", "T_ACL", "T_ACL_cap", "acl_state", "T_CL", "cl_state",
         "v_veh", "a_veh", "engine_state", "interv_state", "gear_engaged", "n_idle_target",
@@ -257,9 +258,6 @@ class Plant:
         self._acl_drag = acl.drag_Nm_s
         self._x_blk = sy.x_blocker_mm * 1e-3
         self._x_eng = sy.x_engaged_mm * 1e-3
-        self._x_il = sy.x_interlock_mm * 1e-3
-        self._v_perN = sy.v_per_N
-        self._v_max = sy.v_max
         sin_a = math.sin(math.radians(sy.cone_half_angle_deg))
         self._k_cone = sy.mu_cone * sy.r_cone_m / sin_a          # cone torque per newton [m]
         # blocking condition: cone torque >= indexing torque of the blocker chamfers
@@ -267,7 +265,7 @@ class Plant:
         self._blk_holds_ratio = self._k_cone / index
         self._worn = sy.worn_factor
         self._sync_tol = sy.sync_tol_rpm * RAD_S
-        self._dog_k = sy.dog_mu / sy.dog_radius_m                # N per Nm of tooth torque
+        self.rails = Rails(sy, dl.tau, dt)
         self._th = (th.C_oil_J_K, th.h_W_K, th.T_amb_C, th.acl_heat_share)
 
     def _initial_state(self, gear, v0, omega_e0, omega_p0) -> None:
@@ -277,10 +275,11 @@ class Plant:
         self.omega_w = v0 / R
         self.omega_s = self.omega_w * tf
         self.theta_ds = 0.0
-        self.x_12 = self.x_34 = 0.0
-        self._blk = [0, 0]
-        self._d_prev = [0.0, 0.0]
-        self._clash_armed = [True, True]
+        rails = self.rails
+        rails.x[:] = [0.0, 0.0]
+        rails.blk[:] = [0, 0]
+        rails.d_prev[:] = [0.0, 0.0]
+        rails.armed[:] = [True, True]
         self.g_mech = 0
         self.acl_locked = False
         self.p_ACL = 0.0
@@ -289,10 +288,10 @@ class Plant:
             self.g_mech = gear
             x = self._x_eng if gear in (2, 4) else -self._x_eng
             if gear <= 2:
-                self.x_12 = x
+                rails.x[0] = x
                 cmd.sleeve_target_12 = SLEEVE_LOW if gear == 1 else SLEEVE_HIGH
             else:
-                self.x_34 = x
+                rails.x[1] = x
                 cmd.sleeve_target_34 = SLEEVE_LOW if gear == 3 else SLEEVE_HIGH
             self.omega_p = self.omega_s * self._tau[gear - 1]
         elif gear == 5:
@@ -337,6 +336,19 @@ class Plant:
         e = self.energy
         e.KE0_pt, e.KE0_veh, e.PE0 = self._energies()
         self._outputs()
+
+    # the sleeves' state, kept by plant.sleeves.Rails
+    @property
+    def x_12(self) -> float:
+        return self.rails.x[0]
+
+    @property
+    def x_34(self) -> float:
+        return self.rails.x[1]
+
+    @property
+    def _blk(self) -> list:
+        return self.rails.blk
 
     # the engine's state, kept by plant.engine.Engine
     @property
@@ -461,7 +473,7 @@ class Plant:
         cl_static, acl_static, k_acl, p_kiss = self._cl_static, self._acl_static, self._k_acl, self._p_kiss
         acl_drag = self._acl_drag
         cap_e = self.vehicle.engine.stalled_friction_Nm
-        x_blk, x_eng, x_il, sync_tol, dog_k = self._x_blk, self._x_eng, self._x_il, self._sync_tol, self._dog_k
+        sync_tol = self._sync_tol
         C_oil, h_oil, T_amb, heat_share = self._th
         veh = self.vehicle.vehicle
 
@@ -491,7 +503,9 @@ class Plant:
             p_tgt = self._acl_p_target(float(cmd.T_ACL_req))
         p_frozen = "acl_pressure_stuck" in faults
         F = max(float(cmd.F_shift), 0.0)
-        v_sl = min(self._v_max, self._v_perN * F)
+        rails = self.rails
+        rails_move = rails.move
+        v_sl = rails.speed(F)
         k_cone = self._k_cone
         cone_ok = [k_cone, k_cone]
         holds = [self._blk_holds_ratio >= 1.0, self._blk_holds_ratio >= 1.0]
@@ -506,8 +520,7 @@ class Plant:
         Fc = [F * cone_ok[0], F * cone_ok[1]]
         stuck_rail = ["sleeve_stuck_12" in faults, "sleeve_stuck_34" in faults]
         tg12, tg34 = int(cmd.sleeve_target_12), int(cmd.sleeve_target_34)
-        x_tgt = [0.0 if tg12 == 0 else (-x_eng if tg12 == 1 else x_eng),
-                 0.0 if tg34 == 0 else (-x_eng if tg34 == 1 else x_eng)]
+        x_tgt = [rails.target(tg12), rails.target(tg34)]
 
         # ---- state into locals
         k = self.k
@@ -518,10 +531,9 @@ class Plant:
         cl_lk, acl_lk, w_stuck = self.cl_locked, self.acl_locked, self.w_stuck
         m_cl, m_acl, m_w = self._m_cl, self._m_acl, self._m_w
         g = self.g_mech
-        xr = [self.x_12, self.x_34]
-        blk = self._blk
-        d_prev = self._d_prev
-        armed = self._clash_armed
+        xr = rails.x
+        blk = rails.blk
+        d_prev = rails.d_prev
         T_oil = self.T_oil
         w_idle = eng.w_idle(T_oil)
         E_e = en.E_e; E_e_abs = en.E_e_abs; E_cl = en.E_d_CL; E_acl = en.E_d_ACL; E_syn = en.E_d_syn
@@ -536,7 +548,7 @@ class Plant:
         e_stuck, m_e = self._e_stuck, self._m_e
         tie = self._tie
         ic = [i0, i1, i2, i3]
-        rails_idle = (xr[0] == x_tgt[0] and not blk[0]) and (xr[1] == x_tgt[1] and not blk[1])
+        rails_idle = rails.idle(x_tgt)
         T_cl = T_a = Tsyn0 = Tsyn1 = Tgi = 0.0
         aE = aP = aS = aW = 0.0
         P_e = P_d = P_s = 0.0
@@ -895,90 +907,38 @@ class Plant:
             # ======== sleeves (only while one moves or blocks)
             if not rails_idle:
                 for r in (0, 1):
-                    x = xr[r]
                     xt = x_tgt[r]
-                    if x == xt and not blk[r]:
+                    if xr[r] == xt and not blk[r]:
                         continue
                     if stuck_rail[r] or v_sl <= 0.0:
                         continue
-                    lo, hi = (1, 2) if r == 0 else (3, 4)
-                    rail_gear = g if g in (lo, hi) else 0
-                    if rail_gear:
-                        xs_ = 1.0 if x > 0.0 else -1.0
-                        if xt * xs_ > 0.0 and abs(xt) >= abs(x):
-                            x = x + xs_ * v_sl * dt
-                            if abs(x) > abs(xt):
-                                x = xt
-                        else:
-                            # pulling out of gear: the loaded dog teeth resist (eq. 9, case 2)
-                            F_res = dog_k * abs(Tgi * rb)
-                            if F > F_res:
-                                v = min(self._v_max, self._v_perN * (F - F_res))
-                                x -= xs_ * v * dt
-                                if abs(x) < x_blk:
-                                    g = 0
-                                    rb = tV
-                                    dirty = True
-                                    events.append(Event(k * dt, "disengage", "rail12" if r == 0 else "rail34", rail_gear))
-                                    if tie:
-                                        # the shafts rest with the ACL stuck at zero slip: without
-                                        # the gear the tie-up becomes a locked ACL (break-away
-                                        # against its static capacity from the next step)
-                                        tie = False
-                                        acl_lk = True
-                                        m_acl = 0.0
-                                    armed[r] = True
-                    elif blk[r]:
-                        side = 1.0 if x > 0.0 else -1.0
-                        if xt * side <= 0.0:
-                            blk[r] = 0                          # target changed: back off
-                            x -= side * v_sl * dt
-                    else:
-                        step = v_sl * dt
-                        x_new = x + step if xt > x else x - step
-                        if (xt - x) * (xt - x_new) <= 0.0:
-                            x_new = xt
-                        other = xr[1 - r]
-                        if abs(x_new) > x_il and abs(x_new) > abs(x) and abs(other) > x_il:
-                            x_new = x_il if x_new > 0.0 else -x_il     # interlock
-                            if abs(x) <= x_il and armed[r]:
-                                events.append(Event(k * dt, "interlock", "rail12" if r == 0 else "rail34", other))
-                                armed[r] = False
-                        if abs(x) < x_blk <= abs(x_new):
-                            jg = hi if x_new > 0.0 else lo
-                            tj = tau[jg - 1]
-                            d = wp / tj - ws
-                            if g or acl_lk:
-                                other_ok = not g
-                            else:
-                                other_ok = True
-                            if -sync_tol < d < sync_tol and other_ok:
-                                if acl_lk:
-                                    acl_lk = False
-                                    events.append(Event(k * dt, "unlock_tieup", "ACL", jg))
-                                g = jg
-                                rb = tj
-                                dirty = True
-                                topo = _topology(J, cl_lk, True, rb, c_rigid, tf)
-                                wv = [we, wp, ws, ww]
-                                E_syn += _merge(J, topo, wv, w_stuck, tie, e_stuck)
-                                we, wp, ws, ww = wv
-                                events.append(Event(k * dt, "engage", "rail12" if r == 0 else "rail34", jg))
-                            else:
-                                x_new = x_blk if x_new > 0.0 else -x_blk
-                                blk[r] = jg
-                                d_prev[r] = d
-                                if not holds[r]:
-                                    if armed[r]:
-                                        events.append(Event(k * dt, "clash", "rail12" if r == 0 else "rail34", d * RPM))
-                                        armed[r] = False
-                                else:
-                                    events.append(Event(k * dt, "blocker", "rail12" if r == 0 else "rail34", d * RPM))
-                        if abs(x_new) < x_il:
-                            armed[r] = True
-                        x = x_new
-                    xr[r] = x
-                rails_idle = (xr[0] == x_tgt[0] and not blk[0]) and (xr[1] == x_tgt[1] and not blk[1])
+                    act = rails_move(r, xt, g, acl_lk, abs(Tgi * rb), wp, ws, F, v_sl, holds[r],
+                                     events, k * dt)
+                    if act == DISENGAGED:
+                        g = 0
+                        rb = tV
+                        dirty = True
+                        if tie:
+                            # the shafts rest with the ACL stuck at zero slip: without the
+                            # gear the tie-up becomes a locked ACL (break-away against its
+                            # static capacity from the next step)
+                            tie = False
+                            acl_lk = True
+                            m_acl = 0.0
+                    elif act == ENGAGE:
+                        jg = rails.jg
+                        if acl_lk:
+                            acl_lk = False
+                            events.append(Event(k * dt, "unlock_tieup", "ACL", jg))
+                        g = jg
+                        rb = tau[jg - 1]
+                        dirty = True
+                        topo = _topology(J, cl_lk, True, rb, c_rigid, tf)
+                        wv = [we, wp, ws, ww]
+                        E_syn += _merge(J, topo, wv, w_stuck, tie, e_stuck)
+                        we, wp, ws, ww = wv
+                        events.append(Event(k * dt, "engage", RAIL_NAMES[r], jg))
+                rails_idle = rails.idle(x_tgt)
             if dirty:
                 # topology changed through a lock-up, an engagement or a disengagement
                 topo = _topology(J, cl_lk, g or acl_lk, rb, c_rigid, tf)
@@ -1000,7 +960,6 @@ class Plant:
         self._e_stuck, self._m_e = e_stuck, m_e
         self._tie = tie
         self.g_mech = g
-        self.x_12, self.x_34 = xr
         self.T_oil = T_oil
         self.T_CL = T_cl
         self.T_ACL = T_a

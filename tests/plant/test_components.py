@@ -125,3 +125,56 @@ def test_friction_mode_rules():
     assert breaks_away(8.9, 9.0) == 0.0
     with pytest.raises(ValueError):
         Friction(T_kin=5.0, T_static=4.0)
+
+
+# ---- the sleeves alone (plant.sleeves)
+from plant.sleeves import DISENGAGED, ENGAGE, NOTHING, Rails  # noqa: E402
+
+
+def rails():
+    return Rails(VEH.synchroniser, VEH.driveline.tau, DT)
+
+
+def run_rail(rl, r, xt, g, wp, ws, F=1000.0, T_tooth=0.0, holds=True, n=2000):
+    ev = []
+    for _ in range(n):
+        act = rl.move(r, xt, g, False, T_tooth, wp, ws, F, rl.speed(F), holds, ev, 0.0)
+        if act != NOTHING or (rl.x[r] == xt and not rl.blk[r]):
+            return act, ev
+    return NOTHING, ev
+
+
+def test_sleeve_waits_at_the_blocker_until_synchronised():
+    rl = rails()
+    tau2 = VEH.driveline.tau[1]
+    act, ev = run_rail(rl, 0, rl.target(2), 0, wp=300.0, ws=100.0, n=200)
+    assert act == NOTHING and rl.blk[0] == 2 and abs(rl.x[0]) == pytest.approx(rl.x_blk)
+    assert [e.kind for e in ev] == ["blocker"]
+    rl.blk[0] = 0                                  # the cone has done its work
+    rl.x[0] = 0.0
+    act, ev = run_rail(rl, 0, rl.target(2), 0, wp=tau2 * 100.0, ws=100.0)
+    assert act == ENGAGE and rl.jg == 2
+
+
+def test_a_worn_synchroniser_clashes_once():
+    rl = rails()
+    act, ev = run_rail(rl, 0, rl.target(1), 0, wp=0.0, ws=100.0, holds=False, n=300)
+    assert [e.kind for e in ev] == ["clash"]
+
+
+def test_loaded_dog_teeth_keep_the_gear_in():
+    rl = rails()
+    rl.x[0] = rl.target(1)
+    F = 300.0
+    F_res_ok = F / rl.dog_k * 1.1                  # tooth torque whose resistance exceeds F
+    act, _ = run_rail(rl, 0, 0.0, 1, 0.0, 0.0, F=F, T_tooth=F_res_ok, n=500)
+    assert act == NOTHING and rl.x[0] == rl.target(1)
+    act, ev = run_rail(rl, 0, 0.0, 1, 0.0, 0.0, F=F, T_tooth=0.0, n=500)
+    assert act == DISENGAGED and ev[-1].kind == "disengage"
+
+
+def test_interlock_holds_the_other_rail():
+    rl = rails()
+    rl.x[0] = rl.target(1)
+    act, ev = run_rail(rl, 1, rl.target(3), 0, wp=0.0, ws=0.0, n=300)
+    assert abs(rl.x[1]) == pytest.approx(rl.x_il) and ev[0].kind == "interlock"
