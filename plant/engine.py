@@ -53,7 +53,8 @@ class Engine:
     __slots__ = ("dt", "_fl", "_ml", "_inv_dw", "_imax", "_ped_x", "_ped_y", "_a_air", "_a_fast",
                  "w_idle_warm", "w_idle_cold", "cold_below_C", "_Kp", "_Ki", "_isc_max",
                  "_w_rev", "_w_rev_lo", "w_stall", "cap_stalled",
-                 "T_air", "T_e", "I_isc", "stalled", "rev_cut", "T_max", "T_min", "T_drv", "interv")
+                 "_cfg", "T_air", "T_e", "I_isc", "stalled", "rev_cut", "T_max", "T_min", "T_drv",
+                 "interv")
 
     def __init__(self, en, dt: float):
         """``en`` is the vehicle file's ``engine`` section (plant.params)."""
@@ -79,6 +80,9 @@ class Engine:
         self._w_rev_lo = (en.rev_limit_rpm - en.rev_limit_hyst_rpm) * RAD_S
         self.w_stall = en.stall_rpm * RAD_S
         self.cap_stalled = en.stalled_friction_Nm
+        # what step() reads, in one tuple (one attribute access in the hot path)
+        self._cfg = (self._inv_dw, self._imax, self._fl, self._ml, self._a_air, self._a_fast,
+                     self._Kp, self._Ki, self._isc_max, self._w_rev, self._w_rev_lo, dt)
         self.stalled = False
         self.rev_cut = False
         self.T_air = self.T_e = self.I_isc = 0.0
@@ -122,14 +126,14 @@ class Engine:
         fraction; rq_*: the TCU's request (type, fast path?, value [Nm]); settle: jump
         the lags to their targets; events: list to append a rev_limit event to (``t``).
         """
-        x = we * self._inv_dw
+        inv_dw, imax, fl, ml, a_air, a_fast, Kp, Ki, isc_max, w_rev, w_rev_lo, dt = self._cfg
+        x = we * inv_dw
         if x < 0.0:
             x = 0.0
         i = int(x)
-        if i > self._imax:
-            i = self._imax
+        if i > imax:
+            i = imax
         f = x - i
-        fl, ml = self._fl, self._ml
         T_max = fl[i] + (fl[i + 1] - fl[i]) * f            # full-load curve
         T_min = ml[i] + (ml[i + 1] - ml[i]) * f            # motoring curve (< 0)
         self.T_max = T_max
@@ -146,17 +150,15 @@ class Engine:
             T_e = (T_min if T_min < -cap_e else -cap_e) * sgn_e
             self.T_e = T_e
             return T_e
-        dt = self.dt
         T_ped = T_min + pf * (T_max - T_min)                # pedal-to-torque map
         e_isc = w_idle - we                                 # idle speed control (PI)
-        I_isc = self.I_isc + self._Ki * e_isc * dt
-        isc_max = self._isc_max
+        I_isc = self.I_isc + Ki * e_isc * dt
         if I_isc < 0.0:
             I_isc = 0.0
         elif I_isc > isc_max:
             I_isc = isc_max
         self.I_isc = I_isc
-        u = self._Kp * e_isc + I_isc
+        u = Kp * e_isc + I_isc
         if u < 0.0:
             u = 0.0
         elif u > isc_max:
@@ -192,7 +194,7 @@ class Engine:
         elif air_t < T_min:
             air_t = T_min
         T_air = self.T_air
-        T_air += (air_t - T_air) * self._a_air               # slow air path, first order
+        T_air += (air_t - T_air) * a_air                     # slow air path, first order
         if settle:
             T_air = air_t
         self.T_air = T_air
@@ -200,20 +202,21 @@ class Engine:
         if tgt < T_isc and we < w_idle + 50.0:               # idle governor has priority
             tgt = T_isc
         # rev limiter (fuel cut with hysteresis)
-        if self.rev_cut:
-            if we < self._w_rev_lo:
-                self.rev_cut = False
-        elif we > self._w_rev:
-            self.rev_cut = True
+        rev_cut = self.rev_cut
+        if rev_cut:
+            if we < w_rev_lo:
+                rev_cut = self.rev_cut = False
+        elif we > w_rev:
+            rev_cut = self.rev_cut = True
             events.append(Event(t, "rev_limit", "engine", we * RPM))
-        if self.rev_cut:
+        if rev_cut:
             tgt = T_min
         if tgt > T_max:
             tgt = T_max
         elif tgt < T_min:
             tgt = T_min
         T_e = self.T_e
-        T_e += (tgt - T_e) * self._a_fast                    # fast (spark) path
+        T_e += (tgt - T_e) * a_fast                          # fast (spark) path
         if settle:
             T_e = tgt
         self.T_e = T_e

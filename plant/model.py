@@ -28,12 +28,14 @@ from __future__ import annotations
 
 import math
 
+from .driveline import Energy, _merge, _topology  # noqa: F401
 from .engine import (ENG_IDLE_CONTROL, ENG_OFF, ENG_REV_LIMIT, ENG_RUNNING, ENG_STALLED,  # noqa: F401
                      PATH_FAST, PATH_SLOW, RAD_S, RPM, TQ_EXACT, TQ_LIMIT_DOWN, TQ_NONE, TQ_RAISE,
                      Engine)
 from .events import Event
 from .friction import breaks_away, sticks
 from .sleeves import DISENGAGED, ENGAGE, RAIL_NAMES, Rails
+from .vehicle import RoadLoad
 from .params import Vehicle, load_vehicle
 
 # DBC value tables
@@ -86,108 +88,6 @@ class Driver:
         self.grade = 0.0
 
 
-class Energy:
-    """Energy bookkeeping after eq. 12 to 15 [J], integrated with mid-step speeds.
-
-    E_e      engine work, integral of T_e omega_e (eq. 12, 1st term)
-    E_in     change of kinetic energy of the powertrain inertias E, P, S (eq. 12, 2nd term)
-    E_d_CL, E_d_ACL, E_d_syn  clutch / synchroniser dissipation (eq. 12, 3rd term, eq. 8)
-    E_s      work delivered to the secondary shaft by gear, ACL and cones (eq. 13, 14)
-    E_veh    change of kinetic energy of vehicle and wheels
-    E_spring potential energy change of the half-shafts
-    E_damping, E_rolling, E_brake, E_aero, E_grade  losses / work against the road
-    residual = E_e - (E_in + E_veh + E_spring + dissipations + road terms); closure()
-    is |residual| relative to the energy turned over.
-    """
-
-    __slots__ = ("E_e", "E_e_abs", "E_in", "E_d_CL", "E_d_ACL", "E_d_syn", "E_s", "E_veh",
-                 "E_spring", "E_damping", "E_rolling", "E_brake", "E_aero", "E_grade",
-                 "KE0_pt", "KE0_veh", "PE0")
-
-    def __init__(self):
-        for k in self.__slots__:
-            setattr(self, k, 0.0)
-
-    @property
-    def E_d(self) -> float:
-        return self.E_d_CL + self.E_d_ACL + self.E_d_syn
-
-    @property
-    def residual(self) -> float:
-        return self.E_e - (self.E_in + self.E_veh + self.E_spring + self.E_d + self.E_damping
-                           + self.E_rolling + self.E_brake + self.E_aero + self.E_grade)
-
-    def closure(self) -> float:
-        """|residual| / energy turned over (engine work or, if larger, the sum of all sinks)."""
-        sinks = (abs(self.E_in) + abs(self.E_veh) + abs(self.E_spring) + self.E_d + self.E_damping
-                 + self.E_rolling + self.E_brake + self.E_aero + abs(self.E_grade))
-        denom = max(self.E_e_abs, sinks, 1e-9)
-        return abs(self.residual) / denom
-
-    def as_dict(self) -> dict:
-        d = {k: getattr(self, k) for k in self.__slots__ if not k.endswith("0") and k != "PE0"}
-        d["E_d"] = self.E_d
-        d["residual"] = self.residual
-        d["closure"] = self.closure()
-        return d
-
-
-def _topology(J, a, b, rb, c, tf):
-    """Clusters of the chain for the rigid links a (CL), b (P-S, ratio rb), c (S-W).
-
-    Returns (cE, cP, cS, kE, kP, kS, invJ0..3): cluster index of each body (W is 3),
-    speed ratio of each body to its cluster's reference (rightmost) body, and the
-    inverse equivalent inertia of each cluster.
-    """
-    J_E, J_P, J_S, J_W = J
-    Jc = [0.0, 0.0, 0.0, J_W]
-    if c:
-        cS, kS = 3, tf
-    else:
-        cS, kS = 2, 1.0
-    Jc[cS] += J_S * kS * kS
-    if b:
-        cP, kP = cS, kS * rb
-    else:
-        cP, kP = 1, 1.0
-    Jc[cP] += J_P * kP * kP
-    if a:
-        cE, kE = cP, kP
-    else:
-        cE, kE = 0, 1.0
-    Jc[cE] += J_E * kE * kE
-    inv = [1.0 / j if j > 0.0 else 0.0 for j in Jc]
-    return cE, cP, cS, kE, kP, kS, inv[0], inv[1], inv[2], inv[3]
-
-
-def _merge(J, topo, w, w_stuck=False, tie=False, e_stuck=False):
-    """Momentum-conserving inelastic merge of the speeds w = [E, P, S, W] onto the
-    rigid clusters of ``topo``; a cluster held to ground (wheels stuck, ACL tie-up,
-    stopped engine) comes to rest. Returns the kinetic energy lost (>= 0)."""
-    J_E, J_P, J_S, J_W = J
-    cE, cP, cS, kE, kP, kS = topo[:6]
-    ke0 = 0.5 * (J_E * w[0] ** 2 + J_P * w[1] ** 2 + J_S * w[2] ** 2 + J_W * w[3] ** 2)
-    p = [0.0, 0.0, 0.0, 0.0]
-    jj = [0.0, 0.0, 0.0, 0.0]
-    for Jb, cb, kb, wb in ((J_E, cE, kE, w[0]), (J_P, cP, kP, w[1]), (J_S, cS, kS, w[2]),
-                           (J_W, 3, 1.0, w[3])):
-        p[cb] += Jb * kb * wb
-        jj[cb] += Jb * kb * kb
-    ref = [p[i] / jj[i] if jj[i] > 0 else 0.0 for i in range(4)]
-    if w_stuck:
-        ref[3] = 0.0
-    if tie:
-        ref[cP] = 0.0
-    if e_stuck:
-        ref[cE] = 0.0
-    w[0] = kE * ref[cE]
-    w[1] = kP * ref[cP]
-    w[2] = kS * ref[cS]
-    w[3] = ref[3]
-    ke1 = 0.5 * (J_E * w[0] ** 2 + J_P * w[1] ** 2 + J_S * w[2] ** 2 + J_W * w[3] ** 2)
-    return max(ke0 - ke1, 0.0)
-
-
 class Plant:
     """The driveline plant. See docs/plant.md and docs/INTERFACES.md ("Plant model")."""
 
@@ -204,7 +104,7 @@ class Plant:
         "T_e",
         "T_CL_cap", "p_ACL", "cl_locked", "acl_locked", "w_stuck",
         "_m_cl", "_m_acl", "_m_w", "_e_stuck", "_m_e", "_tie",
-        "rails", "g_mech", "T_oil",
+        "rails", "road", "g_mech", "T_oil",
         # outputs
         "T_e_driver", "T_e_max", "T_e_min", "T_ACL", "T_ACL_cap", "acl_state", "T_CL", "cl_state",
         "v_veh", "a_veh", "engine_state", "interv_state", "gear_engaged", "n_idle_target",
@@ -266,6 +166,7 @@ class Plant:
         self._worn = sy.worn_factor
         self._sync_tol = sy.sync_tol_rpm * RAD_S
         self.rails = Rails(sy, dl.tau, dt)
+        self.road = RoadLoad(v.vehicle)
         self._th = (th.C_oil_J_K, th.h_W_K, th.T_amb_C, th.acl_heat_share)
 
     def _initial_state(self, gear, v0, omega_e0, omega_p0) -> None:
@@ -475,19 +376,13 @@ class Plant:
         cap_e = self.vehicle.engine.stalled_friction_Nm
         sync_tol = self._sync_tol
         C_oil, h_oil, T_amb, heat_share = self._th
-        veh = self.vehicle.vehicle
 
         # ---- inputs constant over this call
         pedal = min(max(drv.pedal, 0.0), 1.0)
         pf = eng.pedal_fraction(pedal)
-        grade = drv.grade
-        m_g = veh.mass_kg * veh.g
-        T_grade = R * m_g * math.sin(grade)                          # at the wheels
-        cap_roll = R * veh.rolling_coeff * m_g * math.cos(grade)
-        cap_brake = veh.brake_torque_per_bar * max(drv.brake_pressure, 0.0)
-        cap_w = cap_roll + cap_brake
-        share_brake = cap_brake / cap_w if cap_w > 0.0 else 0.0
-        k_aero = 0.5 * veh.air_density * veh.CdA_m2 * R * R * R    # T_aero = k_aero w|w|
+        road = self.road
+        road.update(drv.grade, drv.brake_pressure)
+        T_grade, cap_w, share_brake, k_aero = road.T_grade, road.cap_w, road.share_brake, road.k_aero
         ignore = "engine_ignores_intervention" in faults
         rq_type = TQ_NONE if ignore else int(cmd.tq_req_type)
         rq_fast = int(cmd.tq_req_path) == PATH_FAST
@@ -659,7 +554,7 @@ class Plant:
                         T_a = hold / kt
                 if w_stuck and not (tie and cP == 3):
                     hold = Tc[3]
-                    d = breaks_away(hold, cap_w)
+                    d = 0.0 if -cap_w <= hold <= cap_w else breaks_away(hold, cap_w)
                     if d:
                         w_stuck = False                         # vehicle breaks away
                         m_w = d
@@ -689,7 +584,8 @@ class Plant:
                 if cl_lk:
                     Tla = TE - J_E * aE                          # torque the locked CL carries
                     T_cl = Tla
-                    d = breaks_away(Tla, cap_cl * cl_static)
+                    lim = cap_cl * cl_static
+                    d = 0.0 if -lim <= Tla <= lim else breaks_away(Tla, lim)
                     if d:
                         cl_lk = False                           # break-away
                         m_cl = d
@@ -705,7 +601,8 @@ class Plant:
                     Tlb = Tla + TP - J_P * aP                    # torque of the rigid P-S link
                     if acl_lk:
                         T_a = Tlb
-                        d = breaks_away(Tlb, cap_a * acl_static)
+                        lim = cap_a * acl_static
+                        d = 0.0 if -lim <= Tlb <= lim else breaks_away(Tlb, lim)
                         if d:
                             acl_lk = False
                             m_acl = d
@@ -732,20 +629,20 @@ class Plant:
                     if not cl_lk and cap_cl > 1e-3:
                         s = we - wp
                         s1 = s + (aE - aP) * dt
-                        if sticks(s, s1, m_cl, not broke & 1):
+                        if s * s1 <= 0.0 and sticks(s, s1, m_cl, not broke & 1):
                             ev = 1
                     if not ev and not acl_lk and not tie and cap_a > 1e-3:
                         s = wp - tV * ws
                         s1 = s + (aP - tV * aS) * dt
-                        if sticks(s, s1, m_acl, not broke & 2):
+                        if s * s1 <= 0.0 and sticks(s, s1, m_acl, not broke & 2):
                             ev = 2
                     if not ev and not w_stuck and cap_w > 0.0:
                         s1 = ww + aW * dt
-                        if sticks(ww, s1, m_w, not broke & 4):
+                        if ww * s1 <= 0.0 and sticks(ww, s1, m_w, not broke & 4):
                             ev = 3
                     if not ev and stalled and not e_stuck and cE != 3:
                         s1 = we + aE * dt
-                        if sticks(we, s1, m_e, not broke & 8):
+                        if we * s1 <= 0.0 and sticks(we, s1, m_e, not broke & 8):
                             ev = 4
                     if not ev and (blk[0] or blk[1]):
                         for r in (0, 1):
@@ -753,7 +650,7 @@ class Plant:
                                 tj = tau[blk[r] - 1]
                                 s = wp / tj - ws                # cone slip (eq. 10)
                                 s1 = s + (aP / tj - aS) * dt
-                                if sticks(s, s1, 0.0, False):
+                                if s * s1 <= 0.0 and sticks(s, s1, 0.0, False):
                                     ev = 5 + r
                                     break
                     if ev:

@@ -178,3 +178,40 @@ def test_interlock_holds_the_other_rail():
     rl.x[0] = rl.target(1)
     act, ev = run_rail(rl, 1, rl.target(3), 0, wp=0.0, ws=0.0, n=300)
     assert abs(rl.x[1]) == pytest.approx(rl.x_il) and ev[0].kind == "interlock"
+
+
+# ---- road load and the driveline clusters alone
+from plant.driveline import _merge, _topology  # noqa: E402
+from plant.vehicle import RoadLoad  # noqa: E402
+
+
+def test_road_load_on_a_grade_and_with_brakes():
+    v = VEH.vehicle
+    rl = RoadLoad(v)
+    grade = math.atan(0.10)                                     # 10 %
+    rl.update(grade, 20.0)
+    m_g = v.mass_kg * v.g
+    assert rl.T_grade == pytest.approx(v.wheel_radius_m * m_g * math.sin(grade))
+    assert rl.cap_roll == pytest.approx(v.wheel_radius_m * v.rolling_coeff * m_g * math.cos(grade))
+    assert rl.cap_brake == pytest.approx(20.0 * v.brake_torque_per_bar)
+    assert rl.share_brake == pytest.approx(rl.cap_brake / (rl.cap_brake + rl.cap_roll))
+    w = 30.0 / v.wheel_radius_m                                 # 30 m/s
+    F_aero = 0.5 * v.air_density * v.CdA_m2 * 30.0 ** 2
+    assert rl.aero(w) == pytest.approx(F_aero * v.wheel_radius_m) and rl.aero(-w) == -rl.aero(w)
+
+
+def test_merge_conserves_momentum_and_returns_the_loss():
+    J = (0.2, 0.0065, 0.01, 130.0)
+    tf = VEH.driveline.tau_f
+    rb = VEH.driveline.tau[0]
+    topo = _topology(J, True, True, rb, True, tf)                 # everything rigid
+    w = [300.0, 250.0, 250.0 / rb, 250.0 / rb / tf]
+    kE, kP, kS = topo[3:6]
+    p0 = J[0] * kE * w[0] + J[1] * kP * w[1] + J[2] * kS * w[2] + J[3] * w[3]
+    ke0 = 0.5 * sum(j * x * x for j, x in zip(J, w))
+    lost = _merge(J, topo, w)
+    p1 = J[0] * kE * w[0] + J[1] * kP * w[1] + J[2] * kS * w[2] + J[3] * w[3]
+    assert p1 == pytest.approx(p0, rel=1e-12)
+    assert w[0] == w[1] and w[1] == pytest.approx(rb * w[2]) and w[2] == pytest.approx(tf * w[3])
+    assert lost == pytest.approx(ke0 - 0.5 * sum(j * x * x for j, x in zip(J, w)), rel=1e-9)
+    assert lost > 0.0
