@@ -17,13 +17,16 @@ import math
 
 from .events import Event
 
-RPM = 30.0 / math.pi          # rad/s -> rpm
-RAD_S = math.pi / 30.0        # rpm -> rad/s
+from dbc.enums import EngineState, TqReqPath, TqReqType
+from dbc.protocol import RAD_S_PER_RPM as RAD_S, RPM_PER_RAD_S as RPM  # noqa: F401
 
-# DBC value tables (TCU_EngineTorqueReq, ECU_EngineStatus)
-TQ_NONE, TQ_LIMIT_DOWN, TQ_RAISE, TQ_EXACT = 0, 1, 2, 3
-PATH_SLOW, PATH_FAST = 0, 1
-ENG_OFF, ENG_RUNNING, ENG_IDLE_CONTROL, ENG_REV_LIMIT, ENG_STALLED = 0, 1, 2, 3, 4
+# DBC value tables (TCU_EngineTorqueReq, ECU_EngineStatus) as plain ints for the hot path
+TQ_NONE, TQ_LIMIT_DOWN, TQ_RAISE, TQ_EXACT = (int(v) for v in (
+    TqReqType.NONE, TqReqType.LIMIT_DOWN, TqReqType.RAISE, TqReqType.EXACT))
+PATH_SLOW, PATH_FAST = int(TqReqPath.SLOW), int(TqReqPath.FAST)
+ENG_OFF, ENG_RUNNING, ENG_IDLE_CONTROL, ENG_REV_LIMIT, ENG_STALLED = (int(v) for v in (
+    EngineState.OFF, EngineState.RUNNING, EngineState.IDLE_CONTROL, EngineState.REV_LIMIT,
+    EngineState.STALLED))
 
 _N_MAP = 256                  # uniform resampling of the engine curves
 

@@ -28,6 +28,8 @@ from __future__ import annotations
 
 import math
 
+from dbc.enums import ClutchState, SleeveTarget12
+
 from .driveline import Energy, _merge, _topology  # noqa: F401
 from .engine import (ENG_IDLE_CONTROL, ENG_OFF, ENG_REV_LIMIT, ENG_RUNNING, ENG_STALLED,  # noqa: F401
                      PATH_FAST, PATH_SLOW, RAD_S, RPM, TQ_EXACT, TQ_LIMIT_DOWN, TQ_NONE, TQ_RAISE,
@@ -39,8 +41,10 @@ from .vehicle import RoadLoad
 from .params import Vehicle, load_vehicle
 
 # DBC value tables
-CL_OPEN, CL_SLIPPING, CL_LOCKED = 0, 1, 2
-SLEEVE_NEUTRAL, SLEEVE_LOW, SLEEVE_HIGH = 0, 1, 2
+CL_OPEN, CL_SLIPPING, CL_LOCKED = (int(v) for v in (ClutchState.OPEN, ClutchState.SLIPPING,
+                                                   ClutchState.LOCKED))
+SLEEVE_NEUTRAL, SLEEVE_LOW, SLEEVE_HIGH = (int(v) for v in (
+    SleeveTarget12.NEUTRAL, SleeveTarget12.GEAR_1, SleeveTarget12.GEAR_2))
 
 GLAZED_FACTOR = 0.005         # cone friction left on a glazed synchroniser (fault synchro_glazed_*)
 

@@ -15,12 +15,9 @@ neutral while the other is out.
 """
 from __future__ import annotations
 
-import math
-
 from .events import Event
 
-RPM = 30.0 / math.pi
-RAD_S = math.pi / 30.0
+from dbc.protocol import RAD_S_PER_RPM as RAD_S, RPM_PER_RAD_S as RPM
 
 NOTHING, DISENGAGED, ENGAGE = 0, 1, 2
 RAIL_NAMES = ("rail12", "rail34")

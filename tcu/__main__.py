@@ -4,10 +4,11 @@
     CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ python -m tcu --strategy amt
 
 It follows the plant's HIL_Sync (lockstep, default) or runs its own 10 ms clock
-(--realtime), and ends when the plant sends HIL_Sync RunState=STOP.
+(--realtime), and ends when the plant sends HIL_Sync RunState=STOP. ``--xcp`` adds the
+XCP on CAN measurement and calibration slave (docs/xcp.md).
 
 Exit codes: 0 the plant ended the run, 1 a bad calibration / DBC file (one line naming
-the file, the key and the reason), 2 a wrong argument (one line on stderr, ``hil.cli``)
+the file, the key and the reason), 2 a wrong argument (one line on stderr, ``canbus.cli``)
 or the plant went silent, 3 the bus could not be opened or failed, 130 interrupted
 (Ctrl-C), 143 terminated.
 """
@@ -17,7 +18,8 @@ import signal
 import sys
 import time
 
-from hil import cli
+from canbus import cli
+from dbc.protocol import STRATEGY_NAMES
 
 EXIT_OK, EXIT_CONFIG, EXIT_PEER, EXIT_BUS, EXIT_INT, EXIT_TERM = 0, 1, 2, 3, 130, 143
 READY_LINE = "tcu: ready"
@@ -32,7 +34,7 @@ def build_parser() -> cli.ArgumentParser:
     p.add_argument("--calibration", default=None, help="calibration TOML (default tcu/data/calibration.toml)")
     p.add_argument("--dbc", default=None, help="DBC file (default dbc/aclamt.dbc; it must match the "
                    "bus contract, dbc/contract.py)")
-    p.add_argument("--strategy", choices=("acl", "amt", "mt"), default=None,
+    p.add_argument("--strategy", choices=STRATEGY_NAMES, default=None,
                    help="override the calibration's shift strategy")
     p.add_argument("--interface", default=None, help="python-can interface (else $CAN_INTERFACE)")
     p.add_argument("--channel", default=None, help="python-can channel (else $CAN_CHANNEL)")
@@ -44,6 +46,10 @@ def build_parser() -> cli.ArgumentParser:
                    help="real time: write each cycle's wake-up time (monotonic s) to FILE, one a line")
     p.add_argument("--first-timeout", type=cli.positive_float, default=None,
                    help="seconds to wait for the plant at the start (default 120)")
+    p.add_argument("--xcp", action="store_true",
+                   help="XCP on CAN slave for measurement and calibration (ids in dbc/xcp.py, docs/xcp.md)")
+    p.add_argument("--xcp-save", default=None, metavar="FILE",
+                   help="with --xcp: at the end write the working page as a calibration TOML")
     return p
 
 
@@ -54,7 +60,7 @@ def _on_term(signum, frame):
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _on_term)
-    from hil.transport import TransportError, open_bus
+    from canbus.bus import BusOpenError, open_bus
     from tcu import calibration as tcal
     try:
         cal = tcal.load_calibration(args.calibration)
@@ -75,7 +81,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     try:
         bus = open_bus(args.interface, args.channel)
-    except TransportError as e:
+    except BusOpenError as e:
         _say(str(e))
         return EXIT_BUS
     kw = {}
@@ -91,6 +97,12 @@ def main(argv: list[str] | None = None) -> int:
             _say(f"cannot write {args.timing_out}: {e}")
             return EXIT_CONFIG
         kw["wakeup_log"] = timing
+    xcp = None
+    if args.xcp:
+        from tcu.xcp.attach import attach
+        bus = xcp = attach(node, bus)
+        from dbc import xcp as xcp_ids
+        _say(f"XCP slave on CAN ids {xcp_ids.CRO_ID:#05x} (commands) / {xcp_ids.DTO_ID:#05x} (responses, DAQ)")
     loop = tnode.RealtimeTcu(node, bus, **kw) if args.realtime else tnode.LockstepFollower(node, bus, **kw)
     mode = "real time" if args.realtime else "lockstep"
     print(f"{READY_LINE} ({mode}, strategy {args.strategy or 'from calibration'}) on "
@@ -125,6 +137,8 @@ def main(argv: list[str] | None = None) -> int:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         if timing is not None:
             timing.close()
+        if xcp is not None:
+            _xcp_end(xcp, args.xcp_save)
         fails = {n: {str(r): c for r, c in d.items()} for n, d in node.codec.failures.items()}
         if fails:
             _say(f"frames refused: {fails}")
@@ -133,6 +147,20 @@ def main(argv: list[str] | None = None) -> int:
         except Exception:
             pass
     return code
+
+
+def _xcp_end(xcp, save: str | None) -> None:
+    s = xcp.slave
+    _say(f"XCP: {s.commands} commands, {s.errors} refused, {s.image.writes} calibration writes, "
+         f"{s.daq_packets} DAQ packets" + (f", {s.internal_errors} internal errors (last: "
+                                           f"{s.last_internal_error})" if s.internal_errors else ""))
+    if save:
+        try:
+            with open(save, "w") as f:
+                f.write(s.image.to_toml())
+            _say(f"XCP: working page saved as {save}")
+        except OSError as e:
+            _say(f"XCP: cannot write {save}: {e.strerror or e}")
 
 
 if __name__ == "__main__":
