@@ -20,6 +20,17 @@ from canbus import cli
 from dbc.protocol import STRATEGY_NAMES
 
 
+def _add_set(p) -> None:
+    """--set KEY=VALUE: the plant's tolerance keys (plant.tolerances), listed in the help."""
+    import argparse
+    from plant.tolerances import help_text
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a tolerance or condition for the plant (repeatable; over the "
+                   "scenario's [set] table); keys below")
+    p.epilog = help_text()
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+
+
 def _add_run(sub) -> None:
     p = sub.add_parser("run", help="plant and TCU as processes on a bus, with a shift report")
     p.add_argument("--scenario", default=None, help="shipped name or TOML path (default full_acceleration)")
@@ -36,6 +47,7 @@ def _add_run(sub) -> None:
     p.add_argument("--realtime", action="store_true", help="wall-clock paced instead of lockstep")
     p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/SCENARIO)")
     p.add_argument("--check", action="store_true", help="exit 4 if a target of the report fails")
+    _add_set(p)
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
     p.set_defaults(func=_do_run)
 
@@ -45,7 +57,7 @@ def _do_run(args) -> int:
     res = runner.run(runner.RunOptions(
         scenario=args.scenario, vehicle=args.vehicle, calibration=args.calibration,
         strategy=args.strategy, transport=args.transport, realtime=args.realtime,
-        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc))
+        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc, sets=tuple(args.set)))
     if res.code == 0 and args.check and res.report is not None:
         if not all(c["pass"] for c in res.report.get("targets", [])):
             return runner.EXIT_TARGETS
@@ -59,6 +71,7 @@ def _add_compare(sub) -> None:
     p.add_argument("--vehicle", default=None)
     p.add_argument("--calibration", default=None)
     p.add_argument("--quiet", action="store_true")
+    _add_set(p)
     p.set_defaults(func=_do_compare)
 
 
@@ -67,12 +80,13 @@ def _do_compare(args) -> int:
     # the files once, before three runs each refuse them
     try:
         runner.validate_inputs(runner.RunOptions(scenario=runner.COMPARE_SCENARIOS[0][1],
-                                                 vehicle=args.vehicle, calibration=args.calibration))
+                                                 vehicle=args.vehicle, calibration=args.calibration,
+                                                 sets=tuple(args.set)))
     except runner.RunError as e:
         runner.say(str(e))
         return e.code
     return runner.compare(args.out, transport=args.transport, quiet=args.quiet,
-                          vehicle=args.vehicle, calibration=args.calibration)
+                          vehicle=args.vehicle, calibration=args.calibration, sets=args.set)
 
 
 def _add_report(sub) -> None:

@@ -58,6 +58,7 @@ class RunOptions:
     quiet: bool = False
     echo_timeout_s: float | None = None
     dbc: str | None = None                # a DBC file instead of dbc/aclamt.dbc (both children)
+    sets: tuple[str, ...] = ()            # --set KEY=VALUE tolerances (plant.tolerances)
     extra_env: dict[str, str] = field(default_factory=dict)
 
 
@@ -268,9 +269,10 @@ def say(text: str) -> None:
 def validate_inputs(opts: RunOptions) -> scn.Scenario:
     """Load the scenario and check the vehicle and calibration files before any process
     starts; a bad one raises RunError naming the key and the reason."""
+    from plant.tolerances import ToleranceError
     try:
-        sc = scn.load(opts.scenario)
-    except scn.ScenarioError as e:
+        sc = scn.with_settings(scn.load(opts.scenario), opts.sets)
+    except (scn.ScenarioError, ToleranceError) as e:
         raise RunError(f"refused: {e}", EXIT_CONFIG) from None
     from plant.model import FAULTS as plant_faults
     for i, f in enumerate(sc.faults):
@@ -372,6 +374,8 @@ def run(opts: RunOptions) -> RunResult:
             plant_argv += ["--echo-timeout", str(opts.echo_timeout_s)]
         if opts.dbc:
             plant_argv += ["--dbc", str(opts.dbc)]
+        for item in opts.sets:
+            plant_argv += ["--set", str(item)]
         from tcu.__main__ import READY_LINE
         tcu = Child("tcu", tcu_argv, env, out / "tcu.log", ready_marker=READY_LINE)
         children.append(tcu)
@@ -602,14 +606,14 @@ COMPARE_SCENARIOS = (("acl", "full_acceleration"), ("amt", "full_acceleration_am
 
 
 def compare(out: str | Path | None = None, transport: str = "auto", quiet: bool = False,
-            vehicle: str | None = None, calibration: str | None = None) -> int:
+            vehicle: str | None = None, calibration: str | None = None, sets=()) -> int:
     from hil import plot
     out = Path(out or Path(DEFAULT_OUT) / "compare")
     out.mkdir(parents=True, exist_ok=True)
     runs, reports, worst = {}, {}, EXIT_OK
     for strat, name in COMPARE_SCENARIOS:
         res = run(RunOptions(scenario=name, strategy=strat, transport=transport, out=str(out / strat),
-                             quiet=True, vehicle=vehicle, calibration=calibration))
+                             quiet=True, vehicle=vehicle, calibration=calibration, sets=tuple(sets)))
         if not quiet:
             say(f"{strat}: {'done' if res.code == EXIT_OK else f'failed (code {res.code})'}, "
                 f"files in {out / strat}")

@@ -12,6 +12,7 @@ case once the run has started.
 """
 from __future__ import annotations
 
+import argparse
 import signal
 import sys
 import time
@@ -43,7 +44,13 @@ def build_parser() -> cli.ArgumentParser:
                    "without it (default 2)")
     p.add_argument("--startup-timeout", type=cli.positive_float, default=None,
                    help="lockstep: seconds to wait for the TCU at the start (default 60)")
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a tolerance or condition (repeatable; over the scenario's [set] table); "
+                   "the keys are listed below")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
+    from plant.tolerances import help_text
+    p.epilog = help_text()
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
     return p
 
 
@@ -56,9 +63,10 @@ def main(argv: list[str] | None = None) -> int:
     signal.signal(signal.SIGTERM, _on_term)
     from plant import scenario as scn
     from canbus.bus import BusOpenError, open_bus
+    from plant.tolerances import ToleranceError
     try:
-        sc = scn.load(args.scenario)
-    except scn.ScenarioError as e:
+        sc = scn.with_settings(scn.load(args.scenario), args.set)
+    except (scn.ScenarioError, ToleranceError) as e:
         _say(f"refused: {e}")
         return EXIT_CONFIG
     from plant import params

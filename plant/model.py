@@ -27,6 +27,7 @@ This module has no dependency on the CAN layer.
 from __future__ import annotations
 
 import math
+from collections import deque
 
 from dbc.enums import ClutchState, SleeveTarget12
 
@@ -39,6 +40,7 @@ from .friction import breaks_away, sticks
 from .sleeves import DISENGAGED, ENGAGE, RAIL_NAMES, Rails
 from .vehicle import RoadLoad
 from .params import Vehicle, load_vehicle
+from .tolerances import Tolerances
 
 # DBC value tables
 CL_OPEN, CL_SLIPPING, CL_LOCKED = (int(v) for v in (ClutchState.OPEN, ClutchState.SLIPPING,
@@ -100,6 +102,7 @@ class Plant:
         "vehicle", "dt", "cmd", "driver", "energy", "events", "faults", "fault_params",
         "_J", "_tau", "_tau_V", "_tau_f", "_R", "_comp", "_k_ds", "_c_ds",
         "engine", "_a_cl", "_a_acl", "_w_idle",
+        "tolerances", "_mu_acl", "_mu_cl", "_n_delay", "_rq_line",
         "_cl_max", "_cl_static", "_k_acl", "_acl_static", "_p_kiss", "_p_max", "_acl_Tmax",
         "_acl_drag", "_x_blk", "_x_eng", "_k_cone",
         "_blk_holds_ratio", "_worn", "_sync_tol", "_th",
@@ -117,9 +120,13 @@ class Plant:
     )
 
     def __init__(self, vehicle: Vehicle | None = None, dt: float = 0.001, gear: int = 1,
-                 v0: float = 0.0, omega_e0: float | None = None, omega_p0: float | None = None):
+                 v0: float = 0.0, omega_e0: float | None = None, omega_p0: float | None = None,
+                 tolerances: Tolerances | None = None):
         if vehicle is None:
             vehicle = load_vehicle()
+        tol = tolerances if tolerances is not None else Tolerances()
+        vehicle = tol.apply_vehicle(vehicle)
+        self.tolerances = tol
         if not dt > 0:
             raise ValueError("dt must be > 0")
         if gear not in (0, 1, 2, 3, 4, 5):
@@ -155,6 +162,13 @@ class Plant:
         self._cl_max = cl.T_max_Nm
         self._cl_static = cl.static_factor
         self._k_acl = v.k_ACL                       # Nm/Pa at mu_kinetic
+        # the truth the TCU does not know (plant.tolerances): the actuators use the
+        # nominal maps, the friction elements transmit mu_scale times that
+        tol = self.tolerances
+        self._mu_acl = tol.get("acl.mu_scale")
+        self._mu_cl = tol.get("clutch.mu_scale")
+        self._n_delay = int(round(tol.get("engine.delay_s") / dt))
+        self._rq_line = deque([(TQ_NONE, False, 0.0)] * self._n_delay)
         self._acl_static = acl.mu_static / acl.mu_kinetic
         self._p_kiss = acl.p_kiss_bar * 1e5
         self._p_max = acl.p_max_bar * 1e5
@@ -375,7 +389,10 @@ class Plant:
         eng_step = eng.step
         a_cl, a_acl = self._a_cl, self._a_acl
         w_stall = eng.w_stall
-        cl_static, acl_static, k_acl, p_kiss = self._cl_static, self._acl_static, self._k_acl, self._p_kiss
+        cl_static, acl_static, p_kiss = self._cl_static, self._acl_static, self._p_kiss
+        k_acl = self._k_acl * self._mu_acl            # true capacity per pascal
+        mu_cl = self._mu_cl
+        n_delay, rq_line = self._n_delay, self._rq_line
         acl_drag = self._acl_drag
         cap_e = self.vehicle.engine.stalled_friction_Nm
         sync_tol = self._sync_tol
@@ -456,7 +473,13 @@ class Plant:
 
         for _ in range(steps):
             # ======== engine and its ECU
-            T_e = eng_step(we, m_e, pf, w_idle, rq_type, rq_fast, rq_val, _settle, events, k * dt)
+            if n_delay and not _settle:
+                # ECU dead time: it acts on the request it received engine.delay_s ago
+                rq_line.append((rq_type, rq_fast, rq_val))
+                d_type, d_fast, d_val = rq_line.popleft()
+                T_e = eng_step(we, m_e, pf, w_idle, d_type, d_fast, d_val, False, events, k * dt)
+            else:
+                T_e = eng_step(we, m_e, pf, w_idle, rq_type, rq_fast, rq_val, _settle, events, k * dt)
 
             # ======== actuators
             if not cl_frozen:
@@ -464,6 +487,7 @@ class Plant:
             if not p_frozen:
                 p_acl += (p_tgt - p_acl) * a_acl                 # ACL pressure lag
             cap_a = k_acl * (p_acl - p_kiss) if p_acl > p_kiss else 0.0
+            cap_ct = cap_cl * mu_cl                              # true CL capacity
             # ======== torques of the non-rigid elements and the rigid clusters
             broke = 0                     # elements that broke away in this step (bits CL, ACL, W, E)
             for _it in range(20):
@@ -475,7 +499,7 @@ class Plant:
                 if not cl_lk:
                     s = we - wp
                     sg = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else m_cl)
-                    T_cl = cap_cl * sg
+                    T_cl = cap_ct * sg
                     TE -= T_cl
                     TP += T_cl
                 if not acl_lk and not tie:
@@ -588,7 +612,7 @@ class Plant:
                 if cl_lk:
                     Tla = TE - J_E * aE                          # torque the locked CL carries
                     T_cl = Tla
-                    lim = cap_cl * cl_static
+                    lim = cap_ct * cl_static
                     d = 0.0 if -lim <= Tla <= lim else breaks_away(Tla, lim)
                     if d:
                         cl_lk = False                           # break-away
@@ -630,7 +654,7 @@ class Plant:
                     # the element's loss, then the stuck mode is solved again (it breaks away
                     # there if it cannot hold). Friction never does positive work.
                     ev = 0
-                    if not cl_lk and cap_cl > 1e-3:
+                    if not cl_lk and cap_ct > 1e-3:
                         s = we - wp
                         s1 = s + (aE - aP) * dt
                         if s * s1 <= 0.0 and sticks(s, s1, m_cl, not broke & 1):
@@ -674,7 +698,7 @@ class Plant:
                         elif ev == 1:
                             cl_lk = True
                             m_cl = 0.0
-                            events.append(Event((k + 1) * dt, "lock_up", "CL", cap_cl))
+                            events.append(Event((k + 1) * dt, "lock_up", "CL", cap_ct))
                         elif ev == 2 and g:
                             tie = True                          # shafts to rest, ACL in gear
                             m_acl = 0.0

@@ -196,8 +196,12 @@ class PlantNode:
         self.codec = codec
         self.scenario = scenario
         self.vehicle = vehicle if vehicle is not None else plant_params.load_vehicle(None)
+        from plant.tolerances import Tolerances
+        self.tolerances = Tolerances(scenario.settings)
+        self.grade_offset_pct = self.tolerances.get("road.grade_pct")
         factory = model_factory or plant_model.Plant
-        self.model = factory(self.vehicle, dt=PLANT_DT_S, gear=scenario.gear0, v0=scenario.v0_mps)
+        kw = {"tolerances": self.tolerances} if scenario.settings else {}
+        self.model = factory(self.vehicle, dt=PLANT_DT_S, gear=scenario.gear0, v0=scenario.v0_mps, **kw)
         self.runmode = runmode
         self.ranges = _Ranges(codec.db)           # the ranges of the DBC in use
         self.tau5 = _tau5(self.vehicle)
@@ -244,7 +248,10 @@ class PlantNode:
         d = self.model.driver
         d.pedal = self.scenario.pedal(t)
         d.brake_pressure = self.scenario.brake_pressure_bar(t)
-        d.grade = self.scenario.grade_rad(t)
+        if self.grade_offset_pct:
+            d.grade = math.atan((self.scenario.grade_pct(t) + self.grade_offset_pct) / 100.0)
+        else:
+            d.grade = self.scenario.grade_rad(t)
 
     def _update_plant_faults(self, t: float) -> None:
         for i, f in enumerate(self.scenario.faults):

@@ -52,6 +52,8 @@ File format (all keys but ``name`` and ``duration_s`` optional)::
     strategy = "amt"              # strategy in effect after the reaction (ACL fallback)
     quiet_until_s = 6.0           # no fault code before this time
     upshifts_min = 1              # completed upshifts the run must still have
+    [set]                         # tolerances and conditions (plant.tolerances; --set wins)
+    "acl.mu_scale" = 1.25         # e.g. the ACL's true friction 25 % above nominal
     recover_within_s = 1.5        # LIMP: back in DRIVE this long after the fault code cleared
     ecu_release_within_s = 0.08   # a killed TCU: engine back to the driver's demand ...
     acl_release_within_s = 0.3    # ... and ACL capacity under 2 Nm, from its last frame
@@ -61,9 +63,12 @@ from __future__ import annotations
 import bisect
 import math
 import tomllib
+import dataclasses
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
+
+from . import tolerances
 
 SCENARIO_DIR = Path(__file__).with_name("scenarios")
 DEFAULT_SCENARIO = "full_acceleration"
@@ -87,7 +92,7 @@ SPEED_RANGE_KPH = (0.0, 250.0)
 GEAR_RANGE = (0, 5)
 
 _TOP_KEYS = {"name", "description", "duration_s", "strategy", "initial", "driver", "faults", "targets",
-             "expect"}
+             "expect", "set"}
 _INITIAL_KEYS = {"speed_kph", "gear"}
 _DRIVER_KEYS = {"pedal_pct", "brake_bar", "grade_pct"}
 _FAULT_KEYS = {"kind", "message", "name", "t_start_s", "duration_s", "params", "node", "at_phase"}
@@ -206,6 +211,7 @@ class Scenario:
     source: str = "<memory>"
     targets: bool = False         # check the full-acceleration targets (issue 5, point 6)
     expect: Expect | None = None  # the expected reaction to the faults (hil/expect.py)
+    settings: dict = field(default_factory=dict)   # [set]: tolerances (plant.tolerances)
 
     @property
     def kills(self) -> tuple[Fault, ...]:
@@ -242,6 +248,7 @@ class Scenario:
             "faults": [f.to_dict() for f in self.faults],
             "targets": self.targets,
             "expect": self.expect.to_dict() if self.expect is not None else None,
+            "set": dict(self.settings),
             "source": self.source,
         }
 
@@ -450,10 +457,29 @@ def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
     if "expect" in data:
         expect = _expect(data["expect"], faults, err, number, unknown)
 
+    settings: dict = {}
+    if "set" in data:
+        if not isinstance(data["set"], dict):
+            raise err("set", "must be a table of tolerance keys (plant.tolerances)")
+        try:
+            settings = tolerances.check_table(data["set"])
+        except tolerances.ToleranceError as e:
+            raise err("set." + e.key, str(e).split(": ", 1)[1]) from None
+
     return Scenario(name=name.strip(), description=description, duration_s=duration,
                     strategy=strategy, speed0_kph=speed0, gear0=gear0v,
                     pedal_pct=pedal, brake_bar=brake, grade_pct=grade,
-                    faults=tuple(faults), source=source, targets=targets, expect=expect)
+                    faults=tuple(faults), source=source, targets=targets, expect=expect,
+                    settings=settings)
+
+
+def with_settings(sc: Scenario, sets) -> Scenario:
+    """The scenario with command-line ``--set KEY=VALUE`` items over its [set] table;
+    a bad item raises plant.tolerances.ToleranceError (one line naming the key)."""
+    extra = tolerances.parse_sets(sets)
+    if not extra:
+        return sc
+    return dataclasses.replace(sc, settings={**sc.settings, **extra})
 
 
 def _expect(raw: Any, faults: list[Fault], err, number, unknown) -> Expect:

@@ -1,0 +1,152 @@
+"""Tolerances and conditions as data (issue 13 point 7; DESIGN.md "Truth and knowledge").
+
+Every tolerance of the car and every condition of the road is a key with a unit, a
+range, a default and a meaning. They are set with ``--set KEY=VALUE`` (repeatable) on
+``python -m plant``, ``hil run`` and ``hil compare``, or in a scenario file's ``[set]``
+table (the command line wins). The plant holds the truth they describe; the TCU only
+ever sees the bus, so a tolerance shows up as a torque or speed error, as on a car.
+
+    from plant.tolerances import REGISTRY, parse_sets, Tolerances
+    tol = Tolerances(parse_sets(["acl.mu_scale=1.25", "road.grade_pct=8"]))
+    vehicle = tol.apply_vehicle(vehicle)        # keys that are vehicle-file values
+    Plant(vehicle, tolerances=tol)              # keys the model applies itself
+
+A bad key or value raises :class:`ToleranceError`, whose message is one line naming it.
+"""
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+from typing import Any
+
+
+class ToleranceError(ValueError):
+    """An unknown key or a bad value; ``str(e)`` is one line naming the key."""
+
+    def __init__(self, key: str, reason: str):
+        self.key = key
+        super().__init__(f"--set {key}: {reason}")
+
+
+@dataclass(frozen=True)
+class Key:
+    name: str
+    unit: str
+    lo: float
+    hi: float
+    default: float | None      # None: the vehicle file's value
+    meaning: str
+    vehicle_key: str | None = None   # a vehicle-file value (plant.params.with_overrides)
+
+    def check(self, raw: Any) -> float:
+        if isinstance(raw, bool):
+            raise ToleranceError(self.name, f"must be a number in [{self.lo:g}, {self.hi:g}] {self.unit}")
+        try:
+            v = float(raw)
+        except (TypeError, ValueError):
+            raise ToleranceError(self.name, f"{raw!r} is not a number (range [{self.lo:g}, "
+                                            f"{self.hi:g}] {self.unit})") from None
+        if not math.isfinite(v) or not self.lo <= v <= self.hi:
+            raise ToleranceError(self.name, f"{raw!r} is outside [{self.lo:g}, {self.hi:g}] {self.unit}")
+        return v
+
+
+_KEYS = (
+    Key("acl.mu_scale", "-", 0.5, 1.5, 1.0,
+        "true wet friction coefficient of the ACL over the nominal one the valve map (and the "
+        "TCU's calibration) assumes: the commanded torque becomes pressure by the nominal map, "
+        "the pack transmits mu_scale times it"),
+    Key("clutch.mu_scale", "-", 0.5, 1.5, 1.0,
+        "true dry friction coefficient of the main clutch over the nominal one: the release "
+        "actuator is positioned for the commanded capacity, the clutch holds mu_scale times it"),
+    Key("engine.delay_s", "s", 0.0, 0.2, 0.0,
+        "dead time of the engine ECU on TCU torque requests (air and spark path alike; a "
+        "combustion event at 3000 rpm in a 4-cylinder is 10 ms)"),
+    Key("oil.temp_C", "degC", -40.0, 150.0, None,
+        "gearbox oil temperature at the start (vehicle file thermal.T_oil_init_C)",
+        vehicle_key="thermal.T_oil_init_C"),
+    Key("road.grade_pct", "%", -40.0, 40.0, 0.0,
+        "road grade added to the scenario's grade profile (positive uphill)"),
+    Key("vehicle.mass_kg", "kg", 800.0, 3500.0, None,
+        "vehicle mass incl. load (vehicle file vehicle.mass_kg)", vehicle_key="vehicle.mass_kg"),
+)
+
+#: every key, by name
+REGISTRY: dict[str, Key] = {k.name: k for k in _KEYS}
+
+
+def check(key: str, raw: Any) -> float:
+    """The value of one key, validated; ToleranceError names an unknown key."""
+    spec = REGISTRY.get(key)
+    if spec is None:
+        raise ToleranceError(key, "unknown key (known: " + ", ".join(REGISTRY) + ")")
+    return spec.check(raw)
+
+
+def parse_sets(items) -> dict[str, float]:
+    """``["KEY=VALUE", ...]`` (command line) -> validated {key: value}; a later repeat wins."""
+    out: dict[str, float] = {}
+    for item in items or ():
+        key, sep, raw = str(item).partition("=")
+        key = key.strip()
+        if not sep or not key:
+            raise ToleranceError(str(item), "expected KEY=VALUE")
+        out[key] = check(key, raw.strip())
+    return out
+
+
+def check_table(table: dict) -> dict[str, float]:
+    """A scenario file's ``[set]`` table (dotted keys may come nested) -> {key: value}."""
+    flat: dict[str, Any] = {}
+
+    def walk(prefix: str, d: dict) -> None:
+        for k, v in d.items():
+            name = f"{prefix}.{k}" if prefix else str(k)
+            if isinstance(v, dict):
+                walk(name, v)
+            else:
+                flat[name] = v
+    walk("", table)
+    return {k: check(k, v) for k, v in flat.items()}
+
+
+class Tolerances:
+    """Resolved values of every key (defaults filled in)."""
+
+    __slots__ = ("values",)
+
+    def __init__(self, values: dict[str, float] | None = None):
+        values = dict(values or {})
+        for k, v in values.items():
+            check(k, v)
+        self.values = values
+
+    def get(self, key: str, vehicle=None) -> float:
+        """The value of key: as set, else its default (or the vehicle file's value)."""
+        spec = REGISTRY[key]
+        if key in self.values:
+            return self.values[key]
+        if spec.default is None and vehicle is not None and spec.vehicle_key:
+            sec, name = spec.vehicle_key.split(".")
+            return getattr(getattr(vehicle, sec), name)
+        return spec.default
+
+    def apply_vehicle(self, vehicle):
+        """The vehicle with the keys that are vehicle-file values set."""
+        over = {REGISTRY[k].vehicle_key: v for k, v in self.values.items() if REGISTRY[k].vehicle_key}
+        if not over:
+            return vehicle
+        from .params import with_overrides
+        return with_overrides(vehicle, over)
+
+    def as_dict(self) -> dict[str, float]:
+        return dict(self.values)
+
+
+def help_text() -> str:
+    """One line per key: name, unit, range, default, meaning (for --help and docs)."""
+    lines = ["tolerance keys for --set KEY=VALUE (repeatable; a scenario's [set] table too):"]
+    for k in _KEYS:
+        d = "vehicle file" if k.default is None else f"{k.default:g}"
+        lines.append(f"  {k.name} [{k.unit}] {k.lo:g}..{k.hi:g}, default {d}: {k.meaning}")
+    return "\n".join(lines)
