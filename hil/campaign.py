@@ -17,7 +17,7 @@ The campaign file (docs/campaign.md has the whole format):
     method = "lhs"                                 # or "random"
     n = 8
     seed = 1
-    ranges = { "engine.delay_s" = [0.0, 0.04], "road.surface" = ["dry", "wet"] }
+    ranges = { "engine.delay_s" = [0.0, 0.04], "oil.temp_C" = [20.0, 120.0] }
 
 Points = scenarios x vehicles x calibrations x grid x samples x repeats. A point's inputs
 (the TEXT of its scenario, vehicle and calibration files, its keys, its repeat, the
@@ -78,71 +78,23 @@ class CampaignError(ValueError):
     """A campaign file, or an argument, that cannot be run; the message is one line."""
 
 
-# ----------------------------------------------------- adapter: --set tolerance keys
-# >>> ADAPTER (issue 13, branch ``plant``): the --set registry of the plant's tolerances.
-# When ``plant.tolerances`` exists it is the one judge of a key and its value; until then
-# a minimal local check of the keys issue 13 names (the ranges are this file's guess).
-# A run only takes the keys where hil.runner.RunOptions has a ``set`` field.
-_LOCAL_SET_KEYS: dict[str, tuple[str, Any, Any]] = {
-    # key: (kind, low or choices, high)
-    "acl.mu_scale": ("float", 0.3, 3.0), "clutch.mu_scale": ("float", 0.3, 3.0),
-    "engine.delay_s": ("float", 0.0, 0.5), "oil.temp_C": ("float", -40.0, 200.0),
-    "road.surface": ("choice", ("dry", "wet", "snow", "ice"), None),
-    "road.mu": ("float", 0.05, 2.0), "road.grade_pct": ("float", -40.0, 40.0),
-    "vehicle.mass_kg": ("float", 500.0, 5000.0), "driveline.backlash_deg": ("float", 0.0, 20.0),
-    "sensors.seed": ("int", 0, 2**31 - 1),
-}
-
-
-def _registry():
-    try:
-        from plant import tolerances  # type: ignore[attr-defined]
-    except ImportError:
-        return None
-    return tolerances
-
-
+# --------------------------------------------------------- --set tolerance keys
+# The plant's registry (plant.tolerances: unit, range, default per key) judges every key
+# and value; a run takes them as RunOptions.sets ("KEY=VALUE", as on the command line).
 def check_set(key: str, value: Any) -> Any:
     """The value of a --set key as a run takes it, or CampaignError naming the key."""
-    reg = _registry()
-    if reg is not None:
-        for fn in ("check", "validate", "parse_value", "coerce"):
-            f = getattr(reg, fn, None)
-            if callable(f):
-                try:
-                    out = f(key, value)
-                except Exception as e:  # the registry's own message names key and range
-                    raise CampaignError(f"--set key {key!r}: {e}") from None
-                return value if out is None else out
-    spec = _LOCAL_SET_KEYS.get(key)
-    if spec is None:
-        raise CampaignError(f"--set key {key!r}: unknown (known: {', '.join(sorted(_LOCAL_SET_KEYS))})")
-    kind, lo, hi = spec
-    if kind == "choice":
-        if value not in lo:
-            raise CampaignError(f"--set key {key!r}: {value!r} is not one of {', '.join(lo)}")
-        return value
-    if isinstance(value, bool) or not isinstance(value, (int, float)) or \
-            (kind == "int" and not float(value).is_integer()):
-        raise CampaignError(f"--set key {key!r}: {value!r} is not {'an integer' if kind == 'int' else 'a number'}")
-    if not (lo <= value <= hi):
-        raise CampaignError(f"--set key {key!r}: {value!r} is out of range [{lo}, {hi}]")
-    return int(value) if kind == "int" else float(value)
+    from plant.tolerances import ToleranceError, check
+    try:
+        return _fmt_value(check(key, value))
+    except ToleranceError as e:          # "--set KEY: reason" (range and unit included)
+        raise CampaignError(str(e)) from None
 
 
 def run_set_kwargs(values: dict[str, Any]) -> dict[str, Any]:
     """RunOptions keyword arguments that carry the --set keys (empty without keys)."""
     if not values:
         return {}
-    from dataclasses import fields
-    from hil.runner import RunOptions
-    names = {f.name for f in fields(RunOptions)}
-    for name in ("set", "set_values", "tolerances"):
-        if name in names:
-            return {name: dict(values)}
-    raise CampaignError("--set keys need the plant's tolerance registry (issue 13), which this "
-                        "tree's runner does not take yet: use vehicle, calibration and scenario axes")
-# <<< ADAPTER
+    return {"sets": tuple(f"{k}={v}" for k, v in sorted(values.items()))}
 
 
 # ----------------------------------------------------------------------- the file
@@ -437,7 +389,8 @@ def from_dict(raw: dict[str, Any], path: Path, transport: str | None = None,
             for srow in (srows or [[]]):
                 kv = list(zip(gkeys, gvals)) + list(zip(skeys, srow))
                 for rep in range(repeats):
-                    kvr = kv + ([(seed_key, rep)] if seed_key else [])
+                    kvr = kv + ([(seed_key, _check_key_value(seed_key, rep, src, "key 'repeat_seed_key'"))]
+                                if seed_key else [])
                     cal_ov = tuple(sorted((k[len(CAL_PREFIX):], x) for k, x in kvr if k.startswith(CAL_PREFIX)))
                     sets = tuple(sorted((k, x) for k, x in kvr if not k.startswith(CAL_PREFIX)))
                     points.append(Point(s, v, c, cal_ov, sets, rep, transport, strategy))
@@ -446,11 +399,6 @@ def from_dict(raw: dict[str, Any], path: Path, transport: str | None = None,
         if p.cal_overrides and (p.calibration.label, p.cal_overrides) not in checked:
             checked.add((p.calibration.label, p.cal_overrides))
             _derived_calibration(p)
-    if any(p.set_values for p in points):
-        try:
-            run_set_kwargs(dict(next(p.set_values for p in points if p.set_values)))
-        except CampaignError as e:
-            raise CampaignError(f"campaign {src}: {e}") from None
     axes = [a for a, vals in (("scenario", scen), ("vehicle", vehs), ("calibration", cals)) if len(vals) > 1]
     axes += gkeys + skeys + ([seed_key] if seed_key else []) + (["repeat"] if repeats > 1 and not seed_key else [])
     plot = raw.get("plot") or {}

@@ -168,8 +168,8 @@ def test_serial_pool_and_dask_give_the_same_results_point_by_point(tmp_path):
     ('scenarios = []\n', "key 'scenarios' is empty"),
     ('scenarios = ["one_upshift"]\n[grid]\n"calibration.sync.kp" = []\n', "empty grid"),
     ('scenarios = ["one_upshift"]\n[grid]\n"calibration.sync.kp" = [2.0, 500.0]\n', "sync.kp"),
-    ('scenarios = ["one_upshift"]\n[grid]\n"acl.mu_scale" = [1.0, 7.5]\n', "'acl.mu_scale'"),
-    ('scenarios = ["one_upshift"]\n[grid]\n"acl.no_such_key" = [1.0]\n', "'acl.no_such_key'"),
+    ('scenarios = ["one_upshift"]\n[grid]\n"acl.mu_scale" = [1.0, 7.5]\n', "--set acl.mu_scale: 7.5"),
+    ('scenarios = ["one_upshift"]\n[grid]\n"acl.no_such_key" = [1.0]\n', "--set acl.no_such_key: unknown"),
     ('scenarios = ["no_such_scenario"]\n', "no_such_scenario"),
     ('scenarios = ["one_upshift"]\nvehicles = ["missing.toml"]\n', "missing.toml"),
     ('scenarios = ["one_upshift"]\n[sample]\nn = 0\nranges = {"calibration.sync.kp" = [1.0, 2.0]}\n',
@@ -189,7 +189,7 @@ def test_a_bad_campaign_file_is_one_line_and_loses_nothing(tmp_path, capsys, tex
 
 
 def test_an_out_of_range_tolerance_is_refused_before_any_run(tmp_path):
-    with pytest.raises(cp.CampaignError, match=r"'acl.mu_scale'.*7.5"):
+    with pytest.raises(cp.CampaignError, match=r"acl.mu_scale: 7.5 is outside \[0.5, 1.5\]"):
         cp.load(_file(tmp_path, 'scenarios = ["one_upshift"]\n[grid]\n"acl.mu_scale" = [7.5]\n'))
 
 
@@ -261,3 +261,24 @@ def test_a_campaign_killed_midway_keeps_whole_files_and_resumes(tmp_path):
         assert json.loads(d.read_text())["code"] == 0         # whole, never half a file
     o = cp.execute(cp.load(f), out, cp.SerialExecutor(), resume=True)
     assert (o.code, o.resumed, o.run_now, o.missing) == (0, len(done), 3 - len(done), 0)
+
+
+def test_a_tolerance_axis_reaches_the_plant_and_its_command_reproduces_the_point(tmp_path, capsys):
+    f = _file(tmp_path, 'name = "mu"\nscenarios = ["one_upshift"]\n[grid]\n"acl.mu_scale" = [0.75, 1.25]\n')
+    out = tmp_path / "out"
+    assert cp.run_file(f, workers=1, out=out, quiet=True) == 0
+    recs = [json.loads(l) for l in (out / "results.jsonl").read_text().splitlines()]
+    assert [r["axes"]["acl.mu_scale"] for r in recs] == [0.75, 1.25]
+    assert [r["report"].get("set") for r in recs] == [{"acl.mu_scale": 0.75}, {"acl.mu_scale": 1.25}]
+    a, b = (r["report"]["shifts"][0]["min_accel_gearless_mps2"] for r in recs)
+    assert abs(a - b) > 0.1     # the ACL transmits another torque than the TCU assumes
+    summary = (out / "summary.md").read_text()
+    cmd = next(l for l in summary.splitlines() if recs[0]["key"] in l and "hil run" in l).strip().strip("`")
+    assert "--set acl.mu_scale=0.75" in cmd
+    argv = cmd.split()[3:]
+    argv[argv.index("--out") + 1] = str(tmp_path / "repro")
+    from hil.__main__ import main
+    assert main(argv + ["--quiet"]) == 0
+    capsys.readouterr()
+    rep = json.loads((tmp_path / "repro" / "report.json").read_text())
+    assert rep["shifts"] == recs[0]["report"]["shifts"]
