@@ -12,9 +12,9 @@ encoders fill every signal of a message, so one more is as wrong as one less), e
 with the same start bit, length, byte order, signedness, scale, offset and integer
 type; and the value tables equal to the enums of :mod:`dbc.enums`
 (``dbc.enums.SIGNAL_ENUMS``). Ranges (``[min|max]``) are the DBC's own and are not
-part of the contract. No message may sit on an XCP identifier (``dbc/xcp.py``: XCP
-rides the same bus outside the DBC and outside E2E). Messages the DBC has beyond these
-are left alone (the codec still
+part of the contract. No message may sit on an XCP identifier (``dbc/xcp.py``) or a UDS
+one (``dbc/diag.py``): both ride the same bus outside the DBC and outside E2E. Messages
+the DBC has beyond these are left alone (the codec still
 needs them to be E2E-protected).
 
 Who needs what: the plant (``plant/restbus.py``) encodes all of ECU_Engine1,
@@ -188,6 +188,8 @@ def problems(db: Any) -> list[str]:
         for sname in extra:
             out.append(f"{name}.{sname} unexpected (not in the contract: the sender would not fill it)")
     out += _reserved_id_problems(db)
+    from . import diag                 # the UDS ids (dbc/diag.py): no DBC frame may take them
+    out.extend(diag.problems(db))
     return out
 
 

@@ -55,6 +55,8 @@ def _add_run(sub) -> None:
     p.add_argument("--log-format", choices=("candump", "mf4"), default="candump",
                    help="mf4: also trace.mf4 (the bus, ASAM MDF4) and decoded.mf4 (the DBC's "
                    "signals and the plant's truth) beside trace.log")
+    p.add_argument("--nvm", default=None, metavar="PATH",
+                   help="the TCU's NVM file (fault memory; tcu --nvm), kept across runs")
     p.set_defaults(func=_do_run)
 
 
@@ -64,7 +66,7 @@ def _do_run(args) -> int:
         scenario=args.scenario, vehicle=args.vehicle, calibration=args.calibration,
         strategy=args.strategy, transport=args.transport, realtime=args.realtime,
         out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc, log_format=args.log_format,
-        sets=tuple(args.set)))
+        sets=tuple(args.set), nvm=args.nvm))
     if res.code == 0 and args.check and res.report is not None:
         if not all(c["pass"] for c in res.report.get("targets", [])):
             return runner.EXIT_TARGETS

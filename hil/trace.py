@@ -10,6 +10,8 @@ Decoding puts every frame on the simulated time axis of the lockstep protocol: t
 sensor frames sent before ``HIL_Sync(k)`` belong to cycle k (t = k x 10 ms); a TCU frame
 belongs to the cycle whose counter it echoes (``SyncEcho``, unwrapped from 16 bits).
 The same rule holds in real time, where HIL_Sync still counts the plant's cycles.
+Diagnostic frames (UDS, dbc/diag.py) are not in the DBC: they are counted (``diag``),
+not decoded, and are no undecodable frames.
 """
 from __future__ import annotations
 
@@ -50,18 +52,24 @@ def _echo_fields() -> dict[int, tuple[int, int]]:
 class SimClock:
     """Lockstep time stamps: every frame at t0 + k x CYCLE_S on the simulated axis, by
     the rule that :func:`decode_trace` decodes with: HIL_Sync(k) at its k, a TCU frame at
-    the cycle whose counter it echoes (unwrapped near the latest HIL_Sync), any other
-    frame (the plant's sensor frames, sent before their HIL_Sync) at the latest k + 1;
-    a byte-identical repeat (a lockstep retry) keeps the time of the frame it repeats."""
+    the cycle whose counter it echoes (unwrapped near the latest HIL_Sync), the plant's
+    other frames (sensors, sent before their HIL_Sync) at the latest k + 1; a frame
+    outside the bus contract (UDS, XCP) at the latest stamp so far; a byte-identical
+    repeat (a lockstep retry) keeps the time of the frame it repeats."""
 
     def __init__(self, t0: float):
+        from dbc.contract import MESSAGES
         self.t0 = t0
         self.k = -1                      # the latest HIL_Sync step (INIT / RUN)
         self._echo = _echo_fields()
+        self._contract = {m[0] for m in MESSAGES.values()}
         self._last: dict[int, tuple[bytes, float]] = {}
+        self._latest = t0
 
     def stamp(self, msg: can.Message) -> float:
         fid, d = msg.arbitration_id, bytes(msg.data)
+        if fid not in self._contract:
+            return self._latest
         last = self._last.get(fid)
         if last is not None and last[0] == d:
             return last[1]
@@ -80,6 +88,7 @@ class SimClock:
             k = self.k + 1
         t = self.t0 + k * CYCLE_S
         self._last[fid] = (d, t)
+        self._latest = max(self._latest, t)
         return t
 
 
@@ -175,6 +184,7 @@ class DecodedTrace:
     frames: int = 0
     undecodable: int = 0
     repeats: int = 0
+    diag: int = 0                      # UDS frames (dbc/diag.py), not decoded
     sequence: list[tuple[str, tuple]] = field(default_factory=list)
     """(message, decoded signal values in DBC order) per frame, timestamps left out:
     what two lockstep runs must have identical."""
@@ -195,8 +205,12 @@ def decode_trace(path: str | Path, db=None, keep_sequence: bool = False,
     times: dict[str, list] = {}
     out = DecodedTrace()
     k_last = -1
+    from dbc.diag import DIAG_IDS
     for wall, fid, data in read_frames(path):
         out.frames += 1
+        if fid in DIAG_IDS:
+            out.diag += 1
+            continue
         if drop_repeats:
             if last_data.get(fid) == data:
                 out.repeats += 1

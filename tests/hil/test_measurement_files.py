@@ -115,3 +115,9 @@ def test_the_sim_clock_follows_the_decoder_rule():
     # STOP (carries k + 1) is stamped at its counter and moves nothing
     assert c2.stamp(_sync(70001, 2)) == pytest.approx(700.01)
     assert c2.stamp(_sensor(3)) == pytest.approx(700.01)
+    # a frame outside the contract (a UDS response) at the latest stamp: never a step back
+    c3 = SimClock(0.0)
+    c3.stamp(_sync(4))
+    uds = can.Message(arbitration_id=0x7E9, data=bytes(8), is_extended_id=False)
+    assert c3.stamp(uds) == pytest.approx(0.04)
+    assert c3.stamp(_status(4)) == pytest.approx(0.04)
