@@ -59,8 +59,11 @@ class RunOptions:
     echo_timeout_s: float | None = None
     dbc: str | None = None                # a DBC file instead of dbc/aclamt.dbc (both children)
     allow_mismatch: bool = False          # vehicle and calibration disagree: warn instead of refusing
+    sets: tuple[str, ...] = ()            # --set KEY=VALUE tolerances (plant.tolerances)
     nvm: str | None = None                # the TCU's NVM file (fault memory), passed to tcu --nvm
     extra_env: dict[str, str] = field(default_factory=dict)
+    plot: bool = True                     # plot.png (a campaign's points leave it out: it costs a run)
+    log_format: str = "candump"           # "mf4": trace.mf4 (the bus) and decoded.mf4 (hil.mdf) too
 
 
 @dataclass
@@ -271,9 +274,10 @@ def say(text: str) -> None:
 def validate_inputs(opts: RunOptions) -> scn.Scenario:
     """Load the scenario and check the vehicle and calibration files before any process
     starts; a bad one raises RunError naming the key and the reason."""
+    from plant.tolerances import ToleranceError
     try:
-        sc = scn.load(opts.scenario)
-    except scn.ScenarioError as e:
+        sc = scn.with_settings(scn.load(opts.scenario), opts.sets)
+    except (scn.ScenarioError, ToleranceError) as e:
         raise RunError(f"refused: {e}", EXIT_CONFIG) from None
     from plant.model import FAULTS as plant_faults
     for i, f in enumerate(sc.faults):
@@ -334,7 +338,8 @@ def run(opts: RunOptions) -> RunResult:
         return RunResult(e.code, Path(opts.out or "."), None, str(e))
     out = Path(opts.out) if opts.out else default_out(sc)
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("trace.log", "plant.csv", "events.json", "report.json", "report.md", "plot.png"):
+    for stale in ("trace.log", "plant.csv", "events.json", "report.json", "report.md", "plot.png",
+                  "trace.mf4", "decoded.mf4"):
         try:
             (out / stale).unlink()
         except FileNotFoundError:
@@ -370,7 +375,8 @@ def run(opts: RunOptions) -> RunResult:
             say(f"hub on {hub.url}")
         bus = canbus_bus.open_bus(cfg.interface, cfg.channel)
         recorder = Recorder(bus, TraceWriter(out / "trace.log",
-                                             channel=cfg.channel if kind == "socketcan" else "hub0"))
+                                             channel=cfg.channel if kind == "socketcan" else "hub0",
+                                             sim_time=not opts.realtime, mf4=_mf4_path(out, opts)))
         recorder.start()
         env = _child_env(cfg, opts.extra_env)
         tcu_argv = [sys.executable, "-m", "tcu", *cfg.argv()]
@@ -394,6 +400,8 @@ def run(opts: RunOptions) -> RunResult:
             plant_argv += ["--echo-timeout", str(opts.echo_timeout_s)]
         if opts.dbc:
             plant_argv += ["--dbc", str(opts.dbc)]
+        for item in opts.sets:
+            plant_argv += ["--set", str(item)]
         from tcu.__main__ import READY_LINE
         tcu = Child("tcu", tcu_argv, env, out / "tcu.log", ready_marker=READY_LINE)
         children.append(tcu)
@@ -569,8 +577,10 @@ def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | N
     except Exception as e:  # a report of a broken run must not hide the run's own message
         say(f"no report: {type(e).__name__}: {e}")
         return None
+    _write_mdf(out, opts)
     try:
-        plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, {kind}, {mode})")
+        if opts.plot:
+            plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, {kind}, {mode})")
     except Exception as e:
         say(f"no plot: {type(e).__name__}: {e}")
     if not opts.quiet:
@@ -578,6 +588,21 @@ def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | N
             print(line)
         print(f"files: {out}/report.md, report.json, plot.png, trace.log")
     return r
+
+
+def _mf4_path(out: Path, opts: RunOptions) -> Path | None:
+    return out / "trace.mf4" if opts.log_format == "mf4" else None
+
+
+def _write_mdf(out: Path, opts: RunOptions) -> None:
+    """--log-format mf4: decoded.mf4 beside the bus's trace.mf4 (hil.mdf)."""
+    if opts.log_format != "mf4":
+        return
+    from hil import mdf
+    try:
+        mdf.write_decoded(out, dbc=opts.dbc)
+    except Exception as e:    # a broken run's trace must not hide the run's own message
+        say(f"no decoded.mf4: {type(e).__name__}: {e}")
 
 
 def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | None) -> RunResult:
@@ -597,6 +622,7 @@ def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | N
     t0 = time.monotonic()
     try:
         res = inproc.run(sc, vehicle=vehicle, calibration=cal, strategy=strategy, out=out, dbc=opts.dbc,
+                         mf4=opts.log_format == "mf4",
                          nvm=opts.nvm,
                          progress=lambda k, p: progress.update(p.t, None, None, p.model.v_veh * 3.6, 0))
         wall = res.wall_time_s
@@ -611,7 +637,9 @@ def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | N
             "mode": "lockstep", "wall_time_s": wall, "strategy": strategy,
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
     r = report.write_report(out, meta)
-    plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, virtual, lockstep)")
+    _write_mdf(out, opts)
+    if opts.plot:
+        plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, virtual, lockstep)")
     if not opts.quiet:
         for line in report.summary_lines(r):
             print(line)
@@ -626,7 +654,7 @@ COMPARE_SCENARIOS = (("acl", "full_acceleration"), ("amt", "full_acceleration_am
 
 def compare(out: str | Path | None = None, transport: str = "auto", quiet: bool = False,
             vehicle: str | None = None, calibration: str | None = None,
-            allow_mismatch: bool = False) -> int:
+            allow_mismatch: bool = False, sets=()) -> int:
     from hil import plot
     out = Path(out or Path(DEFAULT_OUT) / "compare")
     out.mkdir(parents=True, exist_ok=True)
@@ -634,7 +662,7 @@ def compare(out: str | Path | None = None, transport: str = "auto", quiet: bool 
     for strat, name in COMPARE_SCENARIOS:
         res = run(RunOptions(scenario=name, strategy=strat, transport=transport, out=str(out / strat),
                              quiet=True, vehicle=vehicle, calibration=calibration,
-                             allow_mismatch=allow_mismatch))
+                             allow_mismatch=allow_mismatch, sets=tuple(sets)))
         if not quiet:
             say(f"{strat}: {'done' if res.code == EXIT_OK else f'failed (code {res.code})'}, "
                 f"files in {out / strat}")
