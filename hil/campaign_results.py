@@ -8,7 +8,7 @@
     pass_fail.png    pass rate over two chosen axes ([plot] x, y)
     distributions.png  peak jerk, shift duration and gearless acceleration over every shift
 
-"Worst" (the issue leaves it open): a run that did not end cleanly first, then the most
+"Worst" (our choice): a run that did not end cleanly first, then the most
 failed targets, then the largest peak jerk of any shift.
 """
 from __future__ import annotations

@@ -40,6 +40,8 @@ REPORT_KEYS: dict[str, tuple[str, str]] = {
     "result": ("string|null", "ok, or failed (code N) with the runner's exit code"),
     "realtime": ("object|null", "real time: overruns (cycles more than 10 ms late) and max_late_ms per "
                  "child; null in lockstep"),
+    "set": ("object", "the plant's tolerance keys in effect ({key: value}; the scenario's [set] table "
+            "with --set over it; empty for the nominal car: docs/plant.md, Tolerances)"),
     "phase_time_s": ("object", "time in each TCU phase over the run [s] (TCU_Status.ShiftPhase names)"),
     "targets_checked": ("boolean", "whether targets were judged (the scenario's `targets = true`, or "
                         "faults with an expected reaction)"),

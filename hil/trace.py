@@ -109,7 +109,7 @@ class TraceWriter:
         if mf4 is not None:
             from can.io.mf4 import MF4Writer
             self._mf4 = MF4Writer(str(mf4))
-        # after the MF4 writer: its file starts at or before t0 (python-can issue 1629:
+        # after the MF4 writer: its file starts at or before t0 (a known python-can MF4Writer behaviour, its GitHub #1629:
         # it counts from its own start and clamps anything earlier to it)
         self.clock = SimClock(time.time()) if sim_time else None
         self.n = 0

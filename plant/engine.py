@@ -1,4 +1,4 @@
-"""The engine and its ECU (paper section 2; reference vehicle in DESIGN.md).
+"""The engine and its ECU (paper section 2; the reference vehicle in docs/plant.md).
 
 Full-load and motoring curves resampled on a uniform speed grid (O(1) lookup), the
 pedal map ``T_min + f(pedal) (T_max - T_min)``, idle speed control (PI with

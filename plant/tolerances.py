@@ -1,4 +1,4 @@
-"""Tolerances and conditions as data (issue 13 point 7; DESIGN.md "Truth and knowledge").
+"""Tolerances and conditions as data (the plant holds the truth, the TCU its calibration).
 
 Every tolerance of the car and every condition of the road is a key with a unit, a
 range, a default and a meaning. They are set with ``--set KEY=VALUE`` (repeatable) on

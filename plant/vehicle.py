@@ -1,5 +1,5 @@
 """The vehicle at the wheels: road load and the wheel brakes (reference vehicle,
-DESIGN.md; plant.params section ``vehicle``).
+docs/plant.md; plant.params section ``vehicle``).
 
 Grade and aerodynamic drag act as applied torques at the wheels; rolling resistance
 and the service brakes together are a friction element on the wheels (plant.friction:

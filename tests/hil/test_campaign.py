@@ -1,4 +1,4 @@
-"""hil campaign: points, results, resume, executors, bad input (issue 14, points 1-3, 7).
+"""hil campaign: points, results, resume, executors, bad input (docs/campaign.md).
 
 Campaigns here are a few points of one_upshift (3 s simulated, about a second each)."""
 from __future__ import annotations

@@ -1,4 +1,4 @@
-"""Measurement files (issue 14, point 6): lockstep traces on the simulated time axis,
+"""Measurement files : lockstep traces on the simulated time axis,
 ``--log-format mf4`` (the bus through python-can's MF4Writer, and a decoded MDF4 with the
 DBC's signals and the plant's truth), each read back."""
 from __future__ import annotations

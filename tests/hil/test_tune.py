@@ -1,4 +1,4 @@
-"""hil tune (issue 14, point 5): a tiny optimisation of one calibration key over one point."""
+"""hil tune: a tiny optimisation of one calibration key over one point."""
 from __future__ import annotations
 
 import json

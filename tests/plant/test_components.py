@@ -1,4 +1,4 @@
-"""The plant's components alone, without the driveline around them (issue 13 point 1)."""
+"""The plant's components alone, without the driveline around them."""
 import math
 
 import pytest

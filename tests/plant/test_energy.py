@@ -19,7 +19,7 @@ def test_energy_balance_closes_over_a_60s_drive():
     assert {"lock_up", "engage", "disengage", "blocker"} <= kinds
     assert "clash" not in kinds and "stall" not in kinds
     assert e.E_e > 5e5 and e.E_d_ACL > 1e4 and e.E_d_CL > 1e3 and e.E_brake > 1e4
-    assert e.closure() < 0.005                             # the issue's 0.5 %
+    assert e.closure() < 0.005                             # the first goal: 0.5 %
     assert e.closure() < 1e-9                              # what the scheme actually achieves
 
 
@@ -60,7 +60,7 @@ def test_energy_conserved_with_friction_and_losses_off():
 
 @pytest.mark.parametrize("T_CL, brake_bar", [(30.0, 0.0), (380.0, 40.0), (120.0, 10.0)])
 def test_a_tie_up_holds_the_car_and_books_its_loss(T_CL, brake_bar):
-    """Issue 12: 1st engaged at standstill, the ACL pressed (a tie-up) and the main
+    """A case found by the property test: 1st engaged at standstill, the ACL pressed (a tie-up) and the main
     clutch closing: the compliant half-shafts must not let the car roll backwards (the
     wheels were flagged stuck but moved without their brake torque), and the balance
     closes. Before the fix: -0.0006 m/s, E_d_ACL < 0, closure 1.4e-6 and worse."""

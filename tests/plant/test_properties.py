@@ -58,7 +58,7 @@ def test_random_commands_keep_the_model_consistent(start, segments):
         assert abs(p.x_12) <= x_eng + 1e-12 and abs(p.x_34) <= x_eng + 1e-12
         assert not (abs(p.x_12) > VEH.synchroniser.x_blocker_mm * 1e-3 and abs(p.x_34) > VEH.synchroniser.x_blocker_mm * 1e-3)
     # every event's loss is booked: the balance closes to rounding, and no friction
-    # element, brake or damper ever gives energy back (issue 12: 0.506 % in a tie-up)
+    # element, brake or damper ever gives energy back (once 0.506 % in a tie-up)
     e = p.energy
     for name in ("E_d_CL", "E_d_ACL", "E_d_syn", "E_brake", "E_rolling", "E_damping"):
         assert getattr(e, name) >= -1e-9, name

@@ -1,4 +1,4 @@
-"""Tolerances as data (plant.tolerances; issue 13 point 7)."""
+"""Tolerances as data (plant.tolerances)."""
 import math
 
 import pytest
