@@ -32,6 +32,7 @@ from canbus.hub import Hub
 from hil.trace import TraceWriter
 
 EXIT_OK, EXIT_CONFIG, EXIT_CHILD, EXIT_TRANSPORT, EXIT_TARGETS, EXIT_INT = 0, 1, 2, 3, 4, 130
+EXIT_USAGE = 2                # a wrong argument (the CLI's parser says it before the runner)
 READY_TIMEOUT_S = 60.0
 STOP_GRACE_S = 5.0
 END_GRACE_S = 15.0            # after the plant ends: time for the TCU to see STOP and exit
@@ -305,88 +306,207 @@ def default_out(sc: scn.Scenario) -> Path:
     return Path(DEFAULT_OUT) / sc.name
 
 
-# ---------------------------------------------------------------------------- run
-def run(opts: RunOptions) -> RunResult:
-    try:
-        sc = validate_inputs(opts)
-    except RunError as e:
-        say(str(e))
-        return RunResult(e.code, Path(opts.out or "."), None, str(e))
+# ------------------------------------------------------------------------- planning
+@dataclass(frozen=True)
+class Plan:
+    """A run that passed every check (files, transport, kernel, mode, output directory):
+    nothing has been written or deleted yet."""
+    sc: scn.Scenario
+    out: Path                       # where the results go (the old ones stay until then)
+    kind: str                       # socketcan | hub | virtual
+    cfg: canbus_bus.BusConfig | None
+    mode: str                       # lockstep | realtime
+    strategy: str | None            # --strategy, else the scenario's (None: the calibration's)
+
+
+def plan_run(opts: RunOptions) -> Plan:
+    """Every check of a run, in order, before anything is written: the files
+    (validate_inputs), the output directory, the transport and the kernel's support of
+    it, the mode against the transport, a hub port already in use. Raises RunError."""
+    sc = validate_inputs(opts)
     out = Path(opts.out) if opts.out else default_out(sc)
-    out.mkdir(parents=True, exist_ok=True)
-    for stale in ("trace.log", "plant.csv", "events.json", "report.json", "report.md", "plot.png"):
-        try:
-            (out / stale).unlink()
-        except FileNotFoundError:
-            pass
-    strategy = opts.strategy or sc.strategy
+    _check_out(out)
     try:
         kind, cfg = canbus_bus.choose_transport(opts.transport)
     except canbus_bus.BusOpenError as e:
-        say(str(e))
-        return RunResult(EXIT_TRANSPORT, out, None, str(e))
-    mode = "realtime" if opts.realtime else "lockstep"
+        raise RunError(str(e), EXIT_TRANSPORT) from None
     if kind == "virtual" and sc.kills:
-        say("refused: a kind = \"kill\" fault needs two processes: use --transport hub or socketcan")
-        return RunResult(EXIT_CONFIG, out, None, "kill on virtual")
-    if kind == "virtual":
-        if opts.realtime:
-            say("--realtime needs two processes: use --transport hub or socketcan")
-            return RunResult(EXIT_CONFIG, out, None, "realtime on virtual")
-        return _run_inproc(sc, opts, out, strategy)
-    say(f"scenario {sc.name} ({sc.duration_s:g} s), strategy {strategy or 'calibration'}, "
-        f"{mode}, transport {kind}, out {out}")
-    hub = None
-    recorder = None
+        raise RunError("refused: a kind = \"kill\" fault needs two processes: use --transport hub "
+                       "or socketcan", EXIT_CONFIG)
+    if kind == "virtual" and opts.realtime:
+        raise RunError("--realtime needs two processes: use --transport hub or socketcan", EXIT_CONFIG)
+    if kind == "hub" and opts.port:
+        from canbus.hub import HOST, accepts
+        if accepts(opts.port, HOST):
+            raise RunError(f"port {opts.port} on {HOST} is already in use: pick another or let the "
+                           f"hub choose (--port 0)", EXIT_TRANSPORT)
+    return Plan(sc=sc, out=out, kind=kind, cfg=cfg, mode="realtime" if opts.realtime else "lockstep",
+                strategy=opts.strategy or sc.strategy)
+
+
+def _check_out(out: Path) -> None:
+    """The output directory can be made: neither it nor its nearest existing parent is a
+    file (the same rule as ``canbus.cli.out_dir`` for --out)."""
+    if out.exists() and not out.is_dir():
+        raise RunError(f"refused: --out {out} exists and is not a directory", EXIT_USAGE)
+    for parent in out.parents:
+        if parent.exists():
+            if not parent.is_dir():
+                raise RunError(f"refused: --out {out}: {parent} is a file, not a directory", EXIT_USAGE)
+            break
+
+
+# ------------------------------------------------------------------ the run's files
+RUN_FILES = ("trace.log", "plant.csv", "events.json", "report.json", "report.md", "plot.png",
+             "plant.log", "tcu.log", "hub.log")
+PARTIAL_PREFIX = ".partial-"
+
+
+class Workdir:
+    """A fresh directory OUT/.partial-XXXXXXXX that a run writes into; :meth:`publish`
+    moves its files into OUT only once it has recorded at least one frame (trace.log not
+    empty): then each file of the run replaces the old one of its name (``os.replace``,
+    atomic per file) and the old run's files that this run did not make (hub.log of a
+    hub run after a virtual one ...) are removed; other files in OUT are left alone. A
+    run that recorded nothing (it failed before the first frame, or raised) leaves OUT
+    as it was. The partial directory is removed in every case but a SIGKILL of the
+    runner itself."""
+
+    def __init__(self, out: Path):
+        import tempfile
+        self.out = out
+        out.mkdir(parents=True, exist_ok=True)
+        self.path = Path(tempfile.mkdtemp(prefix=PARTIAL_PREFIX, dir=out))
+
+    def recorded(self) -> bool:
+        trace = self.path / "trace.log"
+        return trace.is_file() and trace.stat().st_size > 0
+
+    def publish(self) -> bool:
+        """Move the run's files into OUT if it recorded something; True if it did."""
+        ok = self.recorded()
+        if ok:
+            made = {p.name for p in self.path.iterdir() if p.is_file()}
+            for name in made:
+                os.replace(self.path / name, self.out / name)
+            for name in RUN_FILES:
+                if name not in made:
+                    try:
+                        (self.out / name).unlink()
+                    except FileNotFoundError:
+                        pass
+        self.discard()
+        return ok
+
+    def discard(self) -> None:
+        import shutil
+        shutil.rmtree(self.path, ignore_errors=True)
+
+
+# ---------------------------------------------------------------------------- run
+def run(opts: RunOptions) -> RunResult:
+    """One run: plan it (every check), write into a fresh directory, publish the files
+    into the output directory when the run recorded something, print the summary."""
+    try:
+        plan = plan_run(opts)
+    except RunError as e:
+        say(str(e))
+        return RunResult(e.code, Path(opts.out) if opts.out else Path("."), None, str(e))
+    work = Workdir(plan.out)
+    try:
+        if plan.kind == "virtual":
+            code, message, report = _run_inproc(plan, opts, work.path)
+        else:
+            code, message, report = _run_processes(plan, opts, work.path)
+    except BaseException:
+        work.discard()
+        raise
+    if not work.publish():
+        report = None
+        say(f"nothing recorded: {plan.out} is left as it was")
+    elif report is not None and not opts.quiet:
+        for line in report_mod().summary_lines(report):
+            print(line)
+        print(f"files: {plan.out}/report.md, report.json, plot.png, trace.log")
+    return RunResult(code, plan.out, report, message)
+
+
+def report_mod():
+    from hil import report
+    return report
+
+
+def _header(plan: Plan, out: Path, transport: str) -> None:
+    say(f"scenario {plan.sc.name} ({plan.sc.duration_s:g} s), strategy {plan.strategy or 'calibration'}, "
+        f"{plan.mode}, transport {transport}, out {out}")
+
+
+def _child_argv(plan: Plan, opts: RunOptions, cfg: canbus_bus.BusConfig, work: Path) -> tuple[list, list]:
+    """The TCU's and the plant's command lines."""
+    tcu_argv = [sys.executable, "-m", "tcu", *cfg.argv()]
+    if opts.calibration:
+        tcu_argv += ["--calibration", str(opts.calibration)]
+    if plan.strategy:
+        tcu_argv += ["--strategy", plan.strategy]
+    if opts.realtime:
+        tcu_argv.append("--realtime")
+    if opts.dbc:
+        tcu_argv += ["--dbc", str(opts.dbc)]
+    plant_argv = [sys.executable, "-m", "plant", *cfg.argv(), "--scenario",
+                  str(scn.resolve(opts.scenario)), "--out", str(work), "--quiet"]
+    if opts.vehicle:
+        plant_argv += ["--vehicle", str(opts.vehicle)]
+    if opts.realtime:
+        plant_argv.append("--realtime")
+    if opts.echo_timeout_s is not None:
+        plant_argv += ["--echo-timeout", str(opts.echo_timeout_s)]
+    if opts.dbc:
+        plant_argv += ["--dbc", str(opts.dbc)]
+    return tcu_argv, plant_argv
+
+
+def _wait_ready(tcu: Child) -> None:
+    """The TCU starts first; its "tcu: ready" line says its bus is open."""
+    t_ready = time.monotonic()
+    while not tcu.ready.wait(0.1):
+        if tcu.poll() is not None:
+            tcu.close()
+            raise RunError(f"tcu died at start ({tcu.how()}): {tcu.last_line}", EXIT_CHILD)
+        if time.monotonic() - t_ready > READY_TIMEOUT_S:
+            raise RunError(f"tcu not ready within {READY_TIMEOUT_S:.0f} s", EXIT_CHILD)
+
+
+def _run_processes(plan: Plan, opts: RunOptions, work: Path) -> tuple[int, str, dict | None]:
+    """The TCU and the plant as child processes on a bus (a hub the runner starts, or
+    vcan0), the runner recording; (code, message, report)."""
+    _header(plan, plan.out, plan.kind)
+    hub = recorder = None
     children: list[Child] = []
     code, message = EXIT_OK, ""
     t_wall0 = time.monotonic()
     interrupted = False
     try:
-        if kind == "hub":
-            hub = Hub(opts.port, log_path=out / "hub.log")
+        cfg = plan.cfg
+        if plan.kind == "hub":
+            hub = Hub(opts.port, log_path=work / "hub.log")
             hub.start()
             cfg = hub.bus_config
             say(f"hub on {hub.url}")
         bus = canbus_bus.open_bus(cfg.interface, cfg.channel)
-        recorder = Recorder(bus, TraceWriter(out / "trace.log",
-                                             channel=cfg.channel if kind == "socketcan" else "hub0"))
+        recorder = Recorder(bus, TraceWriter(work / "trace.log",
+                                             channel=cfg.channel if plan.kind == "socketcan" else "hub0"))
         recorder.start()
         env = _child_env(cfg, opts.extra_env)
-        tcu_argv = [sys.executable, "-m", "tcu", *cfg.argv()]
-        if opts.calibration:
-            tcu_argv += ["--calibration", str(opts.calibration)]
-        if strategy:
-            tcu_argv += ["--strategy", strategy]
-        if opts.realtime:
-            tcu_argv.append("--realtime")
-        if opts.dbc:
-            tcu_argv += ["--dbc", str(opts.dbc)]
-        plant_argv = [sys.executable, "-m", "plant", *cfg.argv(), "--scenario",
-                      str(scn.resolve(opts.scenario)), "--out", str(out), "--quiet"]
-        if opts.vehicle:
-            plant_argv += ["--vehicle", str(opts.vehicle)]
-        if opts.realtime:
-            plant_argv.append("--realtime")
-        if opts.echo_timeout_s is not None:
-            plant_argv += ["--echo-timeout", str(opts.echo_timeout_s)]
-        if opts.dbc:
-            plant_argv += ["--dbc", str(opts.dbc)]
+        tcu_argv, plant_argv = _child_argv(plan, opts, cfg, work)
         from tcu.__main__ import READY_LINE
-        tcu = Child("tcu", tcu_argv, env, out / "tcu.log", ready_marker=READY_LINE)
+        tcu = Child("tcu", tcu_argv, env, work / "tcu.log", ready_marker=READY_LINE)
         children.append(tcu)
-        t_ready = time.monotonic()
-        while not tcu.ready.wait(0.1):
-            if tcu.poll() is not None:
-                tcu.close()
-                raise RunError(f"tcu died at start ({tcu.how()}): {tcu.last_line}", EXIT_CHILD)
-            if time.monotonic() - t_ready > READY_TIMEOUT_S:
-                raise RunError(f"tcu not ready within {READY_TIMEOUT_S:.0f} s", EXIT_CHILD)
-        plant = Child("plant", plant_argv, env, out / "plant.log")
+        _wait_ready(tcu)
+        plant = Child("plant", plant_argv, env, work / "plant.log")
         children.append(plant)
-        if sc.kills:
-            recorder.kill_plan = (sc.kills[0], {"tcu": tcu, "plant": plant})
-        code, message = _supervise(plant, tcu, recorder, hub, sc, opts)
+        if plan.sc.kills:
+            recorder.kill_plan = (plan.sc.kills[0], {"tcu": tcu, "plant": plant})
+        code, message = _supervise(plant, tcu, recorder, hub, plan.sc, opts)
     except RunError as e:
         code, message = e.code, str(e)
     except canbus_bus.BusOpenError as e:
@@ -395,27 +515,32 @@ def run(opts: RunOptions) -> RunResult:
         interrupted = True
         code, message = EXIT_INT, "interrupted (Ctrl-C): children stopped, logs flushed"
     finally:
-        for c in children:
-            if c.poll() is None:
-                # on Ctrl-C the children got the SIGINT too: give them time to flush
-                rc = c.wait(STOP_GRACE_S if interrupted else 0.0)
-                if rc is None:
-                    c.stop()
-            c.close()
-        if recorder is not None:
-            recorder.stop(DRAIN_S if not interrupted else 0.0)
-            try:
-                recorder.bus.shutdown()
-            except Exception:
-                pass
-        if hub is not None:
-            hub.stop()
+        _stop_all(children, recorder, hub, interrupted)
     wall = time.monotonic() - t_wall0
     if message:
         say(message)
-    report = _finish(out, sc, kind, mode, strategy, wall, code, children, opts,
+    report = _finish(work, plan, wall, code, children, opts,
                      killed=recorder.killed if recorder is not None else None)
-    return RunResult(code, out, report, message)
+    return code, message, report
+
+
+def _stop_all(children: list[Child], recorder: Recorder | None, hub: Hub | None, interrupted: bool) -> None:
+    """Children first (on Ctrl-C they got the SIGINT too: time to flush), then the
+    recorder (a last drain of the bus), then the hub."""
+    for c in children:
+        if c.poll() is None:
+            rc = c.wait(STOP_GRACE_S if interrupted else 0.0)
+            if rc is None:
+                c.stop()
+        c.close()
+    if recorder is not None:
+        recorder.stop(DRAIN_S if not interrupted else 0.0)
+        try:
+            recorder.bus.shutdown()
+        except Exception:
+            pass
+    if hub is not None:
+        hub.stop()
 
 
 def _let_end(*children: Child, grace_s: float = 3.0) -> None:
@@ -529,10 +654,10 @@ def _realtime_stats(children: list[Child]) -> dict[str, dict[str, float]]:
     return out
 
 
-def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | None, wall: float,
-            code: int, children: list[Child], opts: RunOptions,
+def _finish(work: Path, plan: Plan, wall: float, code: int, children: list[Child], opts: RunOptions,
             killed: dict | None = None) -> dict | None:
     from hil import plot, report
+    sc, kind, mode, strategy = plan.sc, plan.kind, plan.mode, plan.strategy
     meta = {"scenario": sc.name, "scenario_def": sc.to_dict(), "transport": kind, "mode": mode,
             "killed": killed, "child_last_lines": {c.name: c.last_line for c in children},
             "calibration": opts.calibration,
@@ -540,29 +665,27 @@ def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | N
             "exit_codes": {c.name: c.proc.returncode for c in children},
             "realtime": _realtime_stats(children) if mode == "realtime" else None,
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
-    if not (out / "trace.log").is_file():
-        return None
+    trace = work / "trace.log"
+    if not trace.is_file() or trace.stat().st_size == 0:
+        return None                   # nothing recorded: nothing to report (or publish)
     try:
-        r = report.write_report(out, meta)
+        r = report.write_report(work, meta)
     except Exception as e:  # a report of a broken run must not hide the run's own message
         say(f"no report: {type(e).__name__}: {e}")
         return None
     try:
-        plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, {kind}, {mode})")
+        plot.plot_run(work, title=f"{sc.name} ({strategy or 'acl'}, {kind}, {mode})")
     except Exception as e:
         say(f"no plot: {type(e).__name__}: {e}")
-    if not opts.quiet:
-        for line in report.summary_lines(r):
-            print(line)
-        print(f"files: {out}/report.md, report.json, plot.png, trace.log")
     return r
 
 
-def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | None) -> RunResult:
+def _run_inproc(plan: Plan, opts: RunOptions, work: Path) -> tuple[int, str, dict | None]:
+    """The same closed loop in this process (hil.inproc); (code, message, report)."""
     from hil import inproc, plot, report
     from plant.restbus import LockstepTimeout
-    say(f"scenario {sc.name} ({sc.duration_s:g} s), strategy {strategy or 'calibration'}, "
-        f"lockstep, transport virtual (one process), out {out}")
+    sc, strategy = plan.sc, plan.strategy
+    _header(plan, plan.out, "virtual (one process)")
     vehicle = cal = None
     if opts.vehicle:
         from plant import params
@@ -574,7 +697,7 @@ def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | N
     code, message = EXIT_OK, ""
     t0 = time.monotonic()
     try:
-        res = inproc.run(sc, vehicle=vehicle, calibration=cal, strategy=strategy, out=out, dbc=opts.dbc,
+        res = inproc.run(sc, vehicle=vehicle, calibration=cal, strategy=strategy, out=work, dbc=opts.dbc,
                          progress=lambda k, p: progress.update(p.t, None, None, p.model.v_veh * 3.6, 0))
         wall = res.wall_time_s
     except LockstepTimeout as e:
@@ -587,13 +710,9 @@ def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | N
     meta = {"scenario": sc.name, "scenario_def": sc.to_dict(), "transport": "virtual",
             "mode": "lockstep", "wall_time_s": wall, "strategy": strategy,
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
-    r = report.write_report(out, meta)
-    plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, virtual, lockstep)")
-    if not opts.quiet:
-        for line in report.summary_lines(r):
-            print(line)
-        print(f"files: {out}/report.md, report.json, plot.png, trace.log")
-    return RunResult(code, out, r, message)
+    r = report.write_report(work, meta)
+    plot.plot_run(work, title=f"{sc.name} ({strategy or 'acl'}, virtual, lockstep)")
+    return code, message, r
 
 
 # ------------------------------------------------------------------------ compare

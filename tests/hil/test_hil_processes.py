@@ -49,8 +49,8 @@ def test_unreachable_hub_is_one_line():
             assert url in lines[0]
 
 
-def test_missing_vcan0_is_one_line():
-    r = _run(["hil", "run", "--transport", "socketcan"])
+def test_missing_vcan0_is_one_line(tmp_path):
+    r = _run(["hil", "run", "--transport", "socketcan", "--out", str(tmp_path / "o")])
     assert r.returncode == 3
     lines = _one_line(r.stdout + r.stderr)
     assert len(lines) == 1 and ("SocketCAN" in lines[0] or "vcan0" in lines[0])
@@ -114,22 +114,46 @@ def _cmdline(pid):
 
 
 def _long_scenario(tmp_path):
-    """A run long enough (60 s simulated, many seconds of wall time) to be interrupted."""
+    """A run that cannot end by itself while a test acts on it: 600 s simulated (more than
+    a minute of wall time at any speed of the bench); the tests stop it after a few
+    simulated seconds."""
     p = tmp_path / "long.toml"
-    p.write_text('name = "long"\nduration_s = 60.0\n[initial]\nspeed_kph = 90.0\ngear = 5\n'
+    p.write_text('name = "long"\nduration_s = 600.0\n[initial]\nspeed_kph = 90.0\ngear = 5\n'
                  '[driver]\npedal_pct = 27.0\n')
     return str(p)
 
 
-def _wait_trace(out, n_lines, proc, timeout=60):
+def _partial_trace(out):
+    """The trace.log of the run under way: the runner writes into OUT/.partial-XXXX and
+    moves the files into OUT at the end (docs/hil.md)."""
+    found = sorted(out.glob(".partial-*/trace.log"))
+    return found[0] if found else None
+
+
+def _last_step(trace: Path) -> int:
+    """The StepCounter of the last HIL_Sync in the trace so far (bytes 2..5, little
+    endian: dbc/aclamt.dbc), -1 before the first."""
+    with open(trace, "rb") as f:
+        f.seek(max(0, trace.stat().st_size - 4096))
+        tail = f.read().decode(errors="replace").splitlines()
+    for line in reversed(tail):
+        parts = line.split()
+        if len(parts) >= 3 and parts[2].startswith("010#") and len(parts[2]) >= 16:
+            return int.from_bytes(bytes.fromhex(parts[2][4:][4:12]), "little")
+    return -1
+
+
+def _wait_cycle(out, k, proc, timeout=180):
+    """Wait until the bus shows cycle k (HIL_Sync StepCounter >= k in the run's trace);
+    generous, for a loaded machine. The run must still be going."""
     t0 = time.monotonic()
     while time.monotonic() - t0 < timeout:
-        p = out / "trace.log"
-        if p.is_file() and p.stat().st_size > n_lines * 40:
-            return
         assert proc.poll() is None, proc.communicate()[0]
+        trace = _partial_trace(out)
+        if trace is not None and _last_step(trace) >= k:
+            return trace
         time.sleep(0.1)
-    raise AssertionError("no trace written")
+    raise AssertionError(f"the bus did not show cycle {k} within {timeout} s")
 
 
 def test_dead_child_stops_the_other_and_says_who(tmp_path):
@@ -138,7 +162,7 @@ def test_dead_child_stops_the_other_and_says_who(tmp_path):
                              "--out", str(out)],
                             cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
     try:
-        _wait_trace(out, 2000, proc)
+        _wait_cycle(out, 300, proc)
         tcu = [p for p in _children(proc.pid) if " -m tcu" in _cmdline(p)]
         assert tcu, "no tcu child"
         os.kill(tcu[0], signal.SIGKILL)
@@ -162,7 +186,7 @@ def test_ctrl_c_stops_everything_cleanly(tmp_path):
                             cwd=ROOT, env=_env(), stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True,
                             start_new_session=True)
     try:
-        _wait_trace(out, 2000, proc)
+        _wait_cycle(out, 300, proc)
         kids = _children(proc.pid)
         os.killpg(proc.pid, signal.SIGINT)           # what the terminal does on Ctrl-C
         text, _ = proc.communicate(timeout=60)
@@ -211,7 +235,7 @@ def test_dead_hub_is_reported_and_files_are_whole(tmp_path):
                              "--out", str(out)], cwd=ROOT, env=_env(), stdout=subprocess.PIPE,
                             stderr=subprocess.STDOUT, text=True)
     try:
-        _wait_trace(out, 2000, proc)
+        _wait_cycle(out, 300, proc)
         hub = [p for p in _children(proc.pid) if "can_remote" in _cmdline(p)]
         assert hub, "no hub child"
         os.kill(hub[0], signal.SIGKILL)
