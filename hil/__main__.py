@@ -95,7 +95,7 @@ def _do_report(args) -> int:
             o = json.loads(old.read_text())
             meta = {k: o.get(k) for k in ("scenario", "transport", "mode", "wall_time_s", "strategy",
                                           "loop_wall_time_s", "exit_codes", "result", "realtime")}
-            meta["targets"] = o.get("targets_checked", False)
+            meta["targets"] = o.get("scenario_targets", o.get("targets_checked", False))
         except ValueError:
             pass
     r = report.write_report(d, meta)

@@ -343,6 +343,53 @@ def check_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
     return checks
 
 
+def aborts_expected(expect: dict[str, Any]) -> bool:
+    """A scenario expects aborted shifts when its [expect] asks for a fault reaction: a
+    FaultCode the TCU must raise (not "NONE"), or the safe phase ABORT or LIMP (a fault
+    in the middle of a shift ends it there)."""
+    phases = expect.get("phase") or []
+    return expect.get("fault") not in (None, "NONE") or "ABORT" in phases or "LIMP" in phases
+
+
+def check_run(report: dict[str, Any], scenario: dict[str, Any], strategies: list[str]) -> list[dict[str, Any]]:
+    """What ``--check`` asks of every run, whatever its scenario: no shift aborted, unless
+    the scenario expects a fault reaction (:func:`aborts_expected`); the TCU kept its
+    strategy (``strategies``: every Strategy TCU_Status showed, in order), unless
+    [expect] names the one it falls back to; and a scenario with ``targets = true``
+    (which expects upshifts) has at least one upshift the targets were checked on."""
+    expect = scenario.get("expect") or {}
+    checks = []
+    if not aborts_expected(expect):
+        aborted = [f"{s['from_gear']}->{s['to_gear']} at {s['t_start_s']:.2f} s" for s in report["shifts"]
+                   if s["kind"] == "abort"]
+        checks.append(_check("run", "no shift aborted", ", ".join(aborted) or "none", not aborted))
+    own = report.get("strategy")
+    if own is not None:
+        allowed = [own] + ([expect["strategy"]] if expect.get("strategy") else [])
+        what = f"strategy {own} throughout" if len(allowed) == 1 else \
+            f"strategy {own}, or {allowed[1]} after the fallback [expect] names"
+        checks.append(_check("run", what, "/".join(strategies) or "-",
+                             all(x in allowed for x in strategies)))
+    if scenario.get("targets"):
+        n = sum(1 for s in report["shifts"] if s["kind"] == "upshift" and s.get("complete")
+                and s["to_gear"] <= 4)
+        checks.append(_check("run", "the scenario expects upshifts: at least one complete upshift into "
+                             "gears 2..4 checked", n, n >= 1))
+    return checks
+
+
+def _strategies(trace: DecodedTrace) -> list[str]:
+    """Every Strategy TCU_Status showed in the run, in the order they came."""
+    st = trace.get("TCU_Status")
+    out: list[str] = []
+    if st is not None:
+        for v in st["Strategy"].astype(int):
+            name = STRATEGY_NAMES.get(int(v), str(int(v)))
+            if name not in out:
+                out.append(name)
+    return out
+
+
 def _check(shift: str, target: str, value: Any, ok: bool) -> dict[str, Any]:
     return {"shift": shift, "target": target, "value": value, "pass": bool(ok)}
 
@@ -406,8 +453,14 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         report["phase_time_s"] = {PHASE_NAMES.get(int(p), str(int(p))): round(float(c) * CYCLE_S, 2)
                                   for p, c in zip(ph, counts)}
     checked = bool((scen or {}).get("targets", meta.get("targets", False)))
+    report["scenario_targets"] = checked     # the full-acceleration targets (hil report reads it)
     report["targets_checked"] = checked
     report["targets"] = check_targets(report) if checked else []
+    if scen is not None:
+        # what every run must show (no abort, no fallback, the upshifts it expects)
+        report["strategies"] = _strategies(trace)
+        report["targets"] += check_run(report, scen, report["strategies"])
+        report["targets_checked"] = True
     if meta.get("killed") is not None:
         report["killed"] = meta["killed"]
     from hil import expect

@@ -19,22 +19,22 @@ PHASES = [(0, 99, 0, 1, 1), (100, 119, 1, 1, 2), (120, 124, 2, 1, 2), (125, 149,
 GEARLESS = range(122, 153)
 
 
-def _phase(k):
-    for a, b, ph, cur, tgt in PHASES:
+def _phase(k, phases=PHASES):
+    for a, b, ph, cur, tgt in phases:
         if a <= k <= b:
             return ph, cur, tgt
     raise AssertionError(k)
 
 
-def _write_run(d, n=250):
+def _write_run(d, n=250, strategy=lambda k: 0, phases=PHASES):
     codec = Codec()
     w = TraceWriter(d / "trace.log")
     for k in range(n + 1):
         w.write(codec.encode("GBX_Speeds", {"PrimaryShaftSpeed": 3000.0, "SecondaryShaftSpeed": 800.0,
                                             "GbxOilTemp": 80}))
         w.write(codec.encode("HIL_Sync", {"RunMode": 0, "RunState": 0 if k == 0 else 1, "StepCounter": k}))
-        ph, cur, tgt = _phase(k)
-        w.write(codec.encode("TCU_Status", {"Strategy": 0, "LimpMode": 0, "CurrentGear": cur,
+        ph, cur, tgt = _phase(k, phases)
+        w.write(codec.encode("TCU_Status", {"Strategy": strategy(k), "LimpMode": 0, "CurrentGear": cur,
                                             "TargetGear": tgt, "ShiftPhase": ph, "FaultCode": 0,
                                             "ShiftCounter": 0, "SyncEcho": k & 0xFFFF}))
     w.write(codec.encode("HIL_Sync", {"RunMode": 0, "RunState": 2, "StepCounter": n + 1}))
@@ -141,3 +141,75 @@ def test_a_retransmitted_cycle_does_not_change_the_decoded_run(tmp_path):
     (tmp_path / "trace.log").write_text("".join(lines[:i + 2] + retry + lines[i + 2:]))
     assert signal_sequence(tmp_path / "trace.log") == seq
     assert decode_trace(tmp_path / "trace.log").repeats == 3
+
+
+# ----------------------------------------------------------- --check means it
+def _write_aborted_run(d):
+    """The synthetic run with its 1->2 upshift aborted (HANDOVER, DISENGAGE, ABORT, back
+    in 1st)."""
+    _write_run(d, phases=[(0, 99, 0, 1, 1), (100, 119, 1, 1, 2), (120, 139, 2, 1, 2),
+                          (140, 159, 15, 1, 1), (160, 250, 0, 1, 1)])
+
+
+def test_check_fails_when_every_upshift_aborted(tmp_path):
+    """targets = true and the only upshift aborted: the targets skip it, so the run
+    checks must fail it twice (an abort nobody expected, no upshift to check)."""
+    _write_aborted_run(tmp_path)
+    r = report.build_report(tmp_path, {"scenario_def": {"targets": True, "expect": None}, "strategy": "acl"})
+    assert [s["kind"] for s in r["shifts"]] == ["abort"]
+    failed = {c["target"] for c in r["targets"] if not c["pass"]}
+    assert "no shift aborted" in failed
+    assert any("expects upshifts" in t for t in failed)
+    assert r["targets_checked"] is True
+
+
+def test_an_expected_abort_passes(tmp_path):
+    """A scenario whose [expect] asks for a fault reaction expects the shift to end in
+    ABORT: no abort check; the strategy is still checked."""
+    _write_aborted_run(tmp_path)
+    r = report.build_report(tmp_path)
+    for expect in ({"fault": "SLEEVE_NOT_MOVING"}, {"phase": ["ABORT"]}, {"phase": ["LIMP"]}):
+        checks = report.check_run(r, {"expect": expect}, ["acl"])
+        assert [c["target"] for c in checks] == ["strategy acl throughout"] and checks[0]["pass"]
+    checks = report.check_run(r, {"expect": {"fault": "NONE"}}, ["acl"])
+    assert any(c["target"] == "no shift aborted" and not c["pass"] for c in checks)
+
+
+def test_a_strategy_fallback_fails_unless_expected(tmp_path):
+    _write_run(tmp_path)
+    r = report.build_report(tmp_path, {"strategy": "acl"})
+    by = {c["target"]: c for c in report.check_run(r, {}, ["acl", "amt"])}
+    assert not by["strategy acl throughout"]["pass"] and by["strategy acl throughout"]["value"] == "acl/amt"
+    ok = report.check_run(r, {"expect": {"strategy": "amt", "fault": "ACL_NOT_FOLLOWING"}}, ["acl", "amt"])
+    assert all(c["pass"] for c in ok) and "after the fallback" in ok[0]["target"]
+    bad = report.check_run(r, {"expect": {"strategy": "amt", "fault": "ACL_NOT_FOLLOWING"}}, ["acl", "mt"])
+    assert not bad[0]["pass"]
+
+
+def test_strategies_are_read_from_tcu_status(tmp_path):
+    _write_run(tmp_path)
+    r = report.build_report(tmp_path, {"scenario_def": {"targets": False}})
+    assert r["strategies"] == ["acl"]
+    assert [c["target"] for c in r["targets"]] == ["no shift aborted", "strategy acl throughout"]
+    assert all(c["pass"] for c in r["targets"])
+    _write_run(tmp_path, strategy=lambda k: 0 if k < 200 else 1)      # AMT from cycle 200 on
+    r = report.build_report(tmp_path, {"scenario_def": {"targets": False}})
+    assert r["strategies"] == ["acl", "amt"]
+    assert [c["pass"] for c in r["targets"]] == [True, False]
+
+
+def test_hil_run_check_fails_an_unexpected_abort(tmp_path, capsys):
+    """Through the CLI: the sleeve-stuck fault scenario passes --check with its [expect]
+    and exits 4 without it (its four aborted upshifts are then nobody's expectation)."""
+    from hil.__main__ import main
+    from plant import scenario as scn
+    text = scn.resolve("fault_sleeve_stuck").read_text()
+    bare = tmp_path / "stuck_no_expect.toml"
+    bare.write_text(text[:text.index("[expect]")])
+    assert main(["run", "--scenario", "fault_sleeve_stuck", "--transport", "virtual", "--quiet", "--check",
+                 "--out", str(tmp_path / "with")]) == 0
+    assert main(["run", "--scenario", str(bare), "--transport", "virtual", "--quiet", "--check",
+                 "--out", str(tmp_path / "without")]) == 4
+    r = json.loads((tmp_path / "without" / "report.json").read_text())
+    bad = [c for c in r["targets"] if not c["pass"]]
+    assert [c["target"] for c in bad] == ["no shift aborted"] and bad[0]["value"].count("1->1") == 4
