@@ -1,4 +1,14 @@
-"""The whole suite: it never writes into the user's output folder.
+"""The whole suite: deterministic property tests, and nothing written into the user's
+output folder.
+
+Hypothesis profiles (``HYPOTHESIS_PROFILE``, default ``ci``):
+  ci    the default: ``derandomize=True`` (the examples are a function of the test, the
+        same on every run and machine), no example database, no deadline and no
+        too_slow health check (both race the wall clock on a loaded machine);
+  long  many random examples: each property test's ``max_examples`` times
+        ``HYPOTHESIS_LONG_FACTOR`` (default 10), drawn afresh on every run (also where
+        a test pins ``derandomize=True``), failures kept in .hypothesis/ for replay:
+        ``HYPOTHESIS_PROFILE=long python -m pytest tests/can tests/tcu tests/plant``.
 
 ``hil run`` and the tools write into ``hil-out/`` of the checkout by default; a test
 gives every run a directory of its own (``tmp_path``). The session fixture below
@@ -7,9 +17,37 @@ fails the session's last test if it changed.
 """
 from __future__ import annotations
 
+import os
 from pathlib import Path
 
 import pytest
+from hypothesis import HealthCheck, settings
+
+settings.register_profile("ci", derandomize=True, database=None, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow], print_blob=True)
+settings.register_profile("long", derandomize=False, deadline=None,
+                          suppress_health_check=[HealthCheck.too_slow], print_blob=True)
+PROFILE = os.environ.get("HYPOTHESIS_PROFILE", "ci")
+settings.load_profile(PROFILE)
+LONG_FACTOR = int(os.environ.get("HYPOTHESIS_LONG_FACTOR", "10"))
+
+
+def pytest_report_header(config):
+    return f"hypothesis profile: {PROFILE}" + (f" (x{LONG_FACTOR} examples)" if PROFILE == "long" else "")
+
+
+def pytest_collection_modifyitems(config, items):
+    """``long``: scale the examples of every property test, the pinned ones too (the
+    settings a test's @settings gave it are what Hypothesis reads when it runs)."""
+    if PROFILE != "long":
+        return
+    for item in items:
+        fn = getattr(item, "obj", None)
+        own = getattr(fn, "_hypothesis_internal_use_settings", None)
+        if isinstance(own, settings):
+            fn._hypothesis_internal_use_settings = settings(
+                own, max_examples=own.max_examples * LONG_FACTOR, derandomize=False,
+                database=settings.get_profile("long").database)
 
 ROOT = Path(__file__).resolve().parents[1]
 USER_OUT = ROOT / "hil-out"

@@ -70,20 +70,35 @@ def test_fault_scenario_reaction(name, tmp_path):
     assert cells[:n] == recells[:n], f"docs/faults.md is stale for {name}: run python -m tools.fault_table --write"
 
 
+def _killed_at_a_time(name: str, tmp_path, t_s: float = 2.5) -> str:
+    """A copy of the kill scenario ``name`` whose kill comes at the first frame at or
+    after ``t_s`` simulated, whatever the TCU's phase (no at_phase)."""
+    text = scn.resolve(name).read_text()
+    assert 'at_phase = "SYNC"\n' in text and "t_start_s = 1.0\n" in text
+    text = text.replace('at_phase = "SYNC"\n', "").replace("t_start_s = 1.0\n", f"t_start_s = {t_s}\n")
+    path = tmp_path / f"{name}_at_{t_s:g}s.toml"
+    path.write_text(text)
+    return str(path)
+
+
 @pytest.mark.parametrize("name", ["fault_kill_plant", "fault_kill_tcu"])
 def test_a_kill_in_real_time(name, tmp_path):
     """The same kills with both processes on their own wall clocks (--realtime): the
     survivor notices by its own timeouts and reaches its safe state. The times are wall
     times on a shared machine, so here only what does not depend on the machine's load is
-    asserted (the lockstep runs above assert the times)."""
-    res = runner.run(runner.RunOptions(scenario=name, transport="hub", realtime=True,
-                                       out=str(tmp_path), quiet=True))
+    asserted (the lockstep runs above assert the times). The kill comes at a simulated
+    time (2.5 s, the bus's HIL_Sync), not at a phase: in real time on a loaded machine
+    the TCU need not reach SYNC (a frame late by more than its 50 ms timeout puts it in
+    LIMP before the shift), and a kill that never comes would fail for the machine's sake."""
+    res = runner.run(runner.RunOptions(scenario=_killed_at_a_time(name, tmp_path), transport="hub",
+                                       realtime=True, out=str(tmp_path / "out"), quiet=True))
     assert res.report is not None, res.message
     assert res.code == 0, res.message
     checks = [c for c in res.report["targets"] if c["shift"] == "fault"]
     timed = [c for c in checks if "within" in c["target"] or "every 10 ms" in c["target"]]
     failed = [f"{c['target']}: {c['value']}" for c in checks if not c["pass"] and c not in timed]
     assert len(checks) - len(timed) >= 8 and not failed, "; ".join(failed)
+    assert res.report["killed"]["t_s"] >= 2.5
     m = res.report["fault_reaction"]
     if name == "fault_kill_plant":
         assert m.get("t_detect_s") is not None and m.get("t_safe_s") is not None

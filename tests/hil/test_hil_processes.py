@@ -280,6 +280,21 @@ def test_own_vehicle_and_calibration_by_path(tmp_path):
     assert heavy["final_speed_kph"] < ref["final_speed_kph"]
 
 
+def _wait_for_a_repeated_cycle_0(url, timeout=120):
+    """Until the bus shows HIL_Sync StepCounter=0 twice: the plant's handshake retry."""
+    from canbus.bus import open_bus
+    bus = open_bus("remote", url)
+    try:
+        seen, t0 = 0, time.monotonic()
+        while seen < 2:
+            assert time.monotonic() - t0 < timeout, "no repeated cycle 0 on the bus"
+            m = bus.recv(1.0)
+            if m is not None and m.arbitration_id == 0x010 and int.from_bytes(m.data[2:6], "little") == 0:
+                seen += 1
+    finally:
+        bus.shutdown()
+
+
 def test_plant_started_before_the_tcu_waits_for_it(tmp_path):
     """Cycle 0 is the start handshake: the plant repeats it until a TCU answers."""
     with Hub() as hub:
@@ -288,7 +303,7 @@ def test_plant_started_before_the_tcu_waits_for_it(tmp_path):
                                  cwd=ROOT, env=env, stdout=subprocess.PIPE, stderr=subprocess.STDOUT, text=True)
         try:
             assert plant.stdout.readline().startswith("plant: scenario one_upshift")
-            time.sleep(1.5)                            # the plant has sent cycle 0 into the void
+            _wait_for_a_repeated_cycle_0(hub.url)     # the plant has sent cycle 0 into the void
             tcu = subprocess.run([PY, "-m", "tcu"], cwd=ROOT, env=env, capture_output=True, text=True,
                                  timeout=120)
             assert tcu.returncode == 0, tcu.stdout + tcu.stderr

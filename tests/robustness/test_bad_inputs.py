@@ -309,6 +309,7 @@ ARG_CASES = [
     ("tools.vm_smoke", [], "python -m tools.vm_smoke", ["a verb is required (run, verify)"]),
     ("tools.vm_smoke", ["run", "--frames", "0"], "python -m tools.vm_smoke run", ["argument --frames", ">= 1"]),
     ("tools.vm_smoke", ["verify"], "python -m tools.vm_smoke verify", ["required: out"]),
+    ("tools.soak_suite", ["--repeat", "0"], "python -m tools.soak_suite", ["argument --repeat", ">= 1"]),
 ]
 
 
@@ -432,13 +433,17 @@ def test_a_matching_dbc_copy_is_taken(tmp_path, files, capsys, keep_signals, mon
         assert "refused" not in cap.out + cap.err and "no_such_can0" in cap.out + cap.err
 
 
-def test_an_absurd_start_bit_is_refused_at_once(tmp_path):
+def test_an_absurd_start_bit_is_refused_at_once(tmp_path, monkeypatch):
     """cantools' strict check takes time in proportion to a signal's start bit (10 s at
-    1e6 here, never ending at 4294967295): the contract's scan refuses it first."""
-    import time
+    1e6 here, never ending at 4294967295): the contract's scan refuses it first, before
+    the file reaches cantools (asserted by what is called, not by a wall-clock limit)."""
+    import cantools
+
+    def never(*args, **kwargs):
+        raise AssertionError("the file reached cantools")
+    monkeypatch.setattr(cantools.database, "load_file", never)
+    monkeypatch.setattr(cantools.database, "load_string", never)
     path = tmp_path / "far.dbc"
     path.write_text(_sub(DBC, "SG_ PedalPosition : 16|8@1+", "SG_ PedalPosition : 1000000|8@1+"))
-    t0 = time.perf_counter()
     with pytest.raises(CodecError, match="outside any CAN frame"):
         Codec(path)
-    assert time.perf_counter() - t0 < 1.0
