@@ -34,7 +34,7 @@ def _add_run(sub) -> None:
     p.add_argument("--port", type=cli.port_or_free, default=0,
                    help="hub port on 127.0.0.1 (default 0: a free one)")
     p.add_argument("--realtime", action="store_true", help="wall-clock paced instead of lockstep")
-    p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/SCENARIO)")
+    p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/ and the scenario file's name)")
     p.add_argument("--check", action="store_true", help="exit 4 if a target of the report fails")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
     p.set_defaults(func=_do_run)
@@ -95,7 +95,8 @@ def _do_report(args) -> int:
         try:
             o = json.loads(old.read_text())
             meta = {k: o.get(k) for k in ("scenario", "transport", "mode", "wall_time_s", "strategy",
-                                          "loop_wall_time_s", "exit_codes", "result", "realtime")}
+                                          "loop_wall_time_s", "exit_codes", "result", "realtime",
+                                          "provenance")}
             meta["targets"] = o.get("scenario_targets", o.get("targets_checked", False))
         except ValueError:
             pass

@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from hil.trace import CYCLE_S, DecodedTrace, decode_trace
+from plant.scenario import Expect, Scenario
 
 PHASE_NAMES = {0: "DRIVE", 1: "HANDOVER", 2: "DISENGAGE", 3: "SYNC", 4: "ENGAGE", 5: "RELEASE",
                6: "TORQUE_CUT", 7: "CLUTCH_OPEN", 8: "SYNCHRONISER", 9: "CLUTCH_CLOSE",
@@ -286,10 +287,10 @@ def _measure(shift: dict[str, Any], truth: dict[str, np.ndarray] | None, trace: 
     shift["clash"] = clash
 
 
-def _faults(scenario: dict | None, trace: DecodedTrace, events: dict) -> list[dict[str, Any]]:
+def _faults(scenario: Scenario | None, trace: DecodedTrace, events: dict) -> list[dict[str, Any]]:
     out = []
-    for f in (scenario or {}).get("faults", []):
-        out.append({"source": "scenario", **f})
+    for f in (scenario.faults if scenario is not None else ()):
+        out.append({"source": "scenario", **f.to_dict()})
     for f in events.get("faults", []) or []:
         out.append({"source": "plant", **f})
     st = trace.get("TCU_Status")
@@ -343,21 +344,22 @@ def check_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
     return checks
 
 
-def aborts_expected(expect: dict[str, Any]) -> bool:
+def aborts_expected(expect: Expect | None) -> bool:
     """A scenario expects aborted shifts when its [expect] asks for a fault reaction: a
     FaultCode the TCU must raise (not "NONE"), or the safe phase ABORT or LIMP (a fault
     in the middle of a shift ends it there)."""
-    phases = expect.get("phase") or []
-    return expect.get("fault") not in (None, "NONE") or "ABORT" in phases or "LIMP" in phases
+    if expect is None:
+        return False
+    return expect.fault not in (None, "NONE") or "ABORT" in expect.phase or "LIMP" in expect.phase
 
 
-def check_run(report: dict[str, Any], scenario: dict[str, Any], strategies: list[str]) -> list[dict[str, Any]]:
+def check_run(report: dict[str, Any], scenario: Scenario, strategies: list[str]) -> list[dict[str, Any]]:
     """What ``--check`` asks of every run, whatever its scenario: no shift aborted, unless
     the scenario expects a fault reaction (:func:`aborts_expected`); the TCU kept its
     strategy (``strategies``: every Strategy TCU_Status showed, in order), unless
     [expect] names the one it falls back to; and a scenario with ``targets = true``
     (which expects upshifts) has at least one upshift the targets were checked on."""
-    expect = scenario.get("expect") or {}
+    expect = scenario.expect
     checks = []
     if not aborts_expected(expect):
         aborted = [f"{s['from_gear']}->{s['to_gear']} at {s['t_start_s']:.2f} s" for s in report["shifts"]
@@ -365,12 +367,12 @@ def check_run(report: dict[str, Any], scenario: dict[str, Any], strategies: list
         checks.append(_check("run", "no shift aborted", ", ".join(aborted) or "none", not aborted))
     own = report.get("strategy")
     if own is not None:
-        allowed = [own] + ([expect["strategy"]] if expect.get("strategy") else [])
+        allowed = [own] + ([expect.strategy] if expect is not None and expect.strategy else [])
         what = f"strategy {own} throughout" if len(allowed) == 1 else \
             f"strategy {own}, or {allowed[1]} after the fallback [expect] names"
         checks.append(_check("run", what, "/".join(strategies) or "-",
                              all(x in allowed for x in strategies)))
-    if scenario.get("targets"):
+    if scenario.targets:
         n = sum(1 for s in report["shifts"] if s["kind"] == "upshift" and s.get("complete")
                 and s["to_gear"] <= 4)
         checks.append(_check("run", "the scenario expects upshifts: at least one complete upshift into "
@@ -395,8 +397,10 @@ def _check(shift: str, target: str, value: Any, ok: bool) -> dict[str, Any]:
 
 
 def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
-                 trace: DecodedTrace | None = None) -> dict[str, Any]:
-    """report dict from DIR/trace.log, DIR/plant.csv and DIR/events.json."""
+                 trace: DecodedTrace | None = None, scenario: Scenario | None = None) -> dict[str, Any]:
+    """report dict from DIR/trace.log, DIR/plant.csv and DIR/events.json; ``scenario``:
+    the run's (its faults, targets and [expect]; None: a run of unknown scenario, checked
+    only against the full-acceleration targets if ``meta["targets"]``)."""
     out_dir = Path(out_dir)
     meta = dict(meta or {})
     if trace is None:
@@ -420,10 +424,10 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
     strategy = meta.get("strategy")
     if strategy is None and st is not None and len(st):
         strategy = STRATEGY_NAMES.get(int(st["Strategy"][0]))
-    scen = meta.get("scenario_def")
+    scen = scenario
     report = {
         "scenario": meta.get("scenario") or events.get("scenario"),
-        "description": (scen or {}).get("description", ""),
+        "description": scen.description if scen is not None else "",
         "strategy": strategy,
         "transport": meta.get("transport"),
         "mode": meta.get("mode", "lockstep"),
@@ -452,7 +456,7 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         ph, counts = np.unique(st["ShiftPhase"].astype(int), return_counts=True)
         report["phase_time_s"] = {PHASE_NAMES.get(int(p), str(int(p))): round(float(c) * CYCLE_S, 2)
                                   for p, c in zip(ph, counts)}
-    checked = bool((scen or {}).get("targets", meta.get("targets", False)))
+    checked = bool(scen.targets if scen is not None else meta.get("targets", False))
     report["scenario_targets"] = checked     # the full-acceleration targets (hil report reads it)
     report["targets_checked"] = checked
     report["targets"] = check_targets(report) if checked else []
@@ -463,13 +467,18 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         report["targets_checked"] = True
     if meta.get("killed") is not None:
         report["killed"] = meta["killed"]
+    prov = meta.get("provenance")
+    if prov is not None:
+        # every input with its hash, the version and the commit (hil.provenance)
+        report["provenance"] = prov.to_dict() if hasattr(prov, "to_dict") else prov
     from hil import expect
-    fault_checks, measured = expect.evaluate(scen or {}, trace, truth, events, shifts, meta)
+    fault_checks, measured = expect.evaluate(scen, trace, truth, events, shifts, meta) \
+        if scen is not None else ([], None)
     if fault_checks:
         # the expected reaction to the scenario's faults: checked like the targets
-        report["fault_reaction"] = measured
+        report["fault_reaction"] = measured.to_dict()
         report["targets_checked"] = True
-        report["targets"] += fault_checks
+        report["targets"] += [c.to_dict() for c in fault_checks]
     return report
 
 
@@ -498,6 +507,7 @@ def to_markdown(r: dict[str, Any]) -> str:
         L.append(f"| result | {r['result']} |")
     for who, st in (r.get("realtime") or {}).items():
         L.append(f"| {who} cycles late > 10 ms | {st['overruns']} (max {st['max_late_ms']:.1f} ms) |")
+    L += _inputs_markdown(r.get("provenance"))
     L += ["", "## Shifts", ""]
     if not r["shifts"]:
         L.append("No shift in this run.")
@@ -534,10 +544,26 @@ def to_markdown(r: dict[str, Any]) -> str:
     return "\n".join(L)
 
 
+def _inputs_markdown(prov: dict[str, Any] | None) -> list[str]:
+    """The inputs of the run (report.json ``provenance``) as a table."""
+    if not prov:
+        return []
+    L = ["", "## Inputs", "", "| input | file | sha256 |", "|---|---|---|"]
+    for kind, f in (prov.get("inputs") or {}).items():
+        L.append(f"| {kind} | {f['path']}{' (shipped)' if f.get('shipped') else ''} | {f['sha256']} |")
+    for k, v in (prov.get("set") or {}).items():
+        L.append(f"| --set | {k} = {v} | |")
+    code = f"{prov.get('package')} {prov.get('version')}"
+    if prov.get("commit"):
+        code += f", commit {prov['commit']}" + (" (modified)" if prov.get("modified") else "")
+    L += ["", f"Code: {code}."]
+    return L
+
+
 def write_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
-                 trace: DecodedTrace | None = None) -> dict[str, Any]:
+                 trace: DecodedTrace | None = None, scenario: Scenario | None = None) -> dict[str, Any]:
     out_dir = Path(out_dir)
-    r = build_report(out_dir, meta, trace)
+    r = build_report(out_dir, meta, trace, scenario)
     (out_dir / "report.json").write_text(json.dumps(r, indent=1, default=_json_default) + "\n")
     (out_dir / "report.md").write_text(to_markdown(r))
     return r

@@ -64,10 +64,15 @@ class RunOptions:
 
 @dataclass
 class RunResult:
-    code: int
-    out_dir: Path
-    report: dict[str, Any] | None
-    message: str = ""
+    code: int                     # the exit code of hil run (EXIT_*)
+    out_dir: Path                 # where the results are (the old ones if it recorded nothing)
+    report: Any                   # hil.results.Report (report.json, typed views), or None
+    message: str = ""             # the one line of a failure
+
+    @property
+    def passed(self) -> bool:
+        """The run ended well and every target and check passed (hil run --check)."""
+        return self.code == EXIT_OK and self.report is not None and self.report.passed
 
 
 # ---------------------------------------------------------------------- recording
@@ -302,8 +307,10 @@ def validate_inputs(opts: RunOptions) -> scn.Scenario:
     return sc
 
 
-def default_out(sc: scn.Scenario) -> Path:
-    return Path(DEFAULT_OUT) / sc.name
+def default_out(scenario: str | Path | None) -> Path:
+    """hil-out/ and the scenario file's name without .toml (a copy of kickdown.toml named
+    my.toml writes into hil-out/my, whatever its ``name`` key says)."""
+    return Path(DEFAULT_OUT) / scn.resolve(scenario).stem
 
 
 # ------------------------------------------------------------------------- planning
@@ -317,6 +324,7 @@ class Plan:
     cfg: canbus_bus.BusConfig | None
     mode: str                       # lockstep | realtime
     strategy: str | None            # --strategy, else the scenario's (None: the calibration's)
+    provenance: Any = None          # hil.provenance.Provenance: every input with its hash
 
 
 def plan_run(opts: RunOptions) -> Plan:
@@ -324,7 +332,7 @@ def plan_run(opts: RunOptions) -> Plan:
     (validate_inputs), the output directory, the transport and the kernel's support of
     it, the mode against the transport, a hub port already in use. Raises RunError."""
     sc = validate_inputs(opts)
-    out = Path(opts.out) if opts.out else default_out(sc)
+    out = Path(opts.out) if opts.out else default_out(opts.scenario)
     _check_out(out)
     try:
         kind, cfg = canbus_bus.choose_transport(opts.transport)
@@ -340,8 +348,20 @@ def plan_run(opts: RunOptions) -> Plan:
         if accepts(opts.port, HOST):
             raise RunError(f"port {opts.port} on {HOST} is already in use: pick another or let the "
                            f"hub choose (--port 0)", EXIT_TRANSPORT)
+    from hil import provenance
     return Plan(sc=sc, out=out, kind=kind, cfg=cfg, mode="realtime" if opts.realtime else "lockstep",
-                strategy=opts.strategy or sc.strategy)
+                strategy=opts.strategy or sc.strategy,
+                provenance=provenance.collect(scn.resolve(opts.scenario), opts.vehicle, opts.calibration,
+                                              opts.dbc, set_values(opts)))
+
+
+def set_values(opts: RunOptions) -> dict[str, Any]:
+    """The run's --set keys, under whichever name RunOptions carries them."""
+    for name in ("set", "set_values", "tolerances"):
+        v = getattr(opts, name, None)
+        if v:
+            return dict(v)
+    return {}
 
 
 def _check_out(out: Path) -> None:
@@ -424,21 +444,25 @@ def run(opts: RunOptions) -> RunResult:
     if not work.publish():
         report = None
         say(f"nothing recorded: {plan.out} is left as it was")
-    elif report is not None and not opts.quiet:
-        for line in report_mod().summary_lines(report):
+    if report is not None:
+        from hil.results import Report
+        report = Report(report)
+    if report is not None and not opts.quiet:
+        from hil.report import summary_lines
+        for line in summary_lines(report):
             print(line)
         print(f"files: {plan.out}/report.md, report.json, plot.png, trace.log")
     return RunResult(code, plan.out, report, message)
 
 
-def report_mod():
-    from hil import report
-    return report
-
-
-def _header(plan: Plan, out: Path, transport: str) -> None:
+def _header(plan: Plan, opts: RunOptions, transport: str) -> None:
+    """The run and its inputs, two lines (none with quiet)."""
+    if opts.quiet:
+        return
     say(f"scenario {plan.sc.name} ({plan.sc.duration_s:g} s), strategy {plan.strategy or 'calibration'}, "
-        f"{plan.mode}, transport {transport}, out {out}")
+        f"{plan.mode}, transport {transport}, out {plan.out}")
+    if plan.provenance is not None:
+        say(plan.provenance.line())
 
 
 def _child_argv(plan: Plan, opts: RunOptions, cfg: canbus_bus.BusConfig, work: Path) -> tuple[list, list]:
@@ -479,7 +503,7 @@ def _wait_ready(tcu: Child) -> None:
 def _run_processes(plan: Plan, opts: RunOptions, work: Path) -> tuple[int, str, dict | None]:
     """The TCU and the plant as child processes on a bus (a hub the runner starts, or
     vcan0), the runner recording; (code, message, report)."""
-    _header(plan, plan.out, plan.kind)
+    _header(plan, opts, plan.kind)
     hub = recorder = None
     children: list[Child] = []
     code, message = EXIT_OK, ""
@@ -491,7 +515,8 @@ def _run_processes(plan: Plan, opts: RunOptions, work: Path) -> tuple[int, str, 
             hub = Hub(opts.port, log_path=work / "hub.log")
             hub.start()
             cfg = hub.bus_config
-            say(f"hub on {hub.url}")
+            if not opts.quiet:
+                say(f"hub on {hub.url}")
         bus = canbus_bus.open_bus(cfg.interface, cfg.channel)
         recorder = Recorder(bus, TraceWriter(work / "trace.log",
                                              channel=cfg.channel if plan.kind == "socketcan" else "hub0"))
@@ -611,8 +636,9 @@ def _after_kill(plant: Child, tcu: Child, recorder: Recorder, progress: Progress
     k = recorder.killed
     victim, survivor = (tcu, plant) if k["node"] == "tcu" else (plant, tcu)
     victim.wait(5.0)
-    say(f"killed the {victim.name} (SIGKILL) at t={k['t_s']:.2f} s, phase {k['phase']}; "
-        f"the {survivor.name} must notice by itself")
+    if not progress.quiet:
+        say(f"killed the {victim.name} (SIGKILL) at t={k['t_s']:.2f} s, phase {k['phase']}; "
+            f"the {survivor.name} must notice by itself")
     t0 = time.monotonic()
     while survivor.poll() is None:
         progress.update(max(recorder.k, 0) * 0.01, recorder.gear, recorder.phase,
@@ -658,18 +684,19 @@ def _finish(work: Path, plan: Plan, wall: float, code: int, children: list[Child
             killed: dict | None = None) -> dict | None:
     from hil import plot, report
     sc, kind, mode, strategy = plan.sc, plan.kind, plan.mode, plan.strategy
-    meta = {"scenario": sc.name, "scenario_def": sc.to_dict(), "transport": kind, "mode": mode,
+    meta = {"scenario": sc.name, "transport": kind, "mode": mode,
             "killed": killed, "child_last_lines": {c.name: c.last_line for c in children},
             "calibration": opts.calibration,
             "wall_time_s": wall, "strategy": strategy, "loop_wall_time_s": _plant_loop_wall(children),
             "exit_codes": {c.name: c.proc.returncode for c in children},
             "realtime": _realtime_stats(children) if mode == "realtime" else None,
+            "provenance": plan.provenance,
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
     trace = work / "trace.log"
     if not trace.is_file() or trace.stat().st_size == 0:
         return None                   # nothing recorded: nothing to report (or publish)
     try:
-        r = report.write_report(work, meta)
+        r = report.write_report(work, meta, scenario=sc)
     except Exception as e:  # a report of a broken run must not hide the run's own message
         say(f"no report: {type(e).__name__}: {e}")
         return None
@@ -685,7 +712,7 @@ def _run_inproc(plan: Plan, opts: RunOptions, work: Path) -> tuple[int, str, dic
     from hil import inproc, plot, report
     from plant.restbus import LockstepTimeout
     sc, strategy = plan.sc, plan.strategy
-    _header(plan, plan.out, "virtual (one process)")
+    _header(plan, opts, "virtual (one process)")
     vehicle = cal = None
     if opts.vehicle:
         from plant import params
@@ -707,10 +734,10 @@ def _run_inproc(plan: Plan, opts: RunOptions, work: Path) -> tuple[int, str, dic
     progress.done()
     if message:
         say(message)
-    meta = {"scenario": sc.name, "scenario_def": sc.to_dict(), "transport": "virtual",
-            "mode": "lockstep", "wall_time_s": wall, "strategy": strategy,
+    meta = {"scenario": sc.name, "transport": "virtual",
+            "mode": "lockstep", "wall_time_s": wall, "strategy": strategy, "provenance": plan.provenance,
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
-    r = report.write_report(work, meta)
+    r = report.write_report(work, meta, scenario=sc)
     plot.plot_run(work, title=f"{sc.name} ({strategy or 'acl'}, virtual, lockstep)")
     return code, message, r
 

@@ -54,8 +54,36 @@ def _on_term(signum, frame):
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     signal.signal(signal.SIGTERM, _on_term)
-    from plant import scenario as scn
+    node = _build_node(args)
+    if isinstance(node, int):
+        return node                   # refused: the line is said
     from canbus.bus import BusOpenError, open_bus
+    try:
+        bus = open_bus(args.interface, args.channel)
+    except BusOpenError as e:
+        _say(str(e))
+        return EXIT_BUS
+    mode = "real time" if args.realtime else "lockstep"
+    _say(f"scenario {node.scenario.name} ({node.scenario.duration_s:g} s), {mode}, "
+         f"on {getattr(bus, 'channel_info', bus)}")
+    if args.out:
+        try:
+            node.stream_truth(Path(args.out))       # plant.csv as the run goes: flat memory
+        except OSError as e:
+            _say(f"cannot write the truth files to {args.out}: {e}")
+            return EXIT_CONFIG
+    code = EXIT_OK
+    try:
+        code = _run_loop(args, node, bus)
+    finally:
+        code = _finish(args, node, bus, code)
+    return code
+
+
+def _build_node(args):
+    """The scenario, the vehicle, the DBC and the plant node; an exit code (the refusal
+    said in one line) if one of them cannot be used."""
+    from plant import scenario as scn
     try:
         sc = scn.load(args.scenario)
     except scn.ScenarioError as e:
@@ -75,7 +103,7 @@ def main(argv: list[str] | None = None) -> int:
         return EXIT_CONFIG
     from plant import restbus
     try:
-        node = restbus.PlantNode(sc, vehicle=vehicle, codec=codec,
+        return restbus.PlantNode(sc, vehicle=vehicle, codec=codec,
                                  runmode=RunMode.REALTIME if args.realtime else RunMode.LOCKSTEP)
     except ValueError as e:
         _say(f"refused: {e}")
@@ -83,14 +111,11 @@ def main(argv: list[str] | None = None) -> int:
     except Exception as e:
         _say(f"cannot build the plant: {type(e).__name__}: {e}")
         return EXIT_CONFIG
-    try:
-        bus = open_bus(args.interface, args.channel)
-    except BusOpenError as e:
-        _say(str(e))
-        return EXIT_BUS
 
-    mode = "real time" if args.realtime else "lockstep"
-    _say(f"scenario {sc.name} ({sc.duration_s:g} s), {mode}, on {getattr(bus, 'channel_info', bus)}")
+
+def _progress(args):
+    """A progress line every 2 s of wall time (none with --quiet)."""
+    from plant import restbus
     last = [time.monotonic()]
 
     def progress(k, nd):
@@ -101,26 +126,23 @@ def main(argv: list[str] | None = None) -> int:
             last[0] = now
             m = nd.model
             _say(f"t={nd.t:6.2f} s  v={m.v_veh * 3.6:6.1f} km/h  n_e={m.omega_e * restbus.RPM_PER_RAD_S:5.0f} rpm")
+    return progress
 
-    if args.out:
-        try:
-            node.stream_truth(Path(args.out))       # plant.csv as the run goes: flat memory
-        except OSError as e:
-            _say(f"cannot write the truth files to {args.out}: {e}")
-            return EXIT_CONFIG
-    code = EXIT_OK
+
+def _run_loop(args, node, bus) -> int:
+    """The run, lockstep (the time master) or real time; its exit code."""
+    from plant import restbus
     t0 = time.monotonic()
-    loop = None
     try:
         if args.realtime:
-            loop = restbus.RealtimePlant(node, bus, progress=progress)
+            loop = restbus.RealtimePlant(node, bus, progress=_progress(args))
         else:
             kw = {}
             if args.echo_timeout is not None:
                 kw["echo_timeout_s"] = args.echo_timeout
             if args.startup_timeout is not None:
                 kw["startup_timeout_s"] = args.startup_timeout
-            loop = restbus.LockstepMaster(node, bus, progress=progress, **kw)
+            loop = restbus.LockstepMaster(node, bus, progress=_progress(args), **kw)
         loop.run()
         wall = time.monotonic() - t0
         extra = f", {loop.overruns} overruns, max late {loop.max_late_s * 1e3:.1f} ms" \
@@ -128,35 +150,39 @@ def main(argv: list[str] | None = None) -> int:
         _say(f"done: {node.t:.2f} s simulated in {wall:.2f} s wall{extra}")
     except restbus.LockstepTimeout as e:
         _say(f"stopped at t={node.t:.2f} s: {e}")
-        code = EXIT_PEER
+        return EXIT_PEER
     except KeyboardInterrupt:
         _say(f"interrupted at t={node.t:.2f} s")
-        code = EXIT_INT
+        return EXIT_INT
     except SystemExit as e:
         _say(f"terminated at t={node.t:.2f} s")
-        code = e.code if isinstance(e.code, int) else EXIT_TERM
+        return e.code if isinstance(e.code, int) else EXIT_TERM
     except (OSError, can_error()) as e:
         _say(f"bus failed at t={node.t:.2f} s: {e}")
-        code = EXIT_BUS
-    finally:
-        # the truth files are written whole: a SIGTERM or Ctrl-C now waits for them
-        signal.signal(signal.SIGTERM, signal.SIG_IGN)
-        signal.signal(signal.SIGINT, signal.SIG_IGN)
-        if args.out:
-            try:
-                node.write_truth(Path(args.out))
-            except Exception as e:
-                _say(f"cannot write the truth files to {args.out}: {e}")
-                code = code or EXIT_CONFIG
+        return EXIT_BUS
+    return EXIT_OK
+
+
+def _finish(args, node, bus, code: int) -> int:
+    """The truth files written whole (a SIGTERM or Ctrl-C now waits for them), a STOP
+    for a TCU started by hand after an interrupt, the bus closed; the exit code."""
+    signal.signal(signal.SIGTERM, signal.SIG_IGN)
+    signal.signal(signal.SIGINT, signal.SIG_IGN)
+    if args.out:
         try:
-            if code in (EXIT_INT, EXIT_TERM):
-                bus.send(node.stop_frame())   # a TCU started by hand ends cleanly too
-        except Exception:
-            pass
-        try:
-            bus.shutdown()
-        except Exception:
-            pass
+            node.write_truth(Path(args.out))
+        except Exception as e:
+            _say(f"cannot write the truth files to {args.out}: {e}")
+            code = code or EXIT_CONFIG
+    try:
+        if code in (EXIT_INT, EXIT_TERM):
+            bus.send(node.stop_frame())   # a TCU started by hand ends cleanly too
+    except Exception:
+        pass
+    try:
+        bus.shutdown()
+    except Exception:
+        pass
     return code
 
 

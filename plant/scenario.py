@@ -285,175 +285,203 @@ def load(name_or_path: str | Path | None = None) -> Scenario:
     return from_dict(data, source=source)
 
 
-def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
-    def err(key: str, reason: str) -> ScenarioError:
-        return ScenarioError(source, key, reason)
+class _Reader:
+    """The checks of one file's values: each failure is a ScenarioError naming the file
+    (``source``), the key and the reason."""
 
-    def unknown(keys, allowed, prefix=""):
+    def __init__(self, source: str):
+        self.source = source
+
+    def err(self, key: str, reason: str) -> ScenarioError:
+        return ScenarioError(self.source, key, reason)
+
+    def unknown(self, keys, allowed, prefix: str = "") -> None:
         for k in keys:
             if k not in allowed:
-                raise err(prefix + k, "unknown key (allowed: " + ", ".join(sorted(allowed)) + ")")
+                raise self.err(prefix + k, "unknown key (allowed: " + ", ".join(sorted(allowed)) + ")")
 
-    def number(value, key, lo=None, hi=None) -> float:
+    def number(self, value, key: str, lo=None, hi=None) -> float:
         if isinstance(value, bool) or not isinstance(value, (int, float)):
-            raise err(key, f"must be a number, got {type(value).__name__} {value!r}")
+            raise self.err(key, f"must be a number, got {type(value).__name__} {value!r}")
         v = float(value)
         if not math.isfinite(v):
-            raise err(key, "must be finite")
+            raise self.err(key, "must be finite")
         if lo is not None and v < lo:
-            raise err(key, f"{v:g} is below the minimum {lo:g}")
+            raise self.err(key, f"{v:g} is below the minimum {lo:g}")
         if hi is not None and v > hi:
-            raise err(key, f"{v:g} is above the maximum {hi:g}")
+            raise self.err(key, f"{v:g} is above the maximum {hi:g}")
         return v
 
-    def profile(value, key, rng) -> Profile:
+    def table(self, value, key: str) -> dict:
+        if not isinstance(value, dict):
+            raise self.err(key, "must be a table")
+        return value
+
+    def profile(self, value, key: str, rng) -> Profile:
         if isinstance(value, (int, float)) and not isinstance(value, bool):
-            v = number(value, key, *rng)
+            v = self.number(value, key, *rng)
             return Profile((0.0,), (v,))
         if not isinstance(value, list) or not value:
-            raise err(key, "must be a number or a non-empty list of [t_s, value] pairs")
+            raise self.err(key, "must be a number or a non-empty list of [t_s, value] pairs")
         ts: list[float] = []
         vs: list[float] = []
         for i, pt in enumerate(value):
             k = f"{key}[{i}]"
             if not isinstance(pt, list) or len(pt) != 2:
-                raise err(k, f"must be a pair [t_s, value], got {pt!r}")
-            t = number(pt[0], k + " time", 0.0, MAX_DURATION_S)
+                raise self.err(k, f"must be a pair [t_s, value], got {pt!r}")
+            t = self.number(pt[0], k + " time", 0.0, MAX_DURATION_S)
             if ts and t < ts[-1]:
-                raise err(k, f"time {t:g} s goes back (previous {ts[-1]:g} s): times must not decrease")
+                raise self.err(k, f"time {t:g} s goes back (previous {ts[-1]:g} s): times must not decrease")
             ts.append(t)
-            vs.append(number(pt[1], k + " value", *rng))
+            vs.append(self.number(pt[1], k + " value", *rng))
         return Profile(tuple(ts), tuple(vs))
 
+
+def from_dict(data: dict[str, Any], source: str = "<memory>") -> Scenario:
+    """A Scenario from a file's table, every value checked (ScenarioError otherwise)."""
+    r = _Reader(source)
     if not isinstance(data, dict):
-        raise err("<file>", "must be a TOML table")
-    unknown(data, _TOP_KEYS)
+        raise r.err("<file>", "must be a TOML table")
+    r.unknown(data, _TOP_KEYS)
+    top = _top(data, r)
+    speed0, gear0 = _initial(r.table(data.get("initial", {}), "initial"), r)
+    driver = r.table(data.get("driver", {}), "driver")
+    r.unknown(driver, _DRIVER_KEYS, "driver.")
+    pedal = r.profile(driver.get("pedal_pct", 0.0), "driver.pedal_pct", PEDAL_RANGE)
+    brake = r.profile(driver.get("brake_bar", 0.0), "driver.brake_bar", BRAKE_RANGE_BAR)
+    grade = r.profile(driver.get("grade_pct", 0.0), "driver.grade_pct", GRADE_RANGE_PCT)
+    faults = _faults(data.get("faults", []), r)
+    expect = _expect(data["expect"], faults, r.err, r.number, r.unknown) if "expect" in data else None
+    return Scenario(speed0_kph=speed0, gear0=gear0, pedal_pct=pedal, brake_bar=brake, grade_pct=grade,
+                    faults=tuple(faults), source=source, expect=expect, **top)
+
+
+def _top(data: dict[str, Any], r: _Reader) -> dict[str, Any]:
+    """name, description, duration_s, targets, strategy."""
     name = data.get("name")
     if not isinstance(name, str) or not name.strip():
-        raise err("name", "required, a non-empty string")
+        raise r.err("name", "required, a non-empty string")
     description = data.get("description", "")
     if not isinstance(description, str):
-        raise err("description", "must be a string")
+        raise r.err("description", "must be a string")
     if "duration_s" not in data:
-        raise err("duration_s", "required")
-    duration = number(data["duration_s"], "duration_s", 0.01, MAX_DURATION_S)
+        raise r.err("duration_s", "required")
+    duration = r.number(data["duration_s"], "duration_s", 0.01, MAX_DURATION_S)
     targets = data.get("targets", False)
     if not isinstance(targets, bool):
-        raise err("targets", f"must be true or false, got {targets!r}")
+        raise r.err("targets", f"must be true or false, got {targets!r}")
     strategy = data.get("strategy")
     if strategy is not None and strategy not in STRATEGIES:
-        raise err("strategy", f"{strategy!r} is not one of {', '.join(STRATEGIES)}")
+        raise r.err("strategy", f"{strategy!r} is not one of {', '.join(STRATEGIES)}")
+    return {"name": name.strip(), "description": description, "duration_s": duration,
+            "targets": targets, "strategy": strategy}
 
-    initial = data.get("initial", {})
-    if not isinstance(initial, dict):
-        raise err("initial", "must be a table")
-    unknown(initial, _INITIAL_KEYS, "initial.")
-    speed0 = number(initial.get("speed_kph", 0.0), "initial.speed_kph", *SPEED_RANGE_KPH)
-    gear0v = initial.get("gear", 1)
-    if isinstance(gear0v, bool) or not isinstance(gear0v, int):
-        raise err("initial.gear", f"must be an integer 0..5, got {gear0v!r}")
-    if not GEAR_RANGE[0] <= gear0v <= GEAR_RANGE[1]:
-        raise err("initial.gear", f"{gear0v} is not a gear (0 neutral, 1..5)")
 
-    driver = data.get("driver", {})
-    if not isinstance(driver, dict):
-        raise err("driver", "must be a table")
-    unknown(driver, _DRIVER_KEYS, "driver.")
-    pedal = profile(driver.get("pedal_pct", 0.0), "driver.pedal_pct", PEDAL_RANGE)
-    brake = profile(driver.get("brake_bar", 0.0), "driver.brake_bar", BRAKE_RANGE_BAR)
-    grade = profile(driver.get("grade_pct", 0.0), "driver.grade_pct", GRADE_RANGE_PCT)
+def _initial(initial: dict[str, Any], r: _Reader) -> tuple[float, int]:
+    """[initial]: the speed and the gear at t = 0."""
+    r.unknown(initial, _INITIAL_KEYS, "initial.")
+    speed0 = r.number(initial.get("speed_kph", 0.0), "initial.speed_kph", *SPEED_RANGE_KPH)
+    gear0 = initial.get("gear", 1)
+    if isinstance(gear0, bool) or not isinstance(gear0, int):
+        raise r.err("initial.gear", f"must be an integer 0..5, got {gear0!r}")
+    if not GEAR_RANGE[0] <= gear0 <= GEAR_RANGE[1]:
+        raise r.err("initial.gear", f"{gear0} is not a gear (0 neutral, 1..5)")
+    return speed0, gear0
 
-    faults_raw = data.get("faults", [])
-    if not isinstance(faults_raw, list):
-        raise err("faults", "must be an array of tables ([[faults]])")
-    faults = []
-    for i, fr in enumerate(faults_raw):
-        p = f"faults[{i}]."
-        if not isinstance(fr, dict):
-            raise err(f"faults[{i}]", "must be a table")
-        unknown(fr, _FAULT_KEYS, p)
-        kind = fr.get("kind")
-        if kind not in FAULT_KINDS:
-            raise err(p + "kind", f"{kind!r} is not one of {', '.join(FAULT_KINDS)}")
-        if "t_start_s" not in fr:
-            raise err(p + "t_start_s", "required")
-        t0 = number(fr["t_start_s"], p + "t_start_s", 0.0, MAX_DURATION_S)
-        dur = fr.get("duration_s")
-        if dur is not None:
-            dur = number(dur, p + "duration_s", 0.0, MAX_DURATION_S)
-        params = fr.get("params", {})
-        if not isinstance(params, dict):
-            raise err(p + "params", "must be a table")
-        message = fr.get("message")
-        fname = fr.get("name")
-        node = fr.get("node")
-        at_phase = fr.get("at_phase")
-        messages: tuple[str, ...] = ()
-        if kind != "kill":
-            for key, v in (("node", node), ("at_phase", at_phase)):
-                if v is not None:
-                    raise err(p + key, "only for kind = \"kill\"")
-        if kind in BUS_FAULT_KINDS:
-            if message == ALL_SENSORS:
-                messages = SENSOR_MESSAGES
-            elif isinstance(message, str):
-                messages = (message,)
-            elif isinstance(message, list) and message and all(isinstance(m, str) for m in message):
-                messages = tuple(message)
-            else:
-                raise err(p + "message", f"required for kind = {kind!r}: a message name, a list of "
-                          f"names or \"*\" (every sensor message), got {message!r}")
-            for m in messages:
-                if m not in PLANT_MESSAGES:
-                    raise err(p + "message", f"{m!r} is not a message the plant sends "
-                              f"({', '.join(PLANT_MESSAGES)})")
-            if len(set(messages)) != len(messages):
-                raise err(p + "message", "a message is listed twice")
-            if fname is not None:
-                raise err(p + "name", "only for kind = \"plant\"")
-            if kind == "delay":
-                unknown(params, {"delay_s"}, p + "params.")
-                if "delay_s" not in params:
-                    raise err(p + "params.delay_s", "required for kind = \"delay\"")
-                dl = number(params["delay_s"], p + "params.delay_s", 0.01, MAX_DELAY_S)
-                if abs(dl / 0.01 - round(dl / 0.01)) > 1e-6:
-                    raise err(p + "params.delay_s", f"{dl:g} s is not a whole number of 10 ms cycles")
-                if "HIL_Sync" in messages:
-                    raise err(p + "message", "HIL_Sync cannot be delayed (it is the lockstep clock)")
-            elif params:
-                raise err(p + "params", f"kind = {kind!r} takes no parameters")
-        elif kind == "plant":
-            if not isinstance(fname, str) or not fname:
-                raise err(p + "name", "required for kind = \"plant\": the model's fault name")
-            if message is not None:
-                raise err(p + "message", "only for bus faults (" + ", ".join(BUS_FAULT_KINDS) + ")")
-        else:  # kill
-            for key, v in (("message", message), ("name", fname)):
-                if v is not None:
-                    raise err(p + key, "not for kind = \"kill\" (it has node and at_phase)")
-            if node not in KILL_NODES:
-                raise err(p + "node", f"{node!r} is not one of {', '.join(KILL_NODES)}")
-            if at_phase is not None and at_phase not in SHIFT_PHASE_NAMES:
-                raise err(p + "at_phase", f"{at_phase!r} is not a ShiftPhase ({', '.join(SHIFT_PHASE_NAMES)})")
-            if dur is not None:
-                raise err(p + "duration_s", "a kill has no duration")
-            if params:
-                raise err(p + "params", "kind = \"kill\" takes no parameters")
-        faults.append(Fault(kind=kind, t_start_s=t0, duration_s=dur, message=message,
-                            name=fname, params=dict(params), messages=messages, node=node,
-                            at_phase=at_phase))
-    kills = [f for f in faults if f.kind == "kill"]
-    if len(kills) > 1:
-        raise err("faults", "at most one kind = \"kill\" per scenario")
 
-    expect = None
-    if "expect" in data:
-        expect = _expect(data["expect"], faults, err, number, unknown)
+def _faults(raw: Any, r: _Reader) -> list[Fault]:
+    """[[faults]]: each entry by its kind; at most one kill."""
+    if not isinstance(raw, list):
+        raise r.err("faults", "must be an array of tables ([[faults]])")
+    faults = [_fault(i, fr, r) for i, fr in enumerate(raw)]
+    if sum(1 for f in faults if f.kind == "kill") > 1:
+        raise r.err("faults", "at most one kind = \"kill\" per scenario")
+    return faults
 
-    return Scenario(name=name.strip(), description=description, duration_s=duration,
-                    strategy=strategy, speed0_kph=speed0, gear0=gear0v,
-                    pedal_pct=pedal, brake_bar=brake, grade_pct=grade,
-                    faults=tuple(faults), source=source, targets=targets, expect=expect)
+
+def _fault(i: int, fr: Any, r: _Reader) -> Fault:
+    p = f"faults[{i}]."
+    if not isinstance(fr, dict):
+        raise r.err(f"faults[{i}]", "must be a table")
+    r.unknown(fr, _FAULT_KEYS, p)
+    kind = fr.get("kind")
+    if kind not in FAULT_KINDS:
+        raise r.err(p + "kind", f"{kind!r} is not one of {', '.join(FAULT_KINDS)}")
+    if "t_start_s" not in fr:
+        raise r.err(p + "t_start_s", "required")
+    t0 = r.number(fr["t_start_s"], p + "t_start_s", 0.0, MAX_DURATION_S)
+    dur = fr.get("duration_s")
+    if dur is not None:
+        dur = r.number(dur, p + "duration_s", 0.0, MAX_DURATION_S)
+    params = fr.get("params", {})
+    if not isinstance(params, dict):
+        raise r.err(p + "params", "must be a table")
+    message, fname, node, at_phase = fr.get("message"), fr.get("name"), fr.get("node"), fr.get("at_phase")
+    messages: tuple[str, ...] = ()
+    if kind != "kill":
+        for key, v in (("node", node), ("at_phase", at_phase)):
+            if v is not None:
+                raise r.err(p + key, "only for kind = \"kill\"")
+    if kind in BUS_FAULT_KINDS:
+        messages = _bus_fault(kind, message, fname, params, p, r)
+    elif kind == "plant":
+        if not isinstance(fname, str) or not fname:
+            raise r.err(p + "name", "required for kind = \"plant\": the model's fault name")
+        if message is not None:
+            raise r.err(p + "message", "only for bus faults (" + ", ".join(BUS_FAULT_KINDS) + ")")
+    else:
+        _kill(message, fname, node, at_phase, dur, params, p, r)
+    return Fault(kind=kind, t_start_s=t0, duration_s=dur, message=message, name=fname, params=dict(params),
+                 messages=messages, node=node, at_phase=at_phase)
+
+
+def _bus_fault(kind: str, message: Any, fname: Any, params: dict, p: str, r: _Reader) -> tuple[str, ...]:
+    """A bus fault's messages (a name, a list, "*"), and the parameters of a delay."""
+    if message == ALL_SENSORS:
+        messages = SENSOR_MESSAGES
+    elif isinstance(message, str):
+        messages = (message,)
+    elif isinstance(message, list) and message and all(isinstance(m, str) for m in message):
+        messages = tuple(message)
+    else:
+        raise r.err(p + "message", f"required for kind = {kind!r}: a message name, a list of "
+                    f"names or \"*\" (every sensor message), got {message!r}")
+    for m in messages:
+        if m not in PLANT_MESSAGES:
+            raise r.err(p + "message", f"{m!r} is not a message the plant sends "
+                        f"({', '.join(PLANT_MESSAGES)})")
+    if len(set(messages)) != len(messages):
+        raise r.err(p + "message", "a message is listed twice")
+    if fname is not None:
+        raise r.err(p + "name", "only for kind = \"plant\"")
+    if kind == "delay":
+        r.unknown(params, {"delay_s"}, p + "params.")
+        if "delay_s" not in params:
+            raise r.err(p + "params.delay_s", "required for kind = \"delay\"")
+        dl = r.number(params["delay_s"], p + "params.delay_s", 0.01, MAX_DELAY_S)
+        if abs(dl / 0.01 - round(dl / 0.01)) > 1e-6:
+            raise r.err(p + "params.delay_s", f"{dl:g} s is not a whole number of 10 ms cycles")
+        if "HIL_Sync" in messages:
+            raise r.err(p + "message", "HIL_Sync cannot be delayed (it is the lockstep clock)")
+    elif params:
+        raise r.err(p + "params", f"kind = {kind!r} takes no parameters")
+    return messages
+
+
+def _kill(message: Any, fname: Any, node: Any, at_phase: Any, dur: Any, params: dict, p: str,
+          r: _Reader) -> None:
+    """A kill names its node (and optionally the phase), nothing else."""
+    for key, v in (("message", message), ("name", fname)):
+        if v is not None:
+            raise r.err(p + key, "not for kind = \"kill\" (it has node and at_phase)")
+    if node not in KILL_NODES:
+        raise r.err(p + "node", f"{node!r} is not one of {', '.join(KILL_NODES)}")
+    if at_phase is not None and at_phase not in SHIFT_PHASE_NAMES:
+        raise r.err(p + "at_phase", f"{at_phase!r} is not a ShiftPhase ({', '.join(SHIFT_PHASE_NAMES)})")
+    if dur is not None:
+        raise r.err(p + "duration_s", "a kill has no duration")
+    if params:
+        raise r.err(p + "params", "kind = \"kill\" takes no parameters")
 
 
 def _expect(raw: Any, faults: list[Fault], err, number, unknown) -> Expect:

@@ -148,7 +148,7 @@ def test_bus_faults_reach_the_tcu(tmp_path):
     from plant import scenario
     sc = scenario.load("fault_speed_dropout")
     inproc.run(sc, out=tmp_path)
-    r = report.build_report(tmp_path, {"scenario_def": sc.to_dict()})
+    r = report.build_report(tmp_path, scenario=sc)
     codes = {f["code"] for f in r["faults"] if f["source"] == "tcu"}
     assert {"TIMEOUT_GBX_SPEEDS", "E2E_ECU_ENGINE1", "E2E_VEH_DYNAMICS"} <= codes, r["faults"]
     injected = [(f["kind"], f["event"]) for f in r["faults"] if f["source"] == "plant" and "event" in f]

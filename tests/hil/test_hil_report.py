@@ -151,11 +151,22 @@ def _write_aborted_run(d):
                           (140, 159, 15, 1, 1), (160, 250, 0, 1, 1)])
 
 
+def _scenario(expect=None, **top):
+    """A typed scenario of the synthetic run, with ``[expect]`` (and then a plant fault
+    to start its clock) and top keys."""
+    from plant import scenario as scn
+    data = {"name": "synthetic", "duration_s": 2.5, **top}
+    if expect is not None:
+        data["expect"] = expect
+        data["faults"] = [{"kind": "plant", "name": "sleeve_stuck_12", "t_start_s": 1.0}]
+    return scn.from_dict(data)
+
+
 def test_check_fails_when_every_upshift_aborted(tmp_path):
     """targets = true and the only upshift aborted: the targets skip it, so the run
     checks must fail it twice (an abort nobody expected, no upshift to check)."""
     _write_aborted_run(tmp_path)
-    r = report.build_report(tmp_path, {"scenario_def": {"targets": True, "expect": None}, "strategy": "acl"})
+    r = report.build_report(tmp_path, {"strategy": "acl"}, scenario=_scenario(targets=True))
     assert [s["kind"] for s in r["shifts"]] == ["abort"]
     failed = {c["target"] for c in r["targets"] if not c["pass"]}
     assert "no shift aborted" in failed
@@ -168,32 +179,34 @@ def test_an_expected_abort_passes(tmp_path):
     ABORT: no abort check; the strategy is still checked."""
     _write_aborted_run(tmp_path)
     r = report.build_report(tmp_path)
-    for expect in ({"fault": "SLEEVE_NOT_MOVING"}, {"phase": ["ABORT"]}, {"phase": ["LIMP"]}):
-        checks = report.check_run(r, {"expect": expect}, ["acl"])
+    for expect in ({"fault": "SLEEVE_NOT_MOVING", "detect_within_s": 0.2},
+                   {"phase": ["ABORT"], "safe_within_s": 0.1}, {"phase": "LIMP", "safe_within_s": 0.1}):
+        checks = report.check_run(r, _scenario(expect), ["acl"])
         assert [c["target"] for c in checks] == ["strategy acl throughout"] and checks[0]["pass"]
-    checks = report.check_run(r, {"expect": {"fault": "NONE"}}, ["acl"])
+    checks = report.check_run(r, _scenario({"fault": "NONE"}), ["acl"])
     assert any(c["target"] == "no shift aborted" and not c["pass"] for c in checks)
 
 
 def test_a_strategy_fallback_fails_unless_expected(tmp_path):
     _write_run(tmp_path)
     r = report.build_report(tmp_path, {"strategy": "acl"})
-    by = {c["target"]: c for c in report.check_run(r, {}, ["acl", "amt"])}
+    by = {c["target"]: c for c in report.check_run(r, _scenario(), ["acl", "amt"])}
     assert not by["strategy acl throughout"]["pass"] and by["strategy acl throughout"]["value"] == "acl/amt"
-    ok = report.check_run(r, {"expect": {"strategy": "amt", "fault": "ACL_NOT_FOLLOWING"}}, ["acl", "amt"])
+    fallback = _scenario({"strategy": "amt", "fault": "ACL_NOT_FOLLOWING", "detect_within_s": 0.3})
+    ok = report.check_run(r, fallback, ["acl", "amt"])
     assert all(c["pass"] for c in ok) and "after the fallback" in ok[0]["target"]
-    bad = report.check_run(r, {"expect": {"strategy": "amt", "fault": "ACL_NOT_FOLLOWING"}}, ["acl", "mt"])
+    bad = report.check_run(r, fallback, ["acl", "mt"])
     assert not bad[0]["pass"]
 
 
 def test_strategies_are_read_from_tcu_status(tmp_path):
     _write_run(tmp_path)
-    r = report.build_report(tmp_path, {"scenario_def": {"targets": False}})
+    r = report.build_report(tmp_path, scenario=_scenario())
     assert r["strategies"] == ["acl"]
     assert [c["target"] for c in r["targets"]] == ["no shift aborted", "strategy acl throughout"]
     assert all(c["pass"] for c in r["targets"])
     _write_run(tmp_path, strategy=lambda k: 0 if k < 200 else 1)      # AMT from cycle 200 on
-    r = report.build_report(tmp_path, {"scenario_def": {"targets": False}})
+    r = report.build_report(tmp_path, scenario=_scenario())
     assert r["strategies"] == ["acl", "amt"]
     assert [c["pass"] for c in r["targets"]] == [True, False]
 
