@@ -432,7 +432,12 @@ def run(opts: RunOptions) -> RunResult:
     except RunError as e:
         say(str(e))
         return RunResult(e.code, Path(opts.out) if opts.out else Path("."), None, str(e))
-    work = Workdir(plan.out)
+    try:
+        work = Workdir(plan.out)
+    except OSError as e:
+        msg = f"refused: --out {plan.out}: cannot write there ({e.strerror or e})"
+        say(msg)
+        return RunResult(EXIT_USAGE, plan.out, None, msg)
     try:
         if plan.kind == "virtual":
             code, message, report = _run_inproc(plan, opts, work.path)

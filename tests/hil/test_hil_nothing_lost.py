@@ -123,3 +123,19 @@ def test_an_output_path_that_is_a_file_is_refused(tmp_path, capsys):
     res = runner.run(runner.RunOptions(scenario="one_upshift", transport="virtual", out=str(f), quiet=True))
     assert res.code == runner.EXIT_USAGE and "is not a directory" in capsys.readouterr().out
     assert f.read_text() == "keep me\n"
+
+
+def test_an_output_directory_that_cannot_be_written_is_one_line(previous, capsys, monkeypatch):
+    """The partial directory cannot be made (a read-only or full disk; simulated, since
+    root writes anywhere): one line, exit 2, the old results as they were."""
+    import tempfile
+
+    def refuse(*args, **kwargs):
+        raise PermissionError(13, "Permission denied")
+    monkeypatch.setattr(tempfile, "mkdtemp", refuse)
+    res = runner.run(runner.RunOptions(scenario="one_upshift", transport="virtual", out=str(previous),
+                                       quiet=True))
+    text = capsys.readouterr().out
+    assert res.code == runner.EXIT_USAGE and "cannot write there (Permission denied)" in text
+    assert len(text.splitlines()) == 1
+    _unchanged(previous)
