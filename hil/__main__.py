@@ -98,9 +98,13 @@ def _do_report(args) -> int:
                                           "loop_wall_time_s", "exit_codes", "result", "realtime",
                                           "provenance")}
             meta["targets"] = o.get("scenario_targets", o.get("targets_checked", False))
+            meta["killed"] = o.get("killed")
+            cal = report.recorded_input(meta, "calibration")
+            meta["calibration"] = str(cal) if cal is not None else None
         except ValueError:
             pass
-    r = report.write_report(d, meta)
+    # the scenario the provenance names, if unchanged: the run and fault checks come back
+    r = report.write_report(d, meta, scenario=report.recorded_scenario(meta))
     plot.plot_run(d)
     for line in report.summary_lines(r):
         print(line)

@@ -482,6 +482,35 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
     return report
 
 
+def recorded_input(meta: dict[str, Any], kind: str) -> Path | None:
+    """The file a report's provenance names for ``kind`` (scenario, calibration ...), if
+    it is still there with the same content (sha256); None otherwise."""
+    from hil.provenance import ROOT, sha256_short
+    f = ((meta.get("provenance") or {}).get("inputs") or {}).get(kind)
+    if not f:
+        return None
+    for path in (Path(f["path"]), ROOT / f["path"]):
+        try:
+            if path.is_file() and sha256_short(path) == f["sha256"]:
+                return path
+        except OSError:
+            pass
+    return None
+
+
+def recorded_scenario(meta: dict[str, Any]) -> Scenario | None:
+    """The run's scenario, from its provenance, for a rebuilt report (``hil report``): its
+    run and fault checks come back when the file is the one the run read."""
+    path = recorded_input(meta, "scenario")
+    if path is None:
+        return None
+    from plant import scenario as scn
+    try:
+        return scn.load(path)
+    except scn.ScenarioError:
+        return None
+
+
 # ------------------------------------------------------------------------- writing
 def _fmt(v: Any, nd: int = 2) -> str:
     if v is None:

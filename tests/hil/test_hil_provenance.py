@@ -132,3 +132,27 @@ def test_a_sweep_as_in_the_docs(tmp_path):
         assert up.duration_s > 0 and res.report.provenance.inputs[1].sha256 != provenance.sha256_short(
             ROOT / "plant/data/reference_sedan.toml")
     assert rows[0][2] > rows[1][2]                  # the heavier car is slower at the end
+
+
+def test_hil_report_rebuilds_the_checks_of_the_recorded_scenario(tmp_path, capsys):
+    """hil report DIR finds the scenario by its provenance (same sha256): a fault run's
+    rebuilt report has the same targets, fault checks and reaction as the run's."""
+    from hil.__main__ import main
+    out = tmp_path / "run"
+    assert main(["run", "--scenario", "fault_sleeve_stuck", "--transport", "virtual", "--quiet",
+                 "--out", str(out)]) == 0
+    first = json.loads((out / "report.json").read_text())
+    assert any(c["shift"] == "fault" for c in first["targets"])
+    assert main(["report", str(out)]) == 0
+    again = json.loads((out / "report.json").read_text())
+    for key in ("targets", "fault_reaction", "provenance", "strategies", "shifts"):
+        assert again[key] == first[key], key
+    # a scenario file that changed since the run is not used: the checks are left out
+    mine = tmp_path / "mine.toml"
+    shutil.copy(scn.resolve("fault_sleeve_stuck"), mine)
+    out2 = tmp_path / "run2"
+    assert main(["run", "--scenario", str(mine), "--transport", "virtual", "--quiet", "--out", str(out2)]) == 0
+    mine.write_text(mine.read_text().replace("t_start_s = 1.0", "t_start_s = 1.5"))
+    assert main(["report", str(out2)]) == 0
+    rebuilt = json.loads((out2 / "report.json").read_text())
+    assert not any(c["shift"] in ("fault", "run") for c in rebuilt["targets"])
