@@ -1,9 +1,10 @@
 """What a run was made of: every input file with a content hash, the package version and
 the commit of the checkout, for report.json/md and the console header.
 
-    inputs      scenario, vehicle, calibration, DBC: the path (a shipped default by its
-                path in the checkout) and the first 12 hex digits of the file's sha256;
-                the ``--set`` keys and values when the run has any
+    inputs      scenario, vehicle, calibration, DBC (and the TCU's NVM file as the run
+                starts with it, if any): the path (a shipped default by its path in the
+                checkout) and the first 12 hex digits of the file's sha256; the
+                ``--set`` keys and values when the run has any
     version     the ``[project] version`` of the checkout's pyproject.toml, else the
                 installed distribution's
     commit      ``git rev-parse HEAD`` of the checkout (12 digits) and whether tracked
@@ -121,9 +122,11 @@ def _input(kind: str, given: str | Path | None, default: Path) -> InputFile:
 
 
 def collect(scenario: str | Path, vehicle: str | Path | None = None, calibration: str | Path | None = None,
-            dbc: str | Path | None = None, set_values: dict[str, Any] | None = None) -> Provenance:
+            dbc: str | Path | None = None, set_values: dict[str, Any] | None = None,
+            nvm: str | Path | None = None) -> Provenance:
     """The provenance of a run: ``scenario`` is the resolved scenario file; the others
-    None for the shipped defaults. The files were validated (they exist)."""
+    None for the shipped defaults. The files were validated (they exist). ``nvm``: the
+    TCU's NVM file as the run starts with it (recorded if it exists)."""
     from dbc import DBC_PATH
     from plant.params import DEFAULT_VEHICLE_PATH
     from tcu.calibration import DEFAULT_PATH as DEFAULT_CALIBRATION
@@ -133,6 +136,8 @@ def collect(scenario: str | Path, vehicle: str | Path | None = None, calibration
               _input("vehicle", vehicle, DEFAULT_VEHICLE_PATH),
               _input("calibration", calibration, DEFAULT_CALIBRATION),
               _input("dbc", dbc, Path(DBC_PATH)))
+    if nvm is not None and Path(nvm).is_file():
+        inputs += (InputFile("nvm", str(nvm), sha256_short(nvm), False),)
     commit, modified = git_commit()
     return Provenance(inputs=inputs, version=version(), commit=commit, modified=modified,
                       set_values=dict(set_values or {}))

@@ -59,6 +59,7 @@ class RunOptions:
     quiet: bool = False
     echo_timeout_s: float | None = None
     dbc: str | None = None                # a DBC file instead of dbc/aclamt.dbc (both children)
+    nvm: str | None = None                # the TCU's NVM file (fault memory), passed to tcu --nvm
     extra_env: dict[str, str] = field(default_factory=dict)
 
 
@@ -352,7 +353,7 @@ def plan_run(opts: RunOptions) -> Plan:
     return Plan(sc=sc, out=out, kind=kind, cfg=cfg, mode="realtime" if opts.realtime else "lockstep",
                 strategy=opts.strategy or sc.strategy,
                 provenance=provenance.collect(scn.resolve(opts.scenario), opts.vehicle, opts.calibration,
-                                              opts.dbc, set_values(opts)))
+                                              opts.dbc, set_values(opts), nvm=opts.nvm))
 
 
 def set_values(opts: RunOptions) -> dict[str, Any]:
@@ -481,6 +482,8 @@ def _child_argv(plan: Plan, opts: RunOptions, cfg: canbus_bus.BusConfig, work: P
         tcu_argv.append("--realtime")
     if opts.dbc:
         tcu_argv += ["--dbc", str(opts.dbc)]
+    if opts.nvm:
+        tcu_argv += ["--nvm", str(opts.nvm)]
     plant_argv = [sys.executable, "-m", "plant", *cfg.argv(), "--scenario",
                   str(scn.resolve(opts.scenario)), "--out", str(work), "--quiet"]
     if opts.vehicle:
@@ -730,6 +733,7 @@ def _run_inproc(plan: Plan, opts: RunOptions, work: Path) -> tuple[int, str, dic
     t0 = time.monotonic()
     try:
         res = inproc.run(sc, vehicle=vehicle, calibration=cal, strategy=strategy, out=work, dbc=opts.dbc,
+                         nvm=opts.nvm,
                          progress=lambda k, p: progress.update(p.t, None, None, p.model.v_veh * 3.6, 0))
         wall = res.wall_time_s
     except LockstepTimeout as e:
