@@ -51,7 +51,7 @@ def _add_run(sub) -> None:
     p.add_argument("--port", type=cli.port_or_free, default=0,
                    help="hub port on 127.0.0.1 (default 0: a free one)")
     p.add_argument("--realtime", action="store_true", help="wall-clock paced instead of lockstep")
-    p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/SCENARIO)")
+    p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/ and the scenario file's name)")
     p.add_argument("--check", action="store_true", help="exit 4 if a target of the report fails")
     _add_set(p)
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
@@ -177,11 +177,16 @@ def _do_report(args) -> int:
         try:
             o = json.loads(old.read_text())
             meta = {k: o.get(k) for k in ("scenario", "transport", "mode", "wall_time_s", "strategy",
-                                          "loop_wall_time_s", "exit_codes", "result", "realtime", "killed")}
-            meta["targets"] = o.get("targets_checked", False)
+                                          "loop_wall_time_s", "exit_codes", "result", "realtime",
+                                          "provenance")}
+            meta["targets"] = o.get("scenario_targets", o.get("targets_checked", False))
+            meta["killed"] = o.get("killed")
+            cal = report.recorded_input(meta, "calibration")
+            meta["calibration"] = str(cal) if cal is not None else None
         except ValueError:
             pass
-    r = report.write_report(d, meta)
+    # the scenario the provenance names, if unchanged: the run and fault checks come back
+    r = report.write_report(d, meta, scenario=report.recorded_scenario(meta))
     plot.plot_run(d)
     for line in report.summary_lines(r):
         print(line)

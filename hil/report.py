@@ -35,6 +35,7 @@ from typing import Any
 import numpy as np
 
 from hil.trace import CYCLE_S, DecodedTrace, decode_trace
+from plant.scenario import Expect, Scenario
 
 PHASE_NAMES = {0: "DRIVE", 1: "HANDOVER", 2: "DISENGAGE", 3: "SYNC", 4: "ENGAGE", 5: "RELEASE",
                6: "TORQUE_CUT", 7: "CLUTCH_OPEN", 8: "SYNCHRONISER", 9: "CLUTCH_CLOSE",
@@ -286,10 +287,10 @@ def _measure(shift: dict[str, Any], truth: dict[str, np.ndarray] | None, trace: 
     shift["clash"] = clash
 
 
-def _faults(scenario: dict | None, trace: DecodedTrace, events: dict) -> list[dict[str, Any]]:
+def _faults(scenario: Scenario | None, trace: DecodedTrace, events: dict) -> list[dict[str, Any]]:
     out = []
-    for f in (scenario or {}).get("faults", []):
-        out.append({"source": "scenario", **f})
+    for f in (scenario.faults if scenario is not None else ()):
+        out.append({"source": "scenario", **f.to_dict()})
     for f in events.get("faults", []) or []:
         out.append({"source": "plant", **f})
     st = trace.get("TCU_Status")
@@ -343,13 +344,63 @@ def check_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
     return checks
 
 
+def aborts_expected(expect: Expect | None) -> bool:
+    """A scenario expects aborted shifts when its [expect] asks for a fault reaction: a
+    FaultCode the TCU must raise (not "NONE"), or the safe phase ABORT or LIMP (a fault
+    in the middle of a shift ends it there)."""
+    if expect is None:
+        return False
+    return expect.fault not in (None, "NONE") or "ABORT" in expect.phase or "LIMP" in expect.phase
+
+
+def check_run(report: dict[str, Any], scenario: Scenario, strategies: list[str]) -> list[dict[str, Any]]:
+    """What ``--check`` asks of every run, whatever its scenario: no shift aborted, unless
+    the scenario expects a fault reaction (:func:`aborts_expected`); the TCU kept its
+    strategy (``strategies``: every Strategy TCU_Status showed, in order), unless
+    [expect] names the one it falls back to; and a scenario with ``targets = true``
+    (which expects upshifts) has at least one upshift the targets were checked on."""
+    expect = scenario.expect
+    checks = []
+    if not aborts_expected(expect):
+        aborted = [f"{s['from_gear']}->{s['to_gear']} at {s['t_start_s']:.2f} s" for s in report["shifts"]
+                   if s["kind"] == "abort"]
+        checks.append(_check("run", "no shift aborted", ", ".join(aborted) or "none", not aborted))
+    own = report.get("strategy")
+    if own is not None:
+        allowed = [own] + ([expect.strategy] if expect is not None and expect.strategy else [])
+        what = f"strategy {own} throughout" if len(allowed) == 1 else \
+            f"strategy {own}, or {allowed[1]} after the fallback [expect] names"
+        checks.append(_check("run", what, "/".join(strategies) or "-",
+                             all(x in allowed for x in strategies)))
+    if scenario.targets:
+        n = sum(1 for s in report["shifts"] if s["kind"] == "upshift" and s.get("complete")
+                and s["to_gear"] <= 4)
+        checks.append(_check("run", "the scenario expects upshifts: at least one complete upshift into "
+                             "gears 2..4 checked", n, n >= 1))
+    return checks
+
+
+def _strategies(trace: DecodedTrace) -> list[str]:
+    """Every Strategy TCU_Status showed in the run, in the order they came."""
+    st = trace.get("TCU_Status")
+    out: list[str] = []
+    if st is not None:
+        for v in st["Strategy"].astype(int):
+            name = STRATEGY_NAMES.get(int(v), str(int(v)))
+            if name not in out:
+                out.append(name)
+    return out
+
+
 def _check(shift: str, target: str, value: Any, ok: bool) -> dict[str, Any]:
     return {"shift": shift, "target": target, "value": value, "pass": bool(ok)}
 
 
 def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
-                 trace: DecodedTrace | None = None) -> dict[str, Any]:
-    """report dict from DIR/trace.log, DIR/plant.csv and DIR/events.json."""
+                 trace: DecodedTrace | None = None, scenario: Scenario | None = None) -> dict[str, Any]:
+    """report dict from DIR/trace.log, DIR/plant.csv and DIR/events.json; ``scenario``:
+    the run's (its faults, targets and [expect]; None: a run of unknown scenario, checked
+    only against the full-acceleration targets if ``meta["targets"]``)."""
     out_dir = Path(out_dir)
     meta = dict(meta or {})
     if trace is None:
@@ -373,10 +424,10 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
     strategy = meta.get("strategy")
     if strategy is None and st is not None and len(st):
         strategy = STRATEGY_NAMES.get(int(st["Strategy"][0]))
-    scen = meta.get("scenario_def")
+    scen = scenario
     report = {
         "scenario": meta.get("scenario") or events.get("scenario"),
-        "description": (scen or {}).get("description", ""),
+        "description": scen.description if scen is not None else "",
         "strategy": strategy,
         "transport": meta.get("transport"),
         "mode": meta.get("mode", "lockstep"),
@@ -406,20 +457,60 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         ph, counts = np.unique(st["ShiftPhase"].astype(int), return_counts=True)
         report["phase_time_s"] = {PHASE_NAMES.get(int(p), str(int(p))): round(float(c) * CYCLE_S, 2)
                                   for p, c in zip(ph, counts)}
-    checked = bool((scen or {}).get("targets", meta.get("targets", False)))
+    checked = bool(scen.targets if scen is not None else meta.get("targets", False))
+    report["scenario_targets"] = checked     # the full-acceleration targets (hil report reads it)
     report["targets_checked"] = checked
     report["targets"] = check_targets(report) if checked else []
+    if scen is not None:
+        # what every run must show (no abort, no fallback, the upshifts it expects)
+        report["strategies"] = _strategies(trace)
+        report["targets"] += check_run(report, scen, report["strategies"])
+        report["targets_checked"] = True
     if meta.get("killed") is not None:
         report["killed"] = meta["killed"]
+    prov = meta.get("provenance")
+    if prov is not None:
+        # every input with its hash, the version and the commit (hil.provenance)
+        report["provenance"] = prov.to_dict() if hasattr(prov, "to_dict") else prov
     from hil import expect
-    fault_checks, measured = expect.evaluate(scen or {}, trace, truth, events, shifts, meta)
+    fault_checks, measured = expect.evaluate(scen, trace, truth, events, shifts, meta) \
+        if scen is not None else ([], None)
     if fault_checks:
         # the expected reaction to the scenario's faults: checked like the targets
-        report["fault_reaction"] = measured
+        report["fault_reaction"] = measured.to_dict()
         report["targets_checked"] = True
-        report["targets"] += fault_checks
+        report["targets"] += [c.to_dict() for c in fault_checks]
     from hil.report_schema import stabilise
     return stabilise(report)        # the same keys whatever the transport (null where none)
+
+
+def recorded_input(meta: dict[str, Any], kind: str) -> Path | None:
+    """The file a report's provenance names for ``kind`` (scenario, calibration ...), if
+    it is still there with the same content (sha256); None otherwise."""
+    from hil.provenance import ROOT, sha256_short
+    f = ((meta.get("provenance") or {}).get("inputs") or {}).get(kind)
+    if not f:
+        return None
+    for path in (Path(f["path"]), ROOT / f["path"]):
+        try:
+            if path.is_file() and sha256_short(path) == f["sha256"]:
+                return path
+        except OSError:
+            pass
+    return None
+
+
+def recorded_scenario(meta: dict[str, Any]) -> Scenario | None:
+    """The run's scenario, from its provenance, for a rebuilt report (``hil report``): its
+    run and fault checks come back when the file is the one the run read."""
+    path = recorded_input(meta, "scenario")
+    if path is None:
+        return None
+    from plant import scenario as scn
+    try:
+        return scn.load(path)
+    except scn.ScenarioError:
+        return None
 
 
 # ------------------------------------------------------------------------- writing
@@ -448,6 +539,7 @@ def to_markdown(r: dict[str, Any]) -> str:
         L.append(f"| result | {r['result']} |")
     for who, st in (r.get("realtime") or {}).items():
         L.append(f"| {who} cycles late > 10 ms | {st['overruns']} (max {st['max_late_ms']:.1f} ms) |")
+    L += _inputs_markdown(r.get("provenance"))
     L += ["", "## Shifts", ""]
     if not r["shifts"]:
         L.append("No shift in this run.")
@@ -485,10 +577,26 @@ def to_markdown(r: dict[str, Any]) -> str:
     return "\n".join(L)
 
 
+def _inputs_markdown(prov: dict[str, Any] | None) -> list[str]:
+    """The inputs of the run (report.json ``provenance``) as a table."""
+    if not prov:
+        return []
+    L = ["", "## Inputs", "", "| input | file | sha256 |", "|---|---|---|"]
+    for kind, f in (prov.get("inputs") or {}).items():
+        L.append(f"| {kind} | {f['path']}{' (shipped)' if f.get('shipped') else ''} | {f['sha256']} |")
+    for k, v in (prov.get("set") or {}).items():
+        L.append(f"| --set | {k} = {v} | |")
+    code = f"{prov.get('package')} {prov.get('version')}"
+    if prov.get("commit"):
+        code += f", commit {prov['commit']}" + (" (modified)" if prov.get("modified") else "")
+    L += ["", f"Code: {code}."]
+    return L
+
+
 def write_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
-                 trace: DecodedTrace | None = None) -> dict[str, Any]:
+                 trace: DecodedTrace | None = None, scenario: Scenario | None = None) -> dict[str, Any]:
     out_dir = Path(out_dir)
-    r = build_report(out_dir, meta, trace)
+    r = build_report(out_dir, meta, trace, scenario)
     (out_dir / "report.json").write_text(json.dumps(r, indent=1, default=_json_default) + "\n")
     (out_dir / "report.md").write_text(to_markdown(r))
     return r
