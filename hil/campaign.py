@@ -491,7 +491,11 @@ def run_point(point: Point, keep_dir: str | None = None, keep: str = "none") -> 
         report = res.report
         targets = []
         if report is not None:
-            targets = report.get("targets") or rep.check_targets(report)
+            # the run's own checks (run checks, [expect], the targets of a targets = true
+            # scenario); the full-acceleration targets on top where the scenario has none
+            targets = list(report.get("targets") or [])
+            if not report.get("scenario_targets"):
+                targets += rep.check_targets(report)
         record = {"key": point.key, "inputs": point.inputs(), "axes": point.axes(), "code": res.code,
                   "message": res.message, "report": report, "targets": targets,
                   "pass": res.code == runner.EXIT_OK and report is not None and all(c["pass"] for c in targets),
@@ -514,6 +518,10 @@ def comparable(record: dict[str, Any]) -> dict[str, Any]:
     r.pop("point_wall_s", None)
     for k in WALL_FIELDS:
         (r.get("report") or {}).pop(k, None)
+    prov = (r.get("report") or {}).get("provenance") or {}
+    for item in (prov.get("inputs") or {}).values():
+        if isinstance(item, dict):
+            item.pop("path", None)     # a point's files sit in its own temporary folder
     return r
 
 

@@ -15,7 +15,6 @@ from __future__ import annotations
 import functools
 import hashlib
 import subprocess
-import tomllib
 from dataclasses import dataclass, field
 from pathlib import Path
 from typing import Any
@@ -34,19 +33,9 @@ def sha256_short(path: str | Path) -> str:
 
 
 def version() -> str:
-    """The checkout's pyproject version, else the installed distribution's."""
-    pp = ROOT / "pyproject.toml"
-    try:
-        project = tomllib.loads(pp.read_text()).get("project", {})
-        if project.get("name") == DIST_NAME and isinstance(project.get("version"), str):
-            return project["version"]
-    except (OSError, tomllib.TOMLDecodeError):
-        pass
-    from importlib import metadata
-    try:
-        return metadata.version(DIST_NAME)
-    except metadata.PackageNotFoundError:
-        return "unknown"
+    """The package version (the checkout's pyproject version, else the installed one)."""
+    from canbus.cli import version as _version
+    return _version()
 
 
 @functools.lru_cache(maxsize=4)

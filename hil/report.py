@@ -436,7 +436,7 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         "frames": trace.frames,
         "faults": _faults(scen, trace, events),
         "shifts": shifts,
-        "set": dict((scen or {}).get("set") or {}),   # the plant's tolerances (plant.tolerances)
+        "set": dict(scen.settings) if scen is not None else {},   # the plant's tolerances (plant.tolerances)
     }
     if meta.get("loop_wall_time_s"):
         report["loop_wall_time_s"] = round(float(meta["loop_wall_time_s"]), 3)

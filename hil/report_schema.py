@@ -42,6 +42,13 @@ REPORT_KEYS: dict[str, tuple[str, str]] = {
                  "child; null in lockstep"),
     "set": ("object", "the plant's tolerance keys in effect ({key: value}; the scenario's [set] table "
             "with --set over it; empty for the nominal car: docs/plant.md, Tolerances)"),
+    "strategies": ("array", "every Strategy TCU_Status showed, in order (the run check: the TCU kept its "
+                   "strategy unless [expect] strategy names the fallback)"),
+    "scenario_targets": ("boolean|null", "the scenario's own `targets` key (whether the full-acceleration "
+                         "targets apply); null for a report rebuilt without its scenario"),
+    "provenance": ("object|null", "every input of the run with a short sha256 (scenario, vehicle, "
+                   "calibration, DBC, --set keys, NVM file), the package version and the git commit "
+                   "of a checkout; null for a report rebuilt by hand"),
     "phase_time_s": ("object", "time in each TCU phase over the run [s] (TCU_Status.ShiftPhase names)"),
     "targets_checked": ("boolean", "whether targets were judged (the scenario's `targets = true`, or "
                         "faults with an expected reaction)"),
@@ -81,7 +88,7 @@ SHIFT_KEYS: dict[str, tuple[str, str]] = {
 }
 
 TARGET_KEYS: dict[str, tuple[str, str]] = {
-    "shift": ("string", "the shift judged (\"1->2\"), or \"fault\" for a fault check"),
+    "shift": ("string", "the shift judged (\"1->2\"), \"fault\" for a fault check, \"run\" for a run check (no abort, strategy kept, upshifts present)"),
     "target": ("string", "what is required, in words with its limit"),
     "value": ("any", "the measured value"),
     "pass": ("boolean", "whether the value meets the target"),

@@ -731,7 +731,7 @@ def _finish(work: Path, plan: Plan, wall: float, code: int, children: list[Child
     except Exception as e:  # a report of a broken run must not hide the run's own message
         say(f"no report: {type(e).__name__}: {e}")
         return None
-    _write_mdf(out, opts)
+    _write_mdf(work, opts)
     try:
         if opts.plot:
             plot.plot_run(work, title=f"{sc.name} ({strategy or 'acl'}, {kind}, {mode})")

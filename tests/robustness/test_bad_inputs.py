@@ -265,7 +265,7 @@ def test_bad_file_is_one_line_through_the_interpreter(cli, kind, case, files, tm
 # ---------------------------------------------------------------------- arguments
 # (module, argv, words the one line names). The prog in the line is the verb's.
 ARG_CASES = [
-    ("hil", [], "hil", ["a verb is required", "run, compare, diff, report, calibrate, scenarios, hub, vm-run"]),
+    ("hil", [], "hil", ["a verb is required", "run, compare, diff, campaign, tune, report, calibrate, scenarios, hub, vm-run"]),
     ("hil", ["rn"], "hil", ["invalid choice: 'rn': did you mean 'run'?", "(choose from run, compare"]),
     ("hil", ["--bogus", "run"], "hil", ["unrecognized arguments: --bogus"]),
     ("hil", ["run", "--transport", "cann"], "hil run",

@@ -20,9 +20,9 @@ ENTRY_POINTS = {
     "hil.inproc": [], "hil.vm.cli": [], "tools.bench": [],
     "tools.bench_codec": [], "tools.bench_plant": [], "tools.busload": [],
     "tools.fault_table": [], "tools.fuzz": [], "tools.paper_figures": [], "tools.vm_smoke": [],
-    "tools.refdocs": [], "tools.xcp_demo": [], "tcu.xcp.__main__": [], "tools.slcan_pty": [], "tcu.uds.doc": [], "tools.diag": [],
+    "tools.refdocs": [], "tools.xcp_demo": [], "tcu.xcp.__main__": [], "tools.slcan_pty": [], "tcu.uds.doc": [], "tools.diag": [], "tools.soak_suite": [],
 }
-HIL_VERBS = ("run", "compare", "diff", "report", "calibrate", "scenarios", "hub", "vm-run")
+HIL_VERBS = ("run", "compare", "diff", "campaign", "tune", "report", "calibrate", "scenarios", "hub", "vm-run")
 
 
 def _pyproject_version() -> str:
