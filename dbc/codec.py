@@ -22,7 +22,7 @@ import enum
 import math
 from dataclasses import dataclass, field
 from pathlib import Path
-from typing import Any, Mapping, NamedTuple
+from typing import Any, Callable, Mapping, NamedTuple
 
 import can
 import cantools
@@ -35,6 +35,14 @@ MAX_BAD_COUNTER = 5
 """E2E failures (CRC or counter) in the leaky bucket at which a message is INVALID."""
 TIMEOUT_CYCLES = 5
 """A message is STALE when no valid frame came for this many cycle times."""
+EARLY_CYCLES = 0.5
+"""How early (in cycle times) a frame may come and still count as one cycle later: the
+counter window of :meth:`Codec.decode` is ``ceil(dt / cycle - EARLY_CYCLES)`` (exact in
+lockstep, where ``dt`` is a whole number of cycles; real-time jitter up to half a cycle)."""
+FAIL_SPACING_CYCLES = 0.5
+"""The leaky bucket fills at most once per this many cycle times of the message: one bad
+cycle, however many bad frames a third party puts into it (AUTOSAR's receiver checks
+once per cycle)."""
 
 CRC_SIGNAL = "CRC"
 COUNTER_SIGNAL = "Counter"
@@ -46,11 +54,21 @@ _TIME_EPS = 1e-9
 
 
 class Reason(str, enum.Enum):
-    """Why a frame was rejected (or, for STALE, why a message is not usable)."""
+    """Why a frame was rejected (or, for STALE, why a message is not usable).
+
+    The three counter reasons follow the AUTOSAR E2E profile 2 receiver states
+    (docs/can.md): REPEATED (delta 0) and WRONG_SEQUENCE (delta beyond the window, an
+    older frame) never move the counter reference; COUNTER (a forward jump inside the
+    window: frames were lost, AUTOSAR's OKSOMELOST) re-anchors it, the frame itself is
+    refused. SEQUENCE: the caller's own sequence signal refused a frame whose E2E
+    checks passed (HIL_Sync.StepCounter, a TCU frame's SyncEcho)."""
     LENGTH = "LENGTH"
     CRC = "CRC"
+    REPEATED = "REPEATED"
+    WRONG_SEQUENCE = "WRONG_SEQUENCE"
     COUNTER = "COUNTER"
     RANGE = "RANGE"
+    SEQUENCE = "SEQUENCE"
     UNKNOWN_ID = "UNKNOWN_ID"
     STALE = "STALE"
 
@@ -179,13 +197,18 @@ class SignalSpec:
 class _RxState:
     """Receiver state of one message (opendbc's MessageState)."""
     counter: int | None = None
-    """Counter of the last frame that passed the CRC check."""
+    """The counter reference: counter of the last frame that moved it (accepted, refused
+    for its range, or a jump inside the window); never a repeated or older one."""
+    last_ref: float = -math.inf
+    """`now` when the reference last moved."""
     last_seen: float = -math.inf
-    """`now` of the last frame that passed the CRC check."""
+    """`now` of the last frame that passed the CRC check (any counter)."""
     last_ok: float = -math.inf
     """`now` of the last valid frame."""
     e2e_fail: int = 0
     """Leaky bucket of CRC/counter failures, 0..MAX_BAD_COUNTER."""
+    last_fail: float = -math.inf
+    """`now` when the bucket last filled (at most once per FAIL_SPACING_CYCLES)."""
     stale_reported: bool = False
     latest: dict[str, float | int] | None = None
 
@@ -501,15 +524,37 @@ class Codec:
         per_msg[reason] = per_msg.get(reason, 0) + 1
         return DecodeResult(spec.name if spec else None, False, reason, None, detail)
 
-    def _e2e_fail(self, spec: MessageSpec) -> None:
+    def _e2e_fail(self, spec: MessageSpec, now: float) -> None:
+        """One E2E failure into the leaky bucket, at most one per FAIL_SPACING_CYCLES."""
         rx = spec.rx
+        if now - rx.last_fail < FAIL_SPACING_CYCLES * spec.cycle_time - _TIME_EPS:
+            return
+        rx.last_fail = now
         if rx.e2e_fail < self.max_bad_counter:
             rx.e2e_fail += 1
 
-    def decode(self, msg: can.Message, now: float) -> DecodeResult:
+    def count_failure(self, name: str, reason: Reason) -> None:
+        """Count a refusal the caller made itself (kept with the codec's own)."""
+        key = name if name in self.messages else UNKNOWN_MESSAGE
+        per_msg = self.failures.setdefault(key, {})
+        per_msg[reason] = per_msg.get(reason, 0) + 1
+
+    @staticmethod
+    def counter_window(spec: MessageSpec, dt: float) -> int:
+        """Largest counter step accepted ``dt`` s after the reference moved: the cycle
+        times elapsed (AUTOSAR's MaxDeltaCounter, grown by one per receiver cycle
+        without new data), a frame up to EARLY_CYCLES early, at least 1, at most 15."""
+        n = math.ceil(dt / spec.cycle_time - EARLY_CYCLES - 1e-9)
+        return 1 if n < 1 else (e2e.COUNTER_MODULO - 1 if n >= e2e.COUNTER_MODULO else n)
+
+    def decode(self, msg: can.Message, now: float,
+               accept: Callable[[dict], str | None] | None = None) -> DecodeResult:
         """Check and decode one received frame at time ``now`` [s].
 
-        Only a frame that passes every check updates :meth:`latest`."""
+        Only a frame that passes every check updates :meth:`latest`. ``accept``: the
+        caller's own judgement of the decoded values (its sequence signal), asked after
+        the E2E and range checks and before anything is stored: a text refuses the
+        frame (Reason.SEQUENCE) without moving the counter reference."""
         spec = self._by_id.get(msg.arbitration_id)
         if spec is None or msg.is_extended_id or msg.is_remote_frame \
                 or msg.is_error_frame or msg.is_fd:
@@ -528,37 +573,66 @@ class Codec:
                               f"expected {spec.length}")
         crc = e2e.crc_profile2(data, spec.data_id)
         if crc != data[0]:
-            self._e2e_fail(spec)
+            self._e2e_fail(spec, now)
             return self._fail(spec, name, Reason.CRC,
                               f"{name}: CRC {data[0]:#04x}, computed {crc:#04x}")
         rx = spec.rx
         counter = data[1] & e2e.COUNTER_MASK
         previous = rx.counter
         resync = previous is None or now - rx.last_seen > spec.timeout + _TIME_EPS
-        rx.counter = counter
         rx.last_seen = now
         if not resync:
             delta = (counter - previous) % e2e.COUNTER_MODULO
             if delta != 1:
-                self._e2e_fail(spec)
-                what = "repeated" if delta == 0 else f"jumped by {delta}"
+                self._e2e_fail(spec, now)
+                if delta == 0:                 # refused, the reference stays
+                    return self._fail(spec, name, Reason.REPEATED,
+                                      f"{name}: counter {counter} repeated")
+                window = self.counter_window(spec, now - rx.last_ref)
+                if delta > window:             # refused, the reference stays
+                    return self._fail(spec, name, Reason.WRONG_SEQUENCE,
+                                      f"{name}: counter {previous} -> {counter} (step {delta}, "
+                                      f"window {window}: an older or a foreign frame)")
+                rx.counter, rx.last_ref = counter, now   # frames were lost: re-anchor
                 return self._fail(spec, name, Reason.COUNTER,
-                                  f"{name}: counter {previous} -> {counter} ({what})")
+                                  f"{name}: counter {previous} -> {counter} (jumped by {delta}: "
+                                  f"{delta - 1} lost)")
+        values = self._values(spec, data)
+        if isinstance(values, str):            # passed E2E: the sender's frame, out of range
+            rx.counter, rx.last_ref = counter, now
+            return self._fail(spec, name, Reason.RANGE, values)
+        if accept is not None:
+            why = accept(values)
+            if why is not None:                # refused, the reference stays
+                self._e2e_fail(spec, now)
+                return self._fail(spec, name, Reason.SEQUENCE, f"{name}: {why}")
+        rx.counter, rx.last_ref = counter, now
+        if rx.e2e_fail > 0:
+            rx.e2e_fail -= 1
+        rx.last_ok = now
+        rx.stale_reported = False
+        rx.latest = values
+        return DecodeResult(name, True, None, dict(values))
+
+    @staticmethod
+    def _values(spec: MessageSpec, data: bytes) -> dict[str, float | int] | str:
+        """Physical values of a frame, or the one-line RANGE detail of the first raw
+        value outside its signal's range."""
+        name = spec.name
         layout = spec.layout
         values = spec.unpack(data) if layout is not None else None
         if values is not None:
-            pass
-        elif layout is not None:
-            values = {}
+            return values
+        values = {}
+        if layout is not None:
             word = int.from_bytes(data, "little")
             for sig, sname, offset, inverse, scale, integer, lo, hi, start, mask, sign in layout:
                 r = (word >> start) & mask
                 if sign and r & sign:
                     r -= mask + 1
                 if r < lo or r > hi:
-                    return self._fail(spec, name, Reason.RANGE,
-                                      f"{name}.{sname} = {sig.to_physical(r):.10g} {sig.unit} "
-                                      f"out of [{sig.minimum:.10g}, {sig.maximum:.10g}]")
+                    return (f"{name}.{sname} = {sig.to_physical(r):.10g} {sig.unit} "
+                            f"out of [{sig.minimum:.10g}, {sig.maximum:.10g}]")
                 # SignalSpec.to_physical, inlined
                 if integer:
                     values[sname] = int(r * scale + offset)
@@ -566,22 +640,15 @@ class Codec:
                     values[sname] = r / inverse + offset
                 else:
                     values[sname] = r * scale + offset
-        else:
-            values = {}
-            raw = spec.db_message.decode(data, decode_choices=False, scaling=False)
-            for sig in spec.signals:
-                r = raw[sig.name]
-                if r < sig.raw_min or r > sig.raw_max:
-                    return self._fail(spec, name, Reason.RANGE,
-                                      f"{name}.{sig.name} = {sig.to_physical(r):.10g} {sig.unit} "
-                                      f"out of [{sig.minimum:.10g}, {sig.maximum:.10g}]")
-                values[sig.name] = sig.to_physical(r)
-        if rx.e2e_fail > 0:
-            rx.e2e_fail -= 1
-        rx.last_ok = now
-        rx.stale_reported = False
-        rx.latest = values
-        return DecodeResult(name, True, None, dict(values))
+            return values
+        raw = spec.db_message.decode(data, decode_choices=False, scaling=False)
+        for sig in spec.signals:
+            r = raw[sig.name]
+            if r < sig.raw_min or r > sig.raw_max:
+                return (f"{name}.{sig.name} = {sig.to_physical(r):.10g} {sig.unit} "
+                        f"out of [{sig.minimum:.10g}, {sig.maximum:.10g}]")
+            values[sig.name] = sig.to_physical(r)
+        return values
 
     # -- receiver state --------------------------------------------------------------
 

@@ -221,6 +221,7 @@ class PlantNode:
         self.E_ACL = 0.0
         self.E_CL = 0.0
         self.rx_failures: dict[str, dict[str, int]] = {}
+        self._tcu_ids = frozenset(codec.frame_id(n) for n in TCU_FRAMES)
         self.cmd_lost: dict[str, float] = {}      # TCU message -> time its timeout acted
         self.tcu_lost: dict | None = None         # lockstep: when the TCU went silent
         self.T_CL_unpowered = float(getattr(self.model, "_cl_max", 0.0))
@@ -438,8 +439,18 @@ class PlantNode:
             self.truth.append(row)
 
     # -- commands from the TCU
-    def receive(self, msg: can.Message, now: float) -> tuple[str, int] | None:
-        res = self.codec.decode(msg, now)
+    def receive(self, msg: can.Message, now: float, echo: int | None = None) -> tuple[str, int] | None:
+        """Decode one frame; a valid TCU frame sets the model's commands and gives
+        (name, SyncEcho). ``echo`` (lockstep): only a TCU frame echoing this cycle
+        (``SyncEcho == echo``) is taken; any other is refused (Reason.SEQUENCE) without
+        moving the codec's counter reference, so a replayed TCU frame never costs the
+        genuine one (the 16-bit echo sees what the 4-bit alive counter cannot)."""
+        accept = None
+        if echo is not None and msg.arbitration_id in self._tcu_ids:
+            def accept(values, echo=echo & 0xFFFF):
+                got = int(_num(values.get("SyncEcho", -1)))
+                return None if got == echo else f"SyncEcho {got}, this cycle is {echo}"
+        res = self.codec.decode(msg, now, accept)
         if res is None or res.name not in TCU_FRAMES:
             return None
         if not res.ok:
@@ -559,7 +570,7 @@ class LockstepMaster:
         """Receive for at most ``timeout`` s, removing echoed TCU frames from pending."""
         msg = self.bus.recv(timeout)
         while msg is not None:
-            got = self.node.receive(msg, self.node.t)
+            got = self.node.receive(msg, self.node.t, echo=k)
             if got is not None and got[1] == (k & 0xFFFF):
                 pending.discard(got[0])
             if not pending:

@@ -132,8 +132,11 @@ def _with_strategy(cal, strategy: str, tcal):
 
 # ------------------------------------------------------------------------ the loops
 class LockstepFollower:
-    """Steps once per new HIL_Sync StepCounter; a repeated HIL_Sync (the plant's retry)
-    gets the same frames again, byte for byte; HIL_Sync RunState=STOP ends the run."""
+    """Steps once per new HIL_Sync StepCounter (the next cycle only: a replayed or
+    forged HIL_Sync is refused, see ``_next_sync``); a repeated HIL_Sync (the plant's
+    retry) gets the same frames again, byte for byte; HIL_Sync RunState=STOP ends the
+    run. A plant restarted against a running TCU (INIT after cycle 0) is refused: start
+    a new TCU with it."""
 
     def __init__(self, node: TcuNode, bus: can.BusABC, peer_timeout_s: float = PEER_TIMEOUT_S,
                  first_timeout_s: float = FIRST_FRAME_TIMEOUT_S, run_on_s: float = RUN_ON_S):
@@ -160,21 +163,34 @@ class LockstepFollower:
                 self.bus.send(f)
             return True
         k_guess = self.last_k + 1 if self.last_k is not None else 0
-        res = self.node.receive(msg, k_guess * CYCLE_S)
+        res = self.node.codec.decode(msg, k_guess * CYCLE_S, self._next_sync)
         if not res.ok:
-            return False
+            return False             # counted by the codec; the reference did not move
         k = int(_num(res.values["StepCounter"]))
-        state = int(_num(res.values["RunState"]))
-        if state == RUNSTATE_STOP:
+        if int(_num(res.values["RunState"])) == RUNSTATE_STOP:
             self.stopped = True
             return False
-        if k == self.last_k:
-            return False             # same cycle, other bytes: not ours to answer twice
-        if state == RUNSTATE_INIT and self.last_k is not None:
-            self.node.reset()        # a new run of the plant against this TCU
         self._step(k)
         self.last_sync_data = bytes(msg.data)
         return True
+
+    def _next_sync(self, values: dict) -> str | None:
+        """The 32-bit StepCounter judges a HIL_Sync whose E2E checks passed (the 4-bit
+        alive counter cannot tell a copy 16 cycles old): the first one of the run, then
+        only the next cycle, or STOP after the last one. None = accept, else why not.
+        A replayed or forged HIL_Sync is refused this way without touching the codec's
+        counter reference, so the genuine next one always passes (docs/can.md)."""
+        k = int(_num(values["StepCounter"]))
+        state = int(_num(values["RunState"]))
+        last = self.last_k
+        if last is None:
+            return None
+        if state == RUNSTATE_STOP:
+            return None if k > last else f"STOP at StepCounter {k}, cycle {last} done"
+        if state == RUNSTATE_RUN and k == last + 1:
+            return None
+        what = "INIT" if state == RUNSTATE_INIT else "RUN" if state == RUNSTATE_RUN else f"RunState {state}"
+        return f"StepCounter {k} ({what}) after cycle {last}: not the next cycle"
 
     def _step(self, k: int) -> None:
         """Cycle k: decode the frames buffered since the last cycle at t = k x 10 ms,
@@ -187,6 +203,14 @@ class LockstepFollower:
         for f in frames:
             self.bus.send(f)
         self.last_k, self.last_frames = k, frames
+
+    def _stop_only(self, values: dict) -> str | None:
+        """On the own clock only the plant's STOP (after the last cycle followed) counts."""
+        if int(_num(values["RunState"])) != RUNSTATE_STOP:
+            return "HIL_Sync after the plant went silent: not followed"
+        k = int(_num(values["StepCounter"]))
+        last = self.lost_at if self.lost_at is not None else -1
+        return None if k > last else f"STOP at StepCounter {k}, cycle {last} done"
 
     def pump(self, timeout: float) -> bool:
         """Receive and process for at most ``timeout`` s; True if any frame came."""
@@ -232,6 +256,9 @@ class LockstepFollower:
         k0 = self.last_k if self.last_k is not None else -1
         n = max(1, int(round(self.run_on_s / CYCLE_S)))
         self.lost_at = k0
+        # the plant's frames from here on belong to no cycle followed: the STOP is
+        # judged by its StepCounter alone (``_stop_only``), from a fresh counter reference
+        self.node.codec.reset_rx("HIL_Sync")
         t0 = clock()
         for i in range(1, n + 1):
             deadline = t0 + i * CYCLE_S
@@ -240,8 +267,8 @@ class LockstepFollower:
                 msg = self.bus.recv(max(0.0, wait))
                 if msg is not None:
                     if msg.arbitration_id == self.sync_id and not msg.is_extended_id:
-                        res = self.node.receive(msg, (k0 + i) * CYCLE_S)
-                        if res.ok and int(_num(res.values["RunState"])) == RUNSTATE_STOP:
+                        res = self.node.codec.decode(msg, (k0 + i) * CYCLE_S, self._stop_only)
+                        if res.ok:
                             self.stopped = True
                             return
                     else:

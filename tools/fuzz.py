@@ -46,12 +46,15 @@ Checks, on every frame and every step; a failed check is a violation (exit 1):
 - ``receive`` and ``step`` never raise (the plant's ``receive`` neither);
 - each frame's verdict (ok, or the first failed check) equals that of
   ``ReceiverModel``, an independent model of the E2E profile 2 receiver written from
-  docs/can.md (cantools' CRC and unpacking, counter +1 modulo 16 against the last
-  frame that passed the CRC, resynchronised after a gap over the timeout, leaky bucket
-  of ``MAX_BAD_COUNTER``); an accepted replay must be in sequence or after a gap;
+  docs/can.md (cantools' CRC and unpacking; counter +1 modulo 16 against the
+  reference, which a repeated counter (REPEATED) or one beyond the window of the cycle
+  times elapsed (WRONG_SEQUENCE, an older frame) never moves and a jump inside the window
+  (COUNTER, frames lost) re-anchors; resynchronised after a gap over the timeout; leaky
+  bucket of ``MAX_BAD_COUNTER``, filled at most once per half cycle time); an accepted
+  replay must be in sequence or after a gap;
 - a rejected frame leaves the codec's stored values of every message and the
   TcuInputs built at the same ``now`` unchanged (its message's status may only turn
-  to E2E, through the bucket, after a CRC or COUNTER failure); a frame of the TCU's own
+  to E2E, through the bucket, after a CRC or counter failure); a frame of the TCU's own
   identifiers or HIL_Sync never changes the TcuInputs, accepted or not;
 - before each step the TcuInputs equal those of the receiver model (values of the
   last frames it accepted, its statuses): the TCU acts on nothing else;
@@ -131,7 +134,7 @@ HARMLESS_EXTRA = {"forged": 0.3, "bitflip_crc": 0.3}
 rejected (RANGE or COUNTER), so they may come in any window."""
 DROP_CYCLES = (2, 12)
 """A withheld message stays away this many cycles (over 5: it goes STALE)."""
-REASONS = ("OK", "UNKNOWN_ID", "LENGTH", "CRC", "COUNTER", "RANGE")
+REASONS = ("OK", "UNKNOWN_ID", "LENGTH", "CRC", "REPEATED", "WRONG_SEQUENCE", "COUNTER", "RANGE")
 _EPS = 1e-9
 
 
@@ -149,20 +152,23 @@ class Verdict:
 
 
 class _ModelMsg:
-    __slots__ = ("db", "name", "length", "data_id", "timeout", "signals", "counter",
-                 "last_seen", "last_ok", "bucket", "latest")
+    __slots__ = ("db", "name", "length", "data_id", "cycle", "timeout", "signals", "counter",
+                 "last_seen", "last_ref", "last_ok", "last_fail", "bucket", "latest")
 
     def __init__(self, m: Any, timeout_cycles: float):
         self.db = m
         self.name = m.name
         self.length = m.length
         self.data_id = int(m.dbc.attributes["E2EDataID"].value)
-        self.timeout = timeout_cycles * m.cycle_time / 1000.0
+        self.cycle = m.cycle_time / 1000.0
+        self.timeout = timeout_cycles * self.cycle
         self.signals = tuple((s.name, s.scale, s.offset, s.minimum, s.maximum)
                              for s in m.signals if s.name not in ("CRC", "Counter"))
         self.counter: int | None = None
         self.last_seen = -math.inf
+        self.last_ref = -math.inf
         self.last_ok = -math.inf
+        self.last_fail = -math.inf
         self.bucket = 0
         self.latest: dict[str, float] | None = None
 
@@ -180,6 +186,12 @@ class ReceiverModel:
         self.by_name = {mm.name: mm for mm in self.by_id.values()}
         self.max_bad = max_bad
 
+    def _bad(self, mm: _ModelMsg, now: float) -> None:
+        """The leaky bucket takes one E2E failure per half cycle time at most."""
+        if now - mm.last_fail >= 0.5 * mm.cycle - _EPS:
+            mm.last_fail = now
+            mm.bucket = min(mm.bucket + 1, self.max_bad)
+
     def judge(self, msg: can.Message, now: float) -> Verdict:
         mm = self.by_id.get(msg.arbitration_id)
         if mm is None or msg.is_extended_id or msg.is_remote_frame or msg.is_error_frame \
@@ -189,15 +201,24 @@ class ReceiverModel:
         if len(data) != mm.length or msg.dlc != mm.length:
             return Verdict(mm.name, False, "LENGTH")
         if compute_profile2_crc(data, mm.data_id) != data[0]:
-            mm.bucket = min(mm.bucket + 1, self.max_bad)
+            self._bad(mm, now)
             return Verdict(mm.name, False, "CRC")
         counter = data[1] & 0x0F
         resync = mm.counter is None or now - mm.last_seen > mm.timeout + _EPS
         delta = None if mm.counter is None else (counter - mm.counter) % 16
-        mm.counter, mm.last_seen = counter, now
+        mm.last_seen = now
         if not resync and delta != 1:
-            mm.bucket = min(mm.bucket + 1, self.max_bad)
+            self._bad(mm, now)
+            if delta == 0:                       # AUTOSAR REPEATED: the reference stays
+                return Verdict(mm.name, False, "REPEATED", None, delta, resync)
+            # AUTOSAR MaxDeltaCounter: +1 per cycle since the reference moved, half a
+            # cycle early allowed; beyond it an older frame (WRONGSEQUENCE, no resync)
+            window = min(15, max(1, math.ceil((now - mm.last_ref) / mm.cycle - 0.5 - 1e-9)))
+            if delta > window:
+                return Verdict(mm.name, False, "WRONG_SEQUENCE", None, delta, resync)
+            mm.counter, mm.last_ref = counter, now          # frames lost: re-anchored
             return Verdict(mm.name, False, "COUNTER", None, delta, resync)
+        mm.counter, mm.last_ref = counter, now
         raw = mm.db.decode(data, decode_choices=False, scaling=False)
         values = {}
         for name, scale, offset, lo, hi in mm.signals:
@@ -666,7 +687,8 @@ class Fuzz:
             if after != before:
                 rep.violation("rejected frame stored", f"{label} {got} {msg}")
             allowed = set()
-            if res.reason in ("CRC", "COUNTER") and res.name in adapter.STATUS_FIELD:
+            if res.reason in ("CRC", "REPEATED", "WRONG_SEQUENCE", "COUNTER") \
+                    and res.name in adapter.STATUS_FIELD:
                 fld = adapter.STATUS_FIELD[res.name]
                 if getattr(inp_after, fld) == MsgStatus.E2E:
                     allowed.add(fld)

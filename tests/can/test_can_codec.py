@@ -228,20 +228,116 @@ def test_crc_of_another_data_id_is_rejected(tx: Codec, rx: Codec) -> None:
 def test_repeated_counter_is_rejected(tx: Codec, rx: Codec) -> None:
     a, b = frames(tx, "ECU_Engine1", 2)
     assert rx.decode(a, 0.00).ok
-    res = assert_rejected(rx, a, 0.01, Reason.COUNTER, "ECU_Engine1")
+    res = assert_rejected(rx, a, 0.01, Reason.REPEATED, "ECU_Engine1")
     assert "repeated" in res.detail
     assert rx.decode(b, 0.02).ok             # the sequence goes on from the repeat
-    assert rx.failures == {"ECU_Engine1": {Reason.COUNTER: 1}}
+    assert rx.failures == {"ECU_Engine1": {Reason.REPEATED: 1}}
 
 
 def test_jumping_counter_is_rejected_then_resynchronises(tx: Codec, rx: Codec) -> None:
+    """Two frames lost (counter +3 after 3 cycles): the frame is refused, the reference
+    moves to it (AUTOSAR OKSOMELOST, refused here as before), the next is accepted."""
     f = frames(tx, "ECU_Engine1", 6)
     assert rx.decode(f[0], 0.00).ok
     assert rx.latest("ECU_Engine1") is not None
-    res = assert_rejected(rx, f[3], 0.01, Reason.COUNTER, "ECU_Engine1")
+    res = assert_rejected(rx, f[3], 0.03, Reason.COUNTER, "ECU_Engine1")
     assert "jumped by 3" in res.detail
-    assert rx.decode(f[4], 0.02).ok
-    assert rx.decode(f[5], 0.03).ok
+    assert rx.decode(f[4], 0.04).ok
+    assert rx.decode(f[5], 0.05).ok
+
+
+def test_a_jump_the_time_does_not_allow_is_an_older_frame(tx: Codec, rx: Codec) -> None:
+    """Counter +3 one cycle after the last frame: no sender gets 3 frames ahead in one
+    cycle (the window is the cycle times elapsed): WRONG_SEQUENCE, the reference stays,
+    the genuine next frame is accepted."""
+    f = frames(tx, "ECU_Engine1", 6)
+    assert rx.decode(f[0], 0.00).ok
+    res = assert_rejected(rx, f[3], 0.01, Reason.WRONG_SEQUENCE, "ECU_Engine1")
+    assert "window 1" in res.detail
+    assert rx.decode(f[1], 0.01).ok
+    assert rx.decode(f[2], 0.02).ok
+
+
+@pytest.mark.parametrize("age", [a for a in range(1, 40) if a % 16 not in (0, 15)])
+def test_a_replay_never_costs_the_next_genuine_frame(tx: Codec, rx: Codec, age: int) -> None:
+    """Lockstep: at cycle k a copy of the frame of cycle k - age comes before and after
+    the genuine frame of cycle k. The copies are refused (REPEATED or WRONG_SEQUENCE),
+    every genuine frame is accepted with its own values. (Ages 16n and 16n - 1 carry
+    the counter the receiver expects next: a 4-bit counter cannot see them, see
+    test_what_a_4_bit_counter_cannot_see.)"""
+    n = age + 20
+    f = [tx.encode("GBX_Speeds", dict(TYPICAL["GBX_Speeds"], PrimaryShaftSpeed=float(k)))
+         for k in range(n)]
+    for k in range(age):
+        assert rx.decode(f[k], k * 0.01).ok
+    for k in range(age, n):
+        now = k * 0.01
+        old = f[k - age]
+        before = rx.decode(old, now)
+        genuine = rx.decode(f[k], now)
+        after = rx.decode(old, now)
+        assert not before.ok and before.reason in (Reason.REPEATED, Reason.WRONG_SEQUENCE), (k, before)
+        assert genuine.ok and genuine.values["PrimaryShaftSpeed"] == float(k), (k, genuine)
+        assert not after.ok and after.reason in (Reason.REPEATED, Reason.WRONG_SEQUENCE), (k, after)
+        assert rx.status("GBX_Speeds", now) is MessageStatus.OK     # the bucket: once per cycle
+
+
+def test_what_a_4_bit_counter_cannot_see(tx: Codec, rx: Codec) -> None:
+    """A copy 16 frames old carries the counter of the frame due now: coming first it is
+    accepted (old values) and the genuine frame is then REPEATED. A copy 15 frames old
+    after the genuine one carries the next counter: accepted too. Documented in
+    docs/can.md; the lockstep frames with a step counter (HIL_Sync, the TCU's SyncEcho)
+    are judged by that instead (``accept``)."""
+    f = [tx.encode("GBX_Speeds", dict(TYPICAL["GBX_Speeds"], PrimaryShaftSpeed=float(k)))
+         for k in range(40)]
+    for k in range(20):
+        assert rx.decode(f[k], k * 0.01).ok
+    assert rx.decode(f[20 - 16], 0.20).ok                          # old values taken
+    assert rx.decode(f[20], 0.20).reason is Reason.REPEATED        # the genuine one lost
+    assert rx.decode(f[21], 0.21).ok
+    assert rx.decode(f[21 - 15], 0.21).ok                          # 15 old, after: taken
+    assert rx.decode(f[22], 0.22).reason is Reason.REPEATED
+
+
+def test_accept_refuses_without_moving_the_reference(tx: Codec, rx: Codec) -> None:
+    """A frame whose E2E is fine but whose own sequence signal the caller refuses (a
+    HIL_Sync replayed 16 cycles later) is SEQUENCE, and the genuine one still passes."""
+    f = [tx.encode("HIL_Sync", {"RunMode": 0, "RunState": 1, "StepCounter": k}) for k in range(40)]
+    expect = {"k": 0}
+
+    def accept(values):
+        return None if values["StepCounter"] == expect["k"] else f"StepCounter {values['StepCounter']}"
+    for k in range(20):
+        expect["k"] = k
+        assert rx.decode(f[k], k * 0.01, accept).ok
+    expect["k"] = 20
+    res = rx.decode(f[4], 0.20, accept)
+    assert not res.ok and res.reason is Reason.SEQUENCE and "StepCounter 4" in res.detail
+    assert rx.latest("HIL_Sync")["StepCounter"] == 19
+    assert rx.decode(f[20], 0.20, accept).ok
+    assert rx.failures == {"HIL_Sync": {Reason.SEQUENCE: 1}}
+
+
+def test_a_burst_fills_the_bucket_once_per_cycle(tx: Codec, rx: Codec) -> None:
+    """Forty bad frames in one cycle are one bad cycle for the leaky bucket (AUTOSAR's
+    receiver checks once per cycle); each is still counted as a failure."""
+    f = frames(tx, "GBX_Speeds", 30)
+    assert rx.decode(f[0], 0.0).ok
+    for k in range(1, 30):
+        now = k * 0.01
+        for i in range(40):
+            bad = f[k] if i % 2 else f[k - 1]
+            if i % 2:
+                bad = copy(bad, bytes([bad.data[0] ^ 0x5A]) + bytes(bad.data[1:]))
+            assert not rx.decode(bad, now).ok
+        assert rx.decode(f[k], now).ok
+        assert rx.status("GBX_Speeds", now) is MessageStatus.OK
+    assert rx.failure_count("GBX_Speeds") == 29 * 40
+    # without the genuine frames the bucket fills one per cycle: INVALID after 5 cycles
+    for k in range(30, 30 + MAX_BAD_COUNTER):
+        for _ in range(10):
+            rx.decode(f[29], k * 0.01)
+        assert (rx.status("GBX_Speeds", k * 0.01) is MessageStatus.INVALID) == (k == 29 + MAX_BAD_COUNTER)
 
 
 def test_counter_wraps_from_15_to_0(tx: Codec, rx: Codec) -> None:
@@ -255,12 +351,12 @@ def test_bad_counters_over_the_limit_make_the_message_invalid(tx: Codec, rx: Cod
     assert rx.decode(f[0], 0.0).ok
     for k in range(MAX_BAD_COUNTER):
         assert rx.status("GBX_Speeds", k * 0.01) is MessageStatus.OK
-        assert_rejected(rx, f[0], (k + 1) * 0.01, Reason.COUNTER, "GBX_Speeds")
+        assert_rejected(rx, f[0], (k + 1) * 0.01, Reason.REPEATED, "GBX_Speeds")
     assert rx.status("GBX_Speeds", 0.05) is MessageStatus.INVALID
     # leaky bucket, as opendbc: each good frame takes one failure away
     assert rx.decode(f[1], 0.06).ok
     assert rx.status("GBX_Speeds", 0.06) is MessageStatus.OK
-    assert rx.failures["GBX_Speeds"] == {Reason.COUNTER: MAX_BAD_COUNTER}
+    assert rx.failures["GBX_Speeds"] == {Reason.REPEATED: MAX_BAD_COUNTER}
 
 
 def test_crc_failures_fill_the_same_bucket(tx: Codec, rx: Codec) -> None:
@@ -360,4 +456,4 @@ def test_forced_counter_for_fault_injection(tx: Codec, rx: Codec) -> None:
     assert tx.spec("GBX_Speeds").tx_counter == 0          # own counter untouched
     assert rx.decode(a, 0.0).ok
     assert rx.decode(tx.encode("GBX_Speeds", TYPICAL["GBX_Speeds"], counter=7),
-                     0.01).reason is Reason.COUNTER
+                     0.01).reason is Reason.REPEATED

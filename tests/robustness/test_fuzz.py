@@ -48,7 +48,7 @@ def test_it_sent_what_it_claims(report):
 
 
 def test_every_rejection_reason_was_exercised(report):
-    for reason in ("UNKNOWN_ID", "LENGTH", "CRC", "COUNTER", "RANGE"):
+    for reason in ("UNKNOWN_ID", "LENGTH", "CRC", "REPEATED", "WRONG_SEQUENCE", "COUNTER", "RANGE"):
         assert report.verdicts[reason] > 0, reason
         assert report.plant_verdicts[reason] > 0, f"plant {reason}"
     assert report.stale > 0
@@ -59,8 +59,10 @@ def test_every_rejection_reason_was_exercised(report):
                          ("fd", "UNKNOWN_ID"), ("wrong_length", "LENGTH"), ("bitflip", "CRC")):
         by = report.verdicts_by_kind[kind]
         assert by[reason] == sum(by.values()) == report.frames_by_kind[kind], kind
-    # replays: out-of-window ones rejected (COUNTER), the few accepted were in the window
-    assert report.verdicts_by_kind["replay"]["COUNTER"] > 0
+    # replays: repeated and older ones rejected without moving the reference, the few
+    # accepted were in the window
+    assert report.verdicts_by_kind["replay"]["REPEATED"] > 0
+    assert report.verdicts_by_kind["replay"]["WRONG_SEQUENCE"] > 0
     accepted = report.verdicts_by_kind["replay"]["OK"]
     assert accepted == report.replays_accepted_in_sequence + report.replays_accepted_after_gap
 
@@ -98,7 +100,7 @@ class _StoringCodec(Codec):
 
     def decode(self, msg, now):
         res = super().decode(msg, now)
-        if not res.ok and res.reason == Reason.COUNTER:
+        if not res.ok and res.reason in (Reason.COUNTER, Reason.REPEATED, Reason.WRONG_SEQUENCE):
             spec = self._by_id[msg.arbitration_id]
             vals = spec.unpack(msg.data)
             if vals is not None:
