@@ -135,6 +135,7 @@ rejected (RANGE or COUNTER), so they may come in any window."""
 DROP_CYCLES = (2, 12)
 """A withheld message stays away this many cycles (over 5: it goes STALE)."""
 REASONS = ("OK", "UNKNOWN_ID", "LENGTH", "CRC", "REPEATED", "WRONG_SEQUENCE", "COUNTER", "RANGE")
+_W = max(map(len, REASONS)) + 1          # summary column width
 _EPS = 1e-9
 
 
@@ -582,15 +583,15 @@ class FuzzReport:
                  f"{self.sim_time_s:.1f} s simulated in {len(self.episodes)} episodes, "
                  f"wall {self.wall_time_s:.1f} s"]
         lines.append("  episodes: " + ", ".join(self.episodes))
-        head = f"  {'kind':<15}{'frames':>8}" + "".join(f"{r:>11}" for r in REASONS)
+        head = f"  {'kind':<15}{'frames':>8}" + "".join(f"{r:>{_W}}" for r in REASONS)
         lines.append(head)
         for kind in KINDS:
             c = self.verdicts_by_kind.get(kind, Counter())
             lines.append(f"  {kind:<15}{self.frames_by_kind[kind]:>8}"
-                         + "".join(f"{c[r]:>11}" for r in REASONS))
+                         + "".join(f"{c[r]:>{_W}}" for r in REASONS))
         c = self.verdicts_by_kind.get("genuine", Counter())
         lines.append(f"  {'(genuine)':<15}{self.genuine_frames:>8}"
-                     + "".join(f"{c[r]:>11}" for r in REASONS))
+                     + "".join(f"{c[r]:>{_W}}" for r in REASONS))
         lines.append("  TCU codec verdicts: " + ", ".join(f"{r} {self.verdicts[r]}" for r in REASONS)
                      + f"; STALE {self.stale}")
         lines.append(f"  accepted: replays in sequence {self.replays_accepted_in_sequence}, "

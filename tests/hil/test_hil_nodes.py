@@ -112,3 +112,52 @@ def test_realtime_plant_paces_on_absolute_deadlines():
             assert t == pytest.approx(t0 + k * 0.01, abs=1e-9), k
         else:
             assert t >= t0 + k * 0.01
+
+
+def test_replayed_and_forged_frames_cannot_hold_the_lockstep_up():
+    """Issue 12: a copy of an older HIL_Sync (any age, 16 cycles too: the 4-bit counter
+    then looks right) or a forged one with a wrong StepCounter is refused, and the
+    genuine next HIL_Sync is answered; a copy of an older TCU frame never counts as the
+    echo, and the genuine echo still does. Before the fix one replayed HIL_Sync made
+    every later genuine one refused (the plant then ran its scenario alone)."""
+    from dbc.codec import Codec, Reason
+    from plant.restbus import LockstepMaster, TCU_FRAMES
+    from tcu.node import LockstepFollower, TcuNode
+    pb, tb = _buses()
+    try:
+        plant = _plant()
+        master = LockstepMaster(plant, pb)
+        follower = LockstepFollower(TcuNode(), tb)
+        syncs, answers = [], []
+        forger = Codec()
+        for k in range(60):
+            frames = plant.frames(k)
+            syncs.append(frames[-1])
+            if k >= 20:
+                pb.send(syncs[k - 1 - (k % 17)])          # ages 1..17, 16 among them
+                pb.send(forger.encode("HIL_Sync", {"RunMode": 0, "RunState": 1, "StepCounter": k + 3},
+                                      counter=frames[-1].data[1] & 0x0F))
+            master.send_all(frames)
+            follower.pump(0)
+            assert follower.last_k == k, f"cycle {k}: the TCU did not follow"
+            mine = _drain(pb)
+            answers.append(mine)
+            if k >= 20:
+                for m in answers[k - 16]:                  # the TCU's frames of 16 cycles ago
+                    tb.send(m)
+            pending = set(TCU_FRAMES)
+            master.poll(k, pending, 0)
+            for m in mine:
+                tb.send(m)
+            master.poll(k, pending, 0)
+            assert not pending, f"cycle {k}: the genuine echoes were refused ({pending})"
+        sync = follower.node.codec.failures["HIL_Sync"]
+        # every copy and forgery refused, but a copy of the HIL_Sync just answered (age 1):
+        # that one is the plant's retry, byte for byte, and gets the same answer again
+        age_1 = sum(1 for k in range(20, 60) if k % 17 == 0)
+        assert sync.get(Reason.SEQUENCE, 0) > 0 and sum(sync.values()) == 2 * 40 - age_1
+        assert plant.rx_failures and all(set(r) <= {"SEQUENCE", "REPEATED", "WRONG_SEQUENCE"}
+                                         for r in plant.rx_failures.values())
+    finally:
+        pb.shutdown()
+        tb.shutdown()
