@@ -24,13 +24,11 @@ from typing import Any, Callable
 
 import can
 
-CYCLE_S = 0.010
-TX_FRAMES = ("TCU_EngineTorqueReq", "TCU_ActuatorReq", "TCU_Status")
-RUNSTATE_INIT, RUNSTATE_RUN, RUNSTATE_STOP = 0, 1, 2
+from dbc.protocol import CYCLE_S, STRATEGY_BY_NAME, TCU_FRAMES as TX_FRAMES, RunState
+
 PEER_TIMEOUT_S = 2.0           # wall time without a HIL_Sync (lockstep) or any plant frame (real time)
 RUN_ON_S = 1.0                 # lockstep: own-clock time the TCU runs on after the plant went silent
 FIRST_FRAME_TIMEOUT_S = 120.0  # wall time to wait for the plant at the start
-STRATEGY_NAMES = {"acl": 0, "amt": 1, "mt": 2}
 
 
 class PeerLost(RuntimeError):
@@ -117,15 +115,15 @@ def _signals(adapter, outputs) -> dict[str, dict]:
 
 def _with_strategy(cal, strategy: str, tcal):
     strategy = strategy.lower()
-    if strategy not in STRATEGY_NAMES:
-        raise ValueError(f"strategy {strategy!r} is not one of acl, amt, mt")
+    if strategy not in STRATEGY_BY_NAME:
+        raise ValueError(f"strategy {strategy!r} is not one of {', '.join(STRATEGY_BY_NAME)}")
     f = getattr(tcal, "with_strategy", None)
     if callable(f):
         return f(cal, strategy)
     import dataclasses
     if dataclasses.is_dataclass(cal) and any(fl.name == "strategy" for fl in dataclasses.fields(cal)):
         cur = getattr(cal, "strategy")
-        val = STRATEGY_NAMES[strategy] if isinstance(cur, int) else strategy
+        val = STRATEGY_BY_NAME[strategy] if isinstance(cur, int) else strategy
         return dataclasses.replace(cal, strategy=val)
     raise RuntimeError("the calibration has no strategy to override")
 
@@ -167,7 +165,7 @@ class LockstepFollower:
         if not res.ok:
             return False             # counted by the codec; the reference did not move
         k = int(_num(res.values["StepCounter"]))
-        if int(_num(res.values["RunState"])) == RUNSTATE_STOP:
+        if int(_num(res.values["RunState"])) == RunState.STOP:
             self.stopped = True
             return False
         self._step(k)
@@ -185,11 +183,11 @@ class LockstepFollower:
         last = self.last_k
         if last is None:
             return None
-        if state == RUNSTATE_STOP:
+        if state == RunState.STOP:
             return None if k > last else f"STOP at StepCounter {k}, cycle {last} done"
-        if state == RUNSTATE_RUN and k == last + 1:
+        if state == RunState.RUN and k == last + 1:
             return None
-        what = "INIT" if state == RUNSTATE_INIT else "RUN" if state == RUNSTATE_RUN else f"RunState {state}"
+        what = "INIT" if state == RunState.INIT else "RUN" if state == RunState.RUN else f"RunState {state}"
         return f"StepCounter {k} ({what}) after cycle {last}: not the next cycle"
 
     def _step(self, k: int) -> None:
@@ -206,7 +204,7 @@ class LockstepFollower:
 
     def _stop_only(self, values: dict) -> str | None:
         """On the own clock only the plant's STOP (after the last cycle followed) counts."""
-        if int(_num(values["RunState"])) != RUNSTATE_STOP:
+        if int(_num(values["RunState"])) != RunState.STOP:
             return "HIL_Sync after the plant went silent: not followed"
         k = int(_num(values["StepCounter"]))
         last = self.lost_at if self.lost_at is not None else -1
@@ -313,7 +311,7 @@ class RealtimeTcu:
             self.last_rx = now
             if res.name == "HIL_Sync":
                 self.last_k = int(_num(res.values["StepCounter"]))
-                if int(_num(res.values["RunState"])) == RUNSTATE_STOP:
+                if int(_num(res.values["RunState"])) == RunState.STOP:
                     self.stopped = True
 
     def run(self) -> None:

@@ -40,7 +40,8 @@ import pytest
 
 from dbc import DBC_PATH, e2e
 from dbc.codec import Codec
-from hil import inproc, scenario as scn
+from hil import inproc
+from plant import scenario as scn
 from hil.trace import read_frames
 
 SCENARIO = "one_upshift"
@@ -156,7 +157,7 @@ class Hostile(threading.Thread):
             self._one()
 
     def run(self) -> None:
-        from dbc.bus import BusOpenError, open_bus
+        from canbus.bus import BusOpenError, open_bus
         try:
             t0 = time.monotonic()
             while self.bus is None:
@@ -227,7 +228,7 @@ def _tcu_refusals(log: Path) -> dict[str, dict[str, int]]:
 
 
 def test_a_hostile_client_changes_nothing(tmp_path):
-    from dbc.hub import free_port
+    from canbus.hub import free_port
     from hil.runner import RunOptions, run
     clean = tmp_path / "clean"
     inproc.run(scn.load(SCENARIO), out=clean)
