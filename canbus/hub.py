@@ -1,5 +1,9 @@
 """The loopback hub: a python-can-remote server holding a python-can ``virtual`` bus.
 
+The server is :mod:`canbus.hubserver` (python-can-remote 0.3's, one message for all
+receivers instead of a deep copy each, and a bus tap: ``Hub(trace_path=...)`` makes the
+hub write every frame to a candump -L trace itself, without a recording client).
+
 For machines whose kernel has no SocketCAN. Every process connects to it with
 interface ``remote`` and channel ``ws://127.0.0.1:PORT/`` (python-can-remote registers
 the ``remote`` interface through its ``can.interface`` entry point). The hub always
@@ -44,9 +48,18 @@ def free_port(host: str = HOST) -> int:
         return s.getsockname()[1]
 
 
-def hub_command(port: int, host: str = HOST, python: str | None = None) -> list[str]:
-    return [python or sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "0",
-            "-H", host, "-p", str(port)]
+def hub_command(port: int, host: str = HOST, python: str | None = None,
+                trace: str | Path | None = None, trace_channel: str = "hub0",
+                deepcopy: bool = False) -> list[str]:
+    """python-can-remote's server with the bus tap (:mod:`canbus.hubserver`): with
+    ``trace``, the hub writes every frame to that candump -L file itself."""
+    cmd = [python or sys.executable, "-m", "canbus.hubserver", "-i", "virtual", "-c", "0",
+           "-H", host, "-p", str(port)]
+    if trace is not None:
+        cmd += ["--trace", str(trace), "--trace-channel", trace_channel]
+    if deepcopy:
+        cmd.append("--deepcopy")
+    return cmd
 
 
 def accepts(port: int, host: str = HOST, timeout: float = 0.2) -> bool:
@@ -66,9 +79,14 @@ class Hub:
 
     def __init__(self, port: int | None = None, host: str = HOST, *,
                  start_timeout: float = START_TIMEOUT_S, python: str | None = None,
-                 log_path: str | Path | None = None) -> None:
+                 log_path: str | Path | None = None, trace_path: str | Path | None = None,
+                 trace_channel: str = "hub0", deepcopy: bool = False) -> None:
         if host not in ("127.0.0.1", "localhost", "::1"):
             raise HubError(f"the hub binds loopback only, not {host!r}")
+        self.trace_path = Path(trace_path) if trace_path else None
+        """The hub's own trace of every frame (its bus tap), written until stop()."""
+        self.trace_channel = trace_channel
+        self.deepcopy = deepcopy
         self.host = host
         self.port = port or None
         self.start_timeout = start_timeout
@@ -128,7 +146,8 @@ class Hub:
             self._log_file = tempfile.TemporaryFile()
         try:
             self.process = subprocess.Popen(
-                hub_command(port, self.host, self.python), stdin=subprocess.DEVNULL,
+                hub_command(port, self.host, self.python, self.trace_path, self.trace_channel,
+                            self.deepcopy), stdin=subprocess.DEVNULL,
                 stdout=self._log_file, stderr=subprocess.STDOUT, close_fds=True,
                 env=dict(os.environ, PYTHONUNBUFFERED="1"))
         except OSError as exc:

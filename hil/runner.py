@@ -6,8 +6,11 @@
     children:  ``python -m tcu`` first (it says "tcu: ready" once its bus is open), then
                ``python -m plant``, both with this interpreter (sys.executable); their
                output goes to DIR/tcu.log and DIR/plant.log
-    recording: the runner is a third client on the bus and writes every frame to
-               DIR/trace.log (candump -L), flushed as it goes
+    recording: every frame to DIR/trace.log (candump -L), flushed as it goes: on the hub
+               by the hub process itself (its bus tap, canbus.hubserver: no third
+               client), the runner following the file for its progress line; on
+               SocketCAN by the runner as a third client (``Recorder``). A kind = "kill"
+               fault adds a client on the hub that watches the frames for the moment
     supervision: a child that dies stops the other; the runner says which one died and
                how (exit code or signal), keeps the trace and the truth files written so
                far, writes what report it can and exits non-zero. Ctrl-C stops all
@@ -29,7 +32,7 @@ from typing import Any, Callable
 from plant import scenario as scn
 from canbus import bus as canbus_bus
 from canbus.hub import Hub
-from hil.trace import TraceWriter
+from hil.trace import TRACE_LINE as _TRACE_LINE, TraceWriter
 
 EXIT_OK, EXIT_CONFIG, EXIT_CHILD, EXIT_TRANSPORT, EXIT_TARGETS, EXIT_INT = 0, 1, 2, 3, 4, 130
 READY_TIMEOUT_S = 60.0
@@ -71,9 +74,10 @@ class RunResult:
 
 # ---------------------------------------------------------------------- recording
 class Recorder(threading.Thread):
-    """Third client on the bus: every frame to trace.log, plus what the progress line shows."""
+    """Third client on the bus: every frame to trace.log (``writer``; None: only watch),
+    plus what the progress line shows and the moment of a scenario's kill."""
 
-    def __init__(self, bus, writer: TraceWriter):
+    def __init__(self, bus, writer: TraceWriter | None):
         super().__init__(name="hil-recorder", daemon=True)
         self.bus, self.writer = bus, writer
         self.stop_event = threading.Event()
@@ -95,13 +99,15 @@ class Recorder(threading.Thread):
                 if msg is None:
                     continue
                 self.last_rx = time.monotonic()
-                self.writer.write(msg)
+                if self.writer is not None:
+                    self.writer.write(msg)
                 self.frames += 1
                 self._peek(msg)
         except BaseException as e:  # the bus went away: keep what was written
             self.error = e
         finally:
-            self.writer.flush()
+            if self.writer is not None:
+                self.writer.flush()
 
     def _peek(self, msg) -> None:
         d = msg.data
@@ -141,7 +147,55 @@ class Recorder(threading.Thread):
         time.sleep(drain_s)
         self.stop_event.set()
         self.join(2.0)
-        self.writer.close()
+        if self.writer is not None:
+            self.writer.close()
+
+
+class _Frame:
+    __slots__ = ("arbitration_id", "data")
+
+    def __init__(self, arbitration_id: int, data: bytes):
+        self.arbitration_id, self.data = arbitration_id, data
+
+
+class TraceFollower(Recorder):
+    """What the progress line shows, from the trace the hub writes (its bus tap): the
+    file is read as it grows, no bus client. Kills need a :class:`Recorder` (a frame
+    later at most); this one is up to a tap period plus a poll period behind."""
+
+    POLL_S = 0.05
+
+    def __init__(self, path: Path):
+        super().__init__(None, None)
+        self.path = Path(path)
+
+    def run(self) -> None:
+        pos, rest = 0, b""
+        try:
+            while not self.stop_event.wait(self.POLL_S):
+                try:
+                    with open(self.path, "rb") as f:
+                        f.seek(pos)
+                        chunk = f.read()
+                except FileNotFoundError:
+                    continue
+                if not chunk:
+                    continue
+                pos += len(chunk)
+                lines = (rest + chunk).split(b"\n")
+                rest = lines.pop()
+                for line in lines:
+                    m = _TRACE_LINE.match(line.decode(errors="replace"))
+                    if m:
+                        self.last_rx = time.monotonic()
+                        self.frames += 1
+                        self._peek(_Frame(int(m.group(3), 16), bytes.fromhex(m.group(4))))
+        except BaseException as e:  # noqa: BLE001 - reported by the supervisor
+            self.error = e
+
+    def stop(self, drain_s: float = 0.0) -> None:
+        self.stop_event.set()
+        self.join(2.0)
 
 
 # ----------------------------------------------------------------------- children
@@ -344,13 +398,19 @@ def run(opts: RunOptions) -> RunResult:
     interrupted = False
     try:
         if kind == "hub":
-            hub = Hub(opts.port, log_path=out / "hub.log")
+            # the hub writes the trace itself (its bus tap): no recording client
+            hub = Hub(opts.port, log_path=out / "hub.log", trace_path=out / "trace.log",
+                      trace_channel="hub0")
             hub.start()
             cfg = hub.bus_config
             say(f"hub on {hub.url}")
-        bus = canbus_bus.open_bus(cfg.interface, cfg.channel)
-        recorder = Recorder(bus, TraceWriter(out / "trace.log",
-                                             channel=cfg.channel if kind == "socketcan" else "hub0"))
+            if sc.kills:             # the kill's moment needs the frames as they pass
+                recorder = Recorder(canbus_bus.open_bus(cfg.interface, cfg.channel), None)
+            else:
+                recorder = TraceFollower(out / "trace.log")
+        else:
+            recorder = Recorder(canbus_bus.open_bus(cfg.interface, cfg.channel),
+                                TraceWriter(out / "trace.log", channel=cfg.channel))
         recorder.start()
         env = _child_env(cfg, opts.extra_env)
         tcu_argv = [sys.executable, "-m", "tcu", *cfg.argv()]
@@ -405,11 +465,12 @@ def run(opts: RunOptions) -> RunResult:
         if recorder is not None:
             recorder.stop(DRAIN_S if not interrupted else 0.0)
             try:
-                recorder.bus.shutdown()
+                if recorder.bus is not None:
+                    recorder.bus.shutdown()
             except Exception:
                 pass
         if hub is not None:
-            hub.stop()
+            hub.stop()               # the hub's trace is flushed and closed on its way out
     wall = time.monotonic() - t_wall0
     if message:
         say(message)

@@ -25,6 +25,8 @@ from dbc.protocol import CYCLE_S  # noqa: E402,F401
 SYNC_ID = 0x010
 TCU_IDS = (0x0A0, 0x0A8, 0x200)
 _LINE = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{3,8})#([0-9A-Fa-f]*)")
+TRACE_LINE = _LINE
+"""One candump -L line: (timestamp) interface id#data."""
 
 
 def load_db():

@@ -11,9 +11,9 @@ re-implements a node or a loop):
                        canbus.bus.LocalBus, interleaved; the two traces compared
   lockstep_hub         the same in two processes over the loopback hub, as ``python -m
                        hil run`` starts them: ``python -m tcu``, ``python -m plant``, the
-                       runner's Recorder as third client (hil.runner.Recorder), and without
-                       it; the plant's own "done: ... s wall" line is the loop time; CPU
-                       per process per cycle from /proc
+                       hub writing the trace itself (its bus tap, canbus.hubserver), and
+                       without a trace; the plant's own "done: ... s wall" line is the loop
+                       time; CPU per process per cycle from /proc
   round_trip           the lockstep protocol alone (the frames of one cycle, pre-encoded,
                        no model, no controller) on each transport: the bus round trip per
                        TCU cycle, and the real-time factor it allows at most
@@ -29,8 +29,9 @@ re-implements a node or a loop):
                        stuffing), plus the exact stuffed length of the frames seen
   rss, rss_hub         RSS of a 10-minute (simulated) lockstep run in one process, and of
                        the plant and TCU processes over the hub, sampled as they go
-  --experiments        the real-time run with SCHED_FIFO (TCU / all), and the hub server
-                       without its per-receiver deepcopy (what the hub's cost is made of)
+  --experiments        the real-time run with SCHED_FIFO (TCU / all), and the hub A/B:
+                       python-can-remote's own server (a deep copy per receiver) against
+                       canbus.hubserver, the trace by a recording client, the tap, or none
 
 ``--quick`` shortens the real-time and RSS runs and repeats less (about a minute);
 the full run takes about 8 minutes (11 with the experiments). Medians over repeats
@@ -40,6 +41,7 @@ never asserted (tests/bench checks the structure only).
 from __future__ import annotations
 
 import argparse
+import contextlib
 import itertools
 import json
 import os
@@ -287,12 +289,31 @@ def bench_inproc(b: Budget) -> dict[str, Any]:
 
 
 # ----------------------------------------------------- 3. two processes, the hub
-def _hub_lockstep_once(scenario: str, out: Path, record: bool, plant_trace: bool = False) -> dict[str, Any]:
+class _shipped_hub:
+    """Context: canbus.hub.Hub starts python-can-remote's own server (``python -m
+    can_remote``: a deep copy per receiver, no tap), as the hub was before the tap."""
+
+    def __enter__(self):
+        import canbus.hub as ch
+        self._ch, self._orig = ch, ch.hub_command
+        ch.hub_command = lambda port, host="127.0.0.1", python=None, *a, **kw: [
+            python or sys.executable, "-m", "can_remote", "-i", "virtual", "-c", "0",
+            "-H", host, "-p", str(port)]
+        return self
+
+    def __exit__(self, *exc):
+        self._ch.hub_command = self._orig
+
+
+def _hub_lockstep_once(scenario: str, out: Path, recorder: str | None = "tap",
+                       server: str = "hubserver") -> dict[str, Any]:
     """``python -m tcu`` and ``python -m plant`` over a fresh hub, as ``hil run`` starts
-    them (TCU first, its ready line, then the plant), the runner's Recorder as the third
-    client when ``record``. Loop time = the plant's "done: X s simulated in Y s wall".
-    ``plant_trace`` (experiment, proposal 1 of docs/performance.md): the plant is
-    ``tools.bench --child ls-plant``, the same lockstep loop writing trace.log itself."""
+    them (TCU first, its ready line, then the plant). Loop time = the plant's "done: X s
+    simulated in Y s wall". ``recorder``: "tap" (the hub writes trace.log itself, as the
+    runner records now), "client" (the runner's Recorder as a third hub client, as the
+    runner recorded before), None (no trace). ``server``: "hubserver" (canbus.hubserver,
+    one message for all receivers), "hubserver-deepcopy" (the same with python-can's copy
+    per receiver), "can_remote" (python-can-remote's own server; no tap: use "client")."""
     import re
 
     from canbus.hub import Hub
@@ -301,28 +322,28 @@ def _hub_lockstep_once(scenario: str, out: Path, record: bool, plant_trace: bool
     from hil.trace import TraceWriter
     from canbus.bus import open_bus
     from tcu.__main__ import READY_LINE
+    if server == "can_remote" and recorder == "tap":
+        raise ValueError("python-can-remote's own server has no tap")
     out.mkdir(parents=True, exist_ok=True)
     procs: list[Proc] = []
-    recorder = None
-    with Hub(log_path=out / "hub.log") as hub:
+    client = None
+    ctx = _shipped_hub() if server == "can_remote" else contextlib.nullcontext()
+    with ctx, Hub(log_path=out / "hub.log", trace_path=out / "trace.log" if recorder == "tap" else None,
+                  deepcopy=server == "hubserver-deepcopy") as hub:
         try:
-            if record:
-                recorder = Recorder(open_bus("remote", hub.url), TraceWriter(out / "trace.log", channel="hub0"))
-                recorder.start()
+            if recorder == "client":
+                client = Recorder(open_bus("remote", hub.url), TraceWriter(out / "trace.log", channel="hub0"))
+                client.start()
             bus_args = ["--interface", "remote", "--channel", hub.url]
             tcu = Proc([sys.executable, "-m", "tcu", *bus_args], out / "tcu.log")
             procs.append(tcu)
             tcu.wait_line(READY_LINE, 60)
-            if plant_trace:
-                plant = Proc([sys.executable, "-m", "tools.bench", "--child", "ls-plant", "--channel", hub.url,
-                              "--scenario", str(scn.resolve(scenario)), "--timing-out", str(out)],
-                             out / "plant.log")
-            else:
-                plant = Proc([sys.executable, "-m", "plant", *bus_args, "--scenario", str(scn.resolve(scenario)),
-                              "--out", str(out), "--quiet"], out / "plant.log")
+            plant = Proc([sys.executable, "-m", "plant", *bus_args, "--scenario", str(scn.resolve(scenario)),
+                          "--out", str(out), "--quiet"], out / "plant.log")
             procs.append(plant)
-            pids = {"hub": hub.process.pid, "tcu": tcu.pid, "plant": plant.pid,
-                    "runner_recorder": os.getpid()}
+            pids = {"hub": hub.process.pid, "tcu": tcu.pid, "plant": plant.pid}
+            if client is not None:
+                pids["runner_recorder"] = os.getpid()
             # CPU of the loop alone: from the plant's "scenario ..." line (bus open, loop
             # next) to its "done:" line (polled every 20 ms)
             plant.wait_line("plant: scenario", 120)
@@ -334,19 +355,18 @@ def _hub_lockstep_once(scenario: str, out: Path, record: bool, plant_trace: bool
         finally:
             for p in procs:
                 p.kill()
-            if recorder is not None:
-                recorder.stop(0.3)
-                recorder.bus.shutdown()
+            if client is not None:
+                client.stop(0.3)
+                client.bus.shutdown()
     m = re.search(r"done: ([\d.]+) s simulated in ([\d.]+) s wall", line)
     sim, wall = float(m.group(1)), float(m.group(2))
     cycles = int(round(sim / CYCLE_S)) + 1
     cpu = cpu_ms_per_cycle(c0, c1, cycles)
-    if not record:
-        cpu.pop("runner_recorder", None)
     res = {"sim_time_s": sim, "loop_wall_s": wall, "rt": sim / wall, "exit_codes": [rc_p, rc_t],
-           "cpu_ms_per_cycle": cpu}
+           "cpu_ms_per_cycle": cpu, "recorder": recorder, "server": server}
     if recorder is not None:
-        res["frames_recorded"] = recorder.frames
+        with open(out / "trace.log", "rb") as f:
+            res["frames_recorded"] = sum(1 for _ in f)
     return res
 
 
@@ -356,7 +376,7 @@ def bench_hub(b: Budget, out: Path) -> dict[str, Any]:
     for i in range(b.hub_repeat):                 # interleaved: both see the same load
         for record in (True, False):
             all_runs[record].append(_hub_lockstep_once(
-                b.hub_scenario, out / f"hub_{'rec' if record else 'norec'}_{i}", record))
+                b.hub_scenario, out / f"hub_{'rec' if record else 'norec'}_{i}", "tap" if record else None))
     for record in (True, False):
         runs = all_runs[record]
         key = "with_recorder" if record else "without_recorder"
@@ -445,10 +465,11 @@ def rtt_virtual(cycles: int, recorder: bool, kind: str = "virtual") -> dict[str,
             "limit_rt": CYCLE_S / statistics.median(times)}
 
 
-def rtt_hub(cycles: int, recorder: bool, out: Path) -> dict[str, Any]:
+def rtt_hub(cycles: int, recorder: bool, out: Path, client: bool = False) -> dict[str, Any]:
     """The protocol over a fresh hub: this process plays the plant (sends one cycle's
     frames, waits for three answers), a child the TCU (answers each HIL_Sync with three
-    frames), a second child the recorder (receives everything) when ``recorder``."""
+    frames); with ``recorder`` the hub's tap writes the trace (as the runner records), or
+    with ``client`` too a second child receives everything (the recorder as a client)."""
     import can
 
     from canbus.bus import open_bus
@@ -456,13 +477,14 @@ def rtt_hub(cycles: int, recorder: bool, out: Path) -> dict[str, Any]:
     plant_frames, _ = _probe_frames()
     out.mkdir(parents=True, exist_ok=True)
     procs: list[Proc] = []
-    with Hub(log_path=out / "hub.log") as hub:
+    tap = out / "trace.log" if recorder and not client else None
+    with Hub(log_path=out / "hub.log", trace_path=tap) as hub:
         try:
             echo = Proc([sys.executable, "-m", "tools.bench", "--child", "echo", "--channel", hub.url],
                         out / "echo.log")
             procs.append(echo)
             echo.wait_line("ready", 60)
-            if recorder:
+            if recorder and client:
                 sink = Proc([sys.executable, "-m", "tools.bench", "--child", "sink", "--channel", hub.url],
                             out / "sink.log")
                 procs.append(sink)
@@ -471,7 +493,7 @@ def rtt_hub(cycles: int, recorder: bool, out: Path) -> dict[str, Any]:
             for k in range(20):                       # warm-up, not timed
                 _rtt_cycle(bus, plant_frames, k)
             pids = {"hub": hub.process.pid, "plant_probe": os.getpid(), "tcu_echo": echo.pid}
-            if recorder:
+            if recorder and client:
                 pids["recorder_sink"] = procs[1].pid
             c0 = cpu_snapshot(pids)
             times = []
@@ -492,7 +514,7 @@ def rtt_hub(cycles: int, recorder: bool, out: Path) -> dict[str, Any]:
                 p.kill()
     cpu = cpu_ms_per_cycle(c0, c1, cycles)
     fpc = 5.5 + 1 + 3
-    relayed = fpc * (2 if recorder else 1)
+    relayed = fpc * (2 if recorder and client else 1)
     return {"frames_per_cycle": fpc, "frames_relayed_per_cycle": relayed, **_stats_ms(times),
             "wall_per_cycle_ms": wall / cycles * 1e3, "limit_rt": CYCLE_S / statistics.median(times),
             "cpu_ms_per_cycle": cpu,
@@ -608,47 +630,6 @@ def _child_rt_plant(channel: str, scenario: str, timing_out: str, fifo: bool = F
     return 0
 
 
-def _child_ls_plant(channel: str, scenario: str, out_dir: str) -> int:
-    """EXPERIMENT (proposal 1): ``python -m plant``'s lockstep loop (PlantNode,
-    LockstepMaster, truth streamed to plant.csv) with the trace written by the plant
-    itself: every frame it sends and every frame it receives, in that order, which in
-    lockstep is the bus's order. Prints the plant's own "scenario" and "done" lines."""
-    from plant import scenario as scn
-    from hil.trace import TraceWriter
-    from canbus.bus import open_bus
-    from plant import restbus
-    out = Path(out_dir)
-    sc = scn.load(scenario)
-    node = restbus.PlantNode(sc)
-    node.stream_truth(out)
-    bus = open_bus("remote", channel)
-    writer = TraceWriter(out / "trace.log", channel="hub0")
-    send, recv = bus.send, bus.recv
-
-    def traced_send(msg, timeout=None):
-        send(msg, timeout)
-        msg.timestamp = time.time()
-        writer.write(msg)
-
-    def traced_recv(timeout=None):
-        msg = recv(timeout)
-        if msg is not None:
-            writer.write(msg)
-        return msg
-
-    bus.send, bus.recv = traced_send, traced_recv
-    print(f"plant: scenario {sc.name} ({sc.duration_s:g} s), lockstep, plant-side trace", flush=True)
-    t0 = time.monotonic()
-    try:
-        restbus.LockstepMaster(node, bus).run()
-        print(f"plant: done: {node.t:.2f} s simulated in {time.monotonic() - t0:.2f} s wall", flush=True)
-    finally:
-        writer.close()
-        node.write_truth(out)
-        bus.shutdown()
-    return 0
-
-
 def _child_timer(seconds: float, timing_out: str, fifo: bool) -> int:
     """The floor of this machine's timer: a loop that does nothing but wait (select) for
     absolute 10 ms deadlines, as RealtimeTcu waits, and notes when it woke up."""
@@ -720,18 +701,14 @@ def bench_realtime(b: Budget, out: Path, fifo: str = "") -> dict[str, Any]:
     SCHED_FIFO 10) or "all" (TCU, plant and hub at SCHED_FIFO 10)."""
     from dbc.codec import Codec
     from canbus.hub import Hub
-    from hil.runner import Recorder
-    from hil.trace import TraceWriter
-    from canbus.bus import open_bus
     out.mkdir(parents=True, exist_ok=True)
     sc_path = write_drive_scenario(out, b.realtime_s)
     procs: list[Proc] = []
     t_tcu, t_plant = out / "timing_tcu.json", out / "timing_plant.json"
-    with Hub(log_path=out / "hub.log") as hub:
+    # the trace as the runner records it: by the hub's tap
+    with Hub(log_path=out / "hub.log", trace_path=out / "trace.log") as hub:
         if fifo == "all":      # before any client connects: the hub's threads inherit it
             os.sched_setscheduler(hub.process.pid, os.SCHED_FIFO, os.sched_param(10))
-        recorder = Recorder(open_bus("remote", hub.url), TraceWriter(out / "trace.log", channel="hub0"))
-        recorder.start()
         try:
             tcu = Proc([sys.executable, "-m", "tools.bench", "--child", "rt-tcu", "--channel", hub.url,
                         "--timing-out", str(t_tcu), *(["--fifo"] if fifo else [])], out / "tcu.log")
@@ -747,8 +724,8 @@ def bench_realtime(b: Budget, out: Path, fifo: str = "") -> dict[str, Any]:
         finally:
             for p in procs:
                 p.kill()
-            recorder.stop(0.3)
-            recorder.bus.shutdown()
+    with open(out / "trace.log", "rb") as f:
+        frames_recorded = sum(1 for _ in f)
     T = json.loads(t_tcu.read_text())
     P = json.loads(t_plant.read_text())
     steps = T["steps"]
@@ -772,7 +749,7 @@ def bench_realtime(b: Budget, out: Path, fifo: str = "") -> dict[str, Any]:
         "frames_plant_to_tcu": _late_frames(P["tx"], T["rx"], cycle_of),
         "frames_tcu_to_plant": _late_frames(T["tx"], P["rx"], cycle_of),
         "codec_failures": {"tcu": T["failures"], "plant": P["failures"]},
-        "trace": str(out / "trace.log"), "frames_recorded": recorder.frames,
+        "trace": str(out / "trace.log"), "frames_recorded": frames_recorded,
     }
 
 
@@ -957,7 +934,7 @@ def run_bench(budget: Budget, out: Path, only: set[str] | None = None,
                       lambda: bench_realtime(budget, work / "realtime_fifo_tcu", fifo="tcu")))
         steps.append(("experiment_realtime_fifo_all",
                       lambda: bench_realtime(budget, work / "realtime_fifo_all", fifo="all")))
-        steps.append(("experiment_hub_fast", lambda: bench_hub_fast(budget, work)))
+        steps.append(("experiment_hub_ab", lambda: bench_hub_ab(budget, work)))
     for name, fn in steps:
         if only and name not in only:
             continue
@@ -1027,17 +1004,14 @@ def summary(res: dict[str, Any]) -> dict[str, Any]:
             s[key] = {"p50": r["tcu_period_dev"]["p50_ms"], "p99": r["tcu_period_dev"]["p99_ms"],
                       "max": r["tcu_period_dev"]["max_ms"], "overruns": r["tcu_overruns"],
                       "late_frames": r["frames_plant_to_tcu"]["late"] + r["frames_tcu_to_plant"]["late"]}
-    if "experiment_hub_fast" in res:
-        e = res["experiment_hub_fast"]
-        s["experiment_hub_fast"] = {
-            **{f"lockstep_rt_{k}": e[f"lockstep_{k}"]["median"]
-               for k in ("std_with_recorder", "std_without_recorder", "fast_with_recorder",
-                         "fast_without_recorder", "std_plant_trace", "fast_plant_trace")},
-            "round_trip_ms_with_recorder": e["round_trip_with_recorder"]["p50_ms"],
-            "round_trip_ms_without_recorder": e["round_trip_without_recorder"]["p50_ms"],
-            "hub_cpu_ms_per_cycle_std_with_recorder": e["lockstep_std_with_recorder"]["cpu_ms_per_cycle"].get("hub"),
-            "hub_cpu_ms_per_cycle_fast_with_recorder": e["lockstep_fast_with_recorder"]["cpu_ms_per_cycle"].get("hub"),
-            "trace_identical": e["trace_identical"], "plant_trace_identical": e["plant_trace_identical"]}
+    if "experiment_hub_ab" in res:
+        e = res["experiment_hub_ab"]
+        s["experiment_hub_ab"] = {
+            **{f"lockstep_rt_{k[9:]}": v["median"] for k, v in e.items() if k.startswith("lockstep_")},
+            **{f"hub_cpu_ms_per_cycle_{k[9:]}": v["cpu_ms_per_cycle"].get("hub")
+               for k, v in e.items() if k.startswith("lockstep_")},
+            "round_trip_ms_with_client": e["round_trip_with_client"]["p50_ms"],
+            "trace_identical": e["trace_identical"]}
     if "rss_hub" in res:
         for n in ("plant", "tcu"):
             if n in res["rss_hub"]:
@@ -1065,7 +1039,7 @@ def goal_checks(s: dict[str, Any]) -> list[tuple[str, str, str, bool | None]]:
         add("lockstep_inproc_rt (canbus.bus.LocalBus)", f(s["lockstep_inproc_local_rt"]) + "x", ">= 30x",
             s["lockstep_inproc_local_rt"] >= 30)
     if "lockstep_hub_rt" in s:
-        add("lockstep_hub_rt (runner's 3 clients)", f(s["lockstep_hub_rt"]) + "x", ">= 10x",
+        add("lockstep_hub_rt (hub writes the trace)", f(s["lockstep_hub_rt"]) + "x", ">= 10x",
             s["lockstep_hub_rt"] >= 10)
         add("lockstep_hub_rt, two processes, no recorder", f(s["lockstep_hub_norec_rt"]) + "x", "(info)", None)
     if "round_trip_ms" in s:
@@ -1092,16 +1066,22 @@ def goal_checks(s: dict[str, Any]) -> list[tuple[str, str, str, bool | None]]:
             j = s[key]
             add(f"realtime, {label}: dev p50/p99/max, overruns", f"{f(j['p50'], 3)}/{f(j['p99'], 3)}/"
                 f"{f(j['max'], 2)} ms, {j['overruns']}", "(experiment)", None)
-    if "experiment_hub_fast" in s:
-        e = s["experiment_hub_fast"]
-        add("A/B hub as shipped: lockstep rec/no rec", f"{f(e['lockstep_rt_std_with_recorder'])}x / "
-            f"{f(e['lockstep_rt_std_without_recorder'])}x", "(experiment)", None)
-        add("A/B hub without deepcopy: lockstep rec/no rec", f"{f(e['lockstep_rt_fast_with_recorder'])}x / "
-            f"{f(e['lockstep_rt_fast_without_recorder'])}x", "(experiment)", None)
-        add("A/B trace written by the plant: hub as shipped / without deepcopy",
-            f"{f(e['lockstep_rt_std_plant_trace'])}x / {f(e['lockstep_rt_fast_plant_trace'])}x", "(experiment)", None)
-        add("hub without deepcopy: round trip rec/no rec", f"{f(e['round_trip_ms_with_recorder'], 3)} / "
-            f"{f(e['round_trip_ms_without_recorder'], 3)} ms", "(experiment)", None)
+    if "experiment_hub_ab" in s:
+        e = s["experiment_hub_ab"]
+        for key, label in (("can_remote_client", "python-can-remote server, recording client (before)"),
+                           ("can_remote_none", "python-can-remote server, no trace"),
+                           ("hubserver_deepcopy_tap", "hubserver with deepcopy, tap"),
+                           ("hubserver_client", "hubserver, recording client"),
+                           ("hubserver_tap", "hubserver, tap (the runner now)"),
+                           ("hubserver_none", "hubserver, no trace")):
+            if f"lockstep_rt_{key}" in e:
+                add(f"A/B lockstep hub: {label}", f"{f(e[f'lockstep_rt_{key}'])}x (hub "
+                    f"{f(e[f'hub_cpu_ms_per_cycle_{key}'], 2)} ms/cycle)", "(experiment)", None)
+        add("A/B round trip, hubserver, recording client", f(e["round_trip_ms_with_client"], 3) + " ms",
+            "(experiment)", None)
+        add("A/B traces decode to the before run", ", ".join(f"{k} {'yes' if v else 'NO'}"
+                                                            for k, v in e["trace_identical"].items()),
+            "(experiment)", None)
     if "busload_pct" in s:
         b = s["busload_pct"]
         ok = b["measured"] is not None and abs(b["measured"] - b["computed"]) <= 2.0 and b["measured"] <= 35
@@ -1135,91 +1115,35 @@ def format_table(res: dict[str, Any]) -> str:
     return "\n".join(lines)
 
 
-def _child_hub_fast(argv: list[str]) -> int:
-    """EXPERIMENT (not used by the bench proper): python-can-remote's server with two
-    changes inside its python-can ``virtual`` bus, to measure what the hub's own
-    per-frame cost is made of: (1) one Message object for all receivers instead of a
-    ``copy.deepcopy`` per receiver (the server's send threads only read it), (2) a
-    ``queue.SimpleQueue`` (C) per client instead of ``queue.Queue`` (Python Condition
-    per put/get). Everything else is can_remote 0.3 as ``python -m can_remote``."""
-    import queue
-
-    from can.interfaces import virtual
-    init = virtual.VirtualBus.__init__
-
-    def fast_init(self, *a, **kw):
-        init(self, *a, **kw)
-        with virtual.channels_lock:
-            i = next(i for i, q in enumerate(self.channel) if q is self.queue)
-            self.queue = queue.SimpleQueue()
-            self.channel[i] = self.queue
-
-    def shared_send(self, msg, timeout=None):
-        self._check_if_open()
-        msg.timestamp = msg.timestamp if self.preserve_timestamps else time.time()
-        msg.channel = self.channel_id
-        for q in self.channel:
-            if q is self.queue and not self.receive_own_messages:
-                continue
-            q.put(msg)
-
-    virtual.VirtualBus.__init__ = fast_init
-    virtual.VirtualBus.send = shared_send
-    from can_remote.__main__ import main as can_remote_main
-    sys.argv = ["can_remote", *argv]
-    can_remote_main()
-    return 0
+HUB_AB = (("can_remote", "client"), ("can_remote", None), ("hubserver-deepcopy", "tap"),
+          ("hubserver", "client"), ("hubserver", "tap"), ("hubserver", None))
+"""The hub A/B (``--experiments``): (server, recorder) of ``_hub_lockstep_once``; the
+first is the runner's setup before the tap, the fifth its setup now."""
 
 
-class _hub_fast:
-    """Context: canbus.hub.Hub starts the experimental server (``--child hub-fast``)."""
-
-    def __enter__(self):
-        import canbus.hub as dh
-        self._dh, self._orig = dh, dh.hub_command
-        dh.hub_command = lambda port, host="127.0.0.1", python=None: [
-            python or sys.executable, "-m", "tools.bench", "--child", "hub-fast", "--",
-            "-i", "virtual", "-c", "0", "-H", host, "-p", str(port)]
-        return self
-
-    def __exit__(self, *exc):
-        self._dh.hub_command = self._orig
-
-
-def bench_hub_fast(b: Budget, out: Path) -> dict[str, Any]:
-    """EXPERIMENT: the lockstep over python-can-remote's server as shipped and over the
-    experimental one (``--child hub-fast``), with and without the recorder, the four
-    interleaved run by run; the round trip on the experimental one; and whether its
-    trace decodes to the same run."""
+def bench_hub_ab(b: Budget, out: Path) -> dict[str, Any]:
+    """EXPERIMENT: the lockstep over python-can-remote's own server (deep copy per
+    receiver) and canbus.hubserver (with and without that copy), the trace by a
+    recording client, by the hub's tap, or none; interleaved run by run. Whether the
+    traces decode to the same run; the round trip with a recording client on
+    canbus.hubserver."""
     from hil.trace import decode_trace
-    res: dict[str, Any] = {"what": "hub server without per-receiver deepcopy, SimpleQueue per client"}
+    res: dict[str, Any] = {"what": "hub server x recorder, interleaved"}
     runs: dict[str, list[dict]] = {}
-    variants = [(fast, rec, False) for fast in (False, True) for rec in (True, False)] + \
-        [(False, False, True), (True, False, True)]          # + the plant writing the trace
     for i in range(b.hub_repeat):
-        for fast, rec, ptrace in variants:
-            key = (f"{'fast' if fast else 'std'}_" +
-                   ("plant_trace" if ptrace else f"{'with' if rec else 'without'}_recorder"))
-            where = out / f"hubexp_{key}_{i}"
-            if fast:
-                with _hub_fast():
-                    r = _hub_lockstep_once(b.hub_scenario, where, rec, plant_trace=ptrace)
-            else:
-                r = _hub_lockstep_once(b.hub_scenario, where, rec, plant_trace=ptrace)
-            runs.setdefault(key, []).append(r)
+        for server, rec in HUB_AB:
+            key = f"{server.replace('-', '_')}_{rec or 'none'}"
+            runs.setdefault(key, []).append(_hub_lockstep_once(b.hub_scenario, out / f"hubab_{key}_{i}", rec, server))
     for key, rs in runs.items():
         res[f"lockstep_{key}"] = {**_median_block([r["rt"] for r in rs]),
-                                  "cpu_ms_per_cycle": rs[len(rs) // 2]["cpu_ms_per_cycle"]}
-    std = decode_trace(out / "hubexp_std_with_recorder_0" / "trace.log", keep_sequence=True).sequence
-    fst = decode_trace(out / "hubexp_fast_with_recorder_0" / "trace.log", keep_sequence=True).sequence
-    res["trace_identical"] = std == fst
-    pt = decode_trace(out / "hubexp_fast_plant_trace_0" / "trace.log", keep_sequence=True).sequence
-    res["plant_trace_identical"] = std == pt
-    with _hub_fast():
-        for rec in (False, True):
-            key = "with_recorder" if rec else "without_recorder"
-            rr = [rtt_hub(b.rtt_cycles, rec, out / f"fast_rtt_{key}_{i}") for i in range(b.rtt_repeat)]
-            res[f"round_trip_{key}"] = sorted(rr, key=lambda r: r["p50_ms"])[len(rr) // 2]
+                                  "cpu_ms_per_cycle": rs[len(rs) // 2]["cpu_ms_per_cycle"],
+                                  "frames_recorded": rs[0].get("frames_recorded")}
+    ref = decode_trace(out / "hubab_can_remote_client_0" / "trace.log", keep_sequence=True).sequence
+    res["trace_identical"] = {
+        key: decode_trace(out / f"hubab_{key}_0" / "trace.log", keep_sequence=True).sequence == ref
+        for key in ("hubserver_deepcopy_tap", "hubserver_client", "hubserver_tap")}
+    rr = [rtt_hub(b.rtt_cycles, True, out / f"ab_rtt_client_{i}", client=True) for i in range(b.rtt_repeat)]
+    res["round_trip_with_client"] = sorted(rr, key=lambda r: r["p50_ms"])[len(rr) // 2]
     return res
 
 
@@ -1295,8 +1219,8 @@ def main(argv: list[str] | None = None) -> int:
     ap.add_argument("--scenario", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--timing-out", default=None, help=argparse.SUPPRESS)
     ap.add_argument("--experiments", action="store_true",
-                    help="also the experiments: the hub server without deepcopy and with "
-                    "SimpleQueue (what the hub's per-frame cost is made of); the real-time "
+                    help="also the experiments: the hub A/B (python-can-remote's server "
+                    "against canbus.hubserver, recording client / tap / none); the real-time "
                     "run with the TCU at SCHED_FIFO priority")
     ap.add_argument("--fifo", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--seconds", type=cli.positive_float, default=10.0, help=argparse.SUPPRESS)
@@ -1304,14 +1228,10 @@ def main(argv: list[str] | None = None) -> int:
     args = ap.parse_args(argv)
     if args.rest and args.rest[0] == "--":
         args.rest = args.rest[1:]
-    if args.child == "hub-fast":
-        return _child_hub_fast(args.rest)
     if args.child == "echo":
         return _child_echo(args.channel)
     if args.child == "sink":
         return _child_sink(args.channel)
-    if args.child == "ls-plant":
-        return _child_ls_plant(args.channel, args.scenario, args.timing_out)
     if args.child == "timer":
         return _child_timer(args.seconds, args.timing_out, args.fifo)
     if args.child == "rt-tcu":

@@ -212,7 +212,7 @@ def test_dead_hub_is_reported_and_files_are_whole(tmp_path):
                             stderr=subprocess.STDOUT, text=True)
     try:
         _wait_trace(out, 2000, proc)
-        hub = [p for p in _children(proc.pid) if "can_remote" in _cmdline(p)]
+        hub = [p for p in _children(proc.pid) if "hubserver" in _cmdline(p) or "can_remote" in _cmdline(p)]
         assert hub, "no hub child"
         os.kill(hub[0], signal.SIGKILL)
         text, _ = proc.communicate(timeout=60)

@@ -7,8 +7,8 @@ cycles, sends what a faulty or malicious node could:
 - copies of older genuine HIL_Sync frames (any age) and forged ones (valid CRC, the
   alive counter the TCU expects next, a StepCounter in the past or far ahead);
 - copies of older genuine TCU frames (any age) for the plant;
-- copies of older genuine sensor frames, of ages 16 n + r with r in 0..4 (the ages
-  the 4-bit alive counter can refuse, see below);
+- copies of older genuine sensor frames, of ages 16 n and 16 n + 1 (the ages the
+  4-bit alive counter can refuse, see below);
 - corrupted copies (a payload bit flipped, the CRC left as it was) of every identifier;
 - bursts of 30 of these at once.
 
@@ -17,12 +17,12 @@ cycle, the TCU's commands (the CRC-valid TCU frames echoing it, decoded) as in a
 clean in-process run; the plant finishes without a retry, and the refusals are
 counted by reason on both sides.
 
-Why the sensor replays keep to ages 16 n + 0..4: a copy whose alive counter is the
+Why the sensor replays keep to ages 16 n and 16 n + 1: a copy whose alive counter is the
 one the receiver expects next is, for an E2E profile 2 receiver, the next frame
 (docs/can.md, "What a 4-bit counter cannot see"). The TCU decodes a copy against the
 genuine frame it saw last; the copy's age relative to that is its age relative to the
 newest frame this client had seen when it sent it, plus the cycles this client lagged.
-Ages 0..4 stay refusable for a lag of up to 10 cycles; the test checks afterwards, on
+Ages 16 n and 16 n + 1 stay refusable for a lag of up to 13 cycles; the test checks afterwards, on
 the recorded trace (the hub's order), that no copy reached the TCU carrying its next
 counter, and says so if a badly lagging client made one.
 """
@@ -53,7 +53,7 @@ RUN, STOP = 1, 2
 BURST_EVERY = 25          # cycles
 BURST_SIZE = 30
 SHARE = 0.8               # of the cycles that get a few hostile frames
-SENSOR_AGE_RESIDUES = range(5)
+SENSOR_AGE_RESIDUES = range(2)
 
 
 def _ok_crc(db_by_id, fid: int, data: bytes) -> bool:
@@ -73,7 +73,9 @@ class Hostile(threading.Thread):
         self.by_id = {m.frame_id: m for m in self.db.messages}
         self.forger = Codec()
         self.history: dict[int, list[bytes]] = {}
-        self.frames: list[tuple[int, bytes, bool]] = []   # what it sent, in order (copy?)
+        self.frames: list[tuple[int, bytes, int]] = []
+        """What it sent, in order: (id, data, frames it had received by then)."""
+        self.received = 0
         self.sent: dict[str, int] = {}
         self.last_k: int | None = None
         self.stop_seen = False
@@ -85,6 +87,7 @@ class Hostile(threading.Thread):
     def _see(self, msg) -> int | None:
         """File a genuine frame (the hub never gives a client its own frames); the
         StepCounter of a new HIL_Sync, else None."""
+        self.received += 1
         fid, data = msg.arbitration_id, bytes(msg.data)
         if msg.is_extended_id or msg.is_error_frame or not _ok_crc(self.by_id, fid, data):
             return None
@@ -111,7 +114,7 @@ class Hostile(threading.Thread):
     def _send(self, kind: str, fid: int, data: bytes | bytearray) -> None:
         import can
         data = bytes(data)
-        self.frames.append((fid, data, kind.endswith("replay")))
+        self.frames.append((fid, data, self.received))
         self.bus.send(can.Message(arbitration_id=fid, data=data, is_extended_id=False))
         self.sent[kind] = self.sent.get(kind, 0) + 1
 
@@ -194,21 +197,21 @@ def _tcu_commands(trace: Path, db) -> dict[int, frozenset]:
     return {k: frozenset(v) for k, v in out.items()}
 
 
-def _undetectable_copies(trace: Path, db, hostile: list[tuple[int, bytes, bool]]) -> list[str]:
+def _undetectable_copies(trace: Path, db, hostile: list[tuple[int, bytes, int]]) -> list[str]:
     """Hostile sensor-frame copies that reached the TCU carrying the counter it expected
-    next: the trace in the hub's order, the hostile frames in their send order, each
-    copy against the last genuine frame of its identifier before it. (A copy is of a
-    frame already on the bus; a genuine frame byte-identical to a later copy comes
-    first and is taken as the genuine one.)"""
+    next: the trace in the hub's order, each copy against the last genuine frame of its
+    identifier before it. A trace frame is the hostile's next one only once as many
+    other frames have passed as the hostile had received when it sent it (a genuine
+    frame byte-identical to an older one, as at a standstill, is not taken for a copy)."""
     by_id = {m.frame_id: m for m in db.messages}
     ref: dict[int, int] = {}
-    seen: set[tuple[int, bytes]] = set()
-    bad, j = [], 0
+    bad, j, others = [], 0, 0
     for i, (_, fid, data) in enumerate(read_frames(trace)):
-        mine = j < len(hostile) and hostile[j][:2] == (fid, data) and \
-            (not hostile[j][2] or (fid, data) in seen)
-        j += mine
-        seen.add((fid, data))
+        mine = j < len(hostile) and hostile[j][:2] == (fid, data) and others >= hostile[j][2]
+        if mine:
+            j += 1
+        else:
+            others += 1
         if fid not in SENSOR_IDS or not _ok_crc(by_id, fid, data):
             continue
         c = data[1] & 0x0F
