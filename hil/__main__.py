@@ -6,7 +6,7 @@
     hil report DIR              rebuild report.json, report.md and plot.png from a run's files
     hil scenarios               list the shipped scenarios
     hil hub [--port N]          a loopback hub in the foreground (127.0.0.1), for hand use
-    hil vm-run ...              hil.vm.main(argv): a command in the SocketCAN micro-VM
+    hil vm-run ...              hil.vm.main(argv) (hil/vm/cli.py): a command in the SocketCAN micro-VM
 
 Exit codes (hil run; docs/hil.md): 0 done, 1 a file refused (one line: the file, the
 key, the reason), 2 a wrong argument (one line on stderr, ``canbus.cli``) or a child died
@@ -37,6 +37,8 @@ def _add_run(sub) -> None:
     p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/SCENARIO)")
     p.add_argument("--check", action="store_true", help="exit 4 if a target of the report fails")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    p.add_argument("--nvm", default=None, metavar="PATH",
+                   help="the TCU's NVM file (fault memory; tcu --nvm), kept across runs")
     p.set_defaults(func=_do_run)
 
 
@@ -45,7 +47,7 @@ def _do_run(args) -> int:
     res = runner.run(runner.RunOptions(
         scenario=args.scenario, vehicle=args.vehicle, calibration=args.calibration,
         strategy=args.strategy, transport=args.transport, realtime=args.realtime,
-        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc))
+        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc, nvm=args.nvm))
     if res.code == 0 and args.check and res.report is not None:
         if not all(c["pass"] for c in res.report.get("targets", [])):
             return runner.EXIT_TARGETS
