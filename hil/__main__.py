@@ -4,6 +4,9 @@
             [--transport auto|socketcan|hub|virtual] [--realtime] [--out DIR]
     hil compare [--out DIR] [--transport ...] [--vehicle PATH] [--calibration PATH]
     hil report DIR              rebuild report.json, report.md and plot.png from a run's files
+    hil diff A B [--out DIR]    two run directories side by side, shift by shift: diff.md, diff.png
+    hil calibrate --vehicle V [--calibration BASE] (--out CAL | --check)
+                                a calibration whose car model is the vehicle file's, or the check
     hil scenarios               list the shipped scenarios
     hil hub [--port N]          a loopback hub in the foreground (127.0.0.1), for hand use
     hil vm-run ...              hil.vm.main(argv) (hil/vm/cli.py): a command in the SocketCAN micro-VM
@@ -37,6 +40,9 @@ def _add_run(sub) -> None:
     p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/SCENARIO)")
     p.add_argument("--check", action="store_true", help="exit 4 if a target of the report fails")
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    p.add_argument("--allow-mismatch", action="store_true",
+                   help="run although the calibration's car model disagrees with the vehicle file "
+                   "(one warning line instead of the refusal; hil calibrate derives one that agrees)")
     p.add_argument("--nvm", default=None, metavar="PATH",
                    help="the TCU's NVM file (fault memory; tcu --nvm), kept across runs")
     p.set_defaults(func=_do_run)
@@ -47,7 +53,8 @@ def _do_run(args) -> int:
     res = runner.run(runner.RunOptions(
         scenario=args.scenario, vehicle=args.vehicle, calibration=args.calibration,
         strategy=args.strategy, transport=args.transport, realtime=args.realtime,
-        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc, nvm=args.nvm))
+        out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc, nvm=args.nvm,
+        allow_mismatch=args.allow_mismatch))
     if res.code == 0 and args.check and res.report is not None:
         if not all(c["pass"] for c in res.report.get("targets", [])):
             return runner.EXIT_TARGETS
@@ -57,10 +64,14 @@ def _do_run(args) -> int:
 def _add_compare(sub) -> None:
     p = sub.add_parser("compare", help="full acceleration with ACL-AMT, AMT and MT: compare.png, compare.json")
     p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/compare)")
-    p.add_argument("--transport", choices=("auto", "socketcan", "hub", "virtual"), default="auto")
-    p.add_argument("--vehicle", default=None)
-    p.add_argument("--calibration", default=None)
-    p.add_argument("--quiet", action="store_true")
+    p.add_argument("--transport", choices=("auto", "socketcan", "hub", "virtual"), default="auto",
+                   help="auto: vcan0 if it exists, else the loopback hub; virtual: one process")
+    p.add_argument("--vehicle", default=None, help="vehicle TOML (default the reference sedan)")
+    p.add_argument("--calibration", default=None,
+                   help="TCU calibration TOML (default tcu/data/calibration.toml); each run sets its strategy")
+    p.add_argument("--quiet", action="store_true", help="no progress and no table")
+    p.add_argument("--allow-mismatch", action="store_true",
+                   help="run although the calibration's car model disagrees with the vehicle file")
     p.set_defaults(func=_do_compare)
 
 
@@ -69,17 +80,20 @@ def _do_compare(args) -> int:
     # the files once, before three runs each refuse them
     try:
         runner.validate_inputs(runner.RunOptions(scenario=runner.COMPARE_SCENARIOS[0][1],
-                                                 vehicle=args.vehicle, calibration=args.calibration))
+                                                 vehicle=args.vehicle, calibration=args.calibration,
+                                                 allow_mismatch=args.allow_mismatch, quiet=args.quiet))
     except runner.RunError as e:
         runner.say(str(e))
         return e.code
     return runner.compare(args.out, transport=args.transport, quiet=args.quiet,
-                          vehicle=args.vehicle, calibration=args.calibration)
+                          vehicle=args.vehicle, calibration=args.calibration,
+                          allow_mismatch=args.allow_mismatch)
 
 
 def _add_report(sub) -> None:
     p = sub.add_parser("report", help="rebuild the report and the plot of a run directory")
-    p.add_argument("dir")
+    p.add_argument("dir", help="a run directory with trace.log (plant.csv and events.json "
+                   "when there are; report.json's run facts are kept)")
     p.set_defaults(func=_do_report)
 
 
@@ -97,7 +111,7 @@ def _do_report(args) -> int:
         try:
             o = json.loads(old.read_text())
             meta = {k: o.get(k) for k in ("scenario", "transport", "mode", "wall_time_s", "strategy",
-                                          "loop_wall_time_s", "exit_codes", "result", "realtime")}
+                                          "loop_wall_time_s", "exit_codes", "result", "realtime", "killed")}
             meta["targets"] = o.get("targets_checked", False)
         except ValueError:
             pass
@@ -105,6 +119,100 @@ def _do_report(args) -> int:
     plot.plot_run(d)
     for line in report.summary_lines(r):
         print(line)
+    return 0
+
+
+def _add_diff(sub) -> None:
+    p = sub.add_parser("diff", help="two runs side by side, shift by shift: diff.md, diff.json, diff.png")
+    p.add_argument("a", metavar="A", help="run directory A (with report.json, or trace.log to build one from)")
+    p.add_argument("b", metavar="B", help="run directory B, compared with A (columns B and B - A)")
+    p.add_argument("--out", type=cli.out_dir, default=None,
+                   help="where diff.md, diff.json and diff.png go (default hil-out/diff); A and B are only read")
+    p.add_argument("--quiet", action="store_true", help="no table on the console")
+    p.set_defaults(func=_do_diff)
+
+
+def _do_diff(args) -> int:
+    from hil import diff
+    from hil.runner import DEFAULT_OUT
+    from pathlib import Path
+    try:
+        diff.run_diff(args.a, args.b, args.out or Path(DEFAULT_OUT) / "diff", quiet=args.quiet)
+    except diff.DiffError as e:
+        print(f"hil diff: {e}", file=sys.stderr)
+        return 1
+    return 0
+
+
+def _add_calibrate(sub) -> None:
+    p = sub.add_parser("calibrate", help="a TCU calibration whose car model comes from a vehicle file "
+                       "(or --check: compare the coupled keys)")
+    p.add_argument("--vehicle", required=True, help="the vehicle TOML the calibration is for")
+    p.add_argument("--calibration", default=None,
+                   help="base calibration: every key not coupled to the vehicle comes from it "
+                   "(default tcu/data/calibration.toml); with --check, the calibration to check")
+    g = p.add_mutually_exclusive_group(required=True)
+    g.add_argument("--out", type=cli.out_file, default=None,
+                   help="the calibration TOML to write (an existing file is kept unless --force)")
+    g.add_argument("--check", action="store_true",
+                   help="write nothing: list every coupled key with both values; exit 1 on a disagreement")
+    p.add_argument("--force", action="store_true", help="replace an existing --out file")
+    p.set_defaults(func=_do_calibrate)
+
+
+def _do_calibrate(args) -> int:
+    import os
+    from pathlib import Path
+    from hil import agreement
+    from plant import params
+    from tcu import calibration
+    try:
+        vehicle = params.load_vehicle(args.vehicle)
+    except params.VehicleFileError as e:
+        print(f"hil: refused vehicle {args.vehicle}: {e}", file=sys.stderr)
+        return 1
+    base = Path(args.calibration) if args.calibration else calibration.DEFAULT_PATH
+    try:
+        cal = calibration.load_calibration(base)
+    except calibration.CalibrationError as e:
+        print(f"hil: refused calibration {base}: {e}", file=sys.stderr)
+        return 1
+    if args.check:
+        bad = {m.coupling.cal_key for m in agreement.check(vehicle, cal)}
+        print(f"{'calibration key':30} {'calibration':>30}     {'vehicle file':24} {'':>28}")
+        for c in agreement.COUPLED:
+            cv, vv = agreement._cal_value(cal, c.cal_key), c.value(vehicle)
+            rel = {"eq": "=", "le": "<=", "ge": ">="}[c.relation]
+            print(f"{c.cal_key:30} {agreement._show(cv):>30}  {rel:>2} {c.vehicle_key:24} "
+                  f"{agreement._show(vv):>28}  {'DISAGREE' if c.cal_key in bad else 'ok'}")
+        if bad:
+            print(f"hil: {len(bad)} coupled key(s) disagree; hil calibrate --vehicle {args.vehicle} "
+                  f"--out hil-out/my_cal.toml derives a calibration that agrees", file=sys.stderr)
+        return 1 if bad else 0
+    out = Path(args.out)
+    if out.exists() and not args.force:
+        print(f"hil: {out} exists: kept (--force replaces it)", file=sys.stderr)
+        return 1
+    from canbus.cli import version
+    header = (f"# Derived by hil calibrate (aclamt {version()}) from the vehicle file {args.vehicle}\n"
+              f"# and the base calibration {base}: the keys coupled to the vehicle "
+              f"(docs/howto-own-car.md) follow the vehicle file.\n")
+    try:
+        text, _ = agreement.derive(vehicle, base.read_text(), str(base), header=header)
+    except agreement.DeriveError as e:
+        print(f"hil: {e}", file=sys.stderr)
+        return 1
+    tmp = out.with_name(out.name + ".tmp")
+    try:
+        out.parent.mkdir(parents=True, exist_ok=True)
+        tmp.write_text(text)
+        os.replace(tmp, out)
+    except OSError as e:
+        print(f"hil: cannot write {out}: {e.strerror or e}", file=sys.stderr)
+        return 1
+    changed = [m.coupling.cal_key for m in agreement.check(vehicle, cal)]
+    print(f"hil: wrote {out}: " + (f"{', '.join(changed)} from the vehicle file, the rest from {base}"
+                                   if changed else f"the same car model as {base}"))
     return 0
 
 
@@ -138,7 +246,9 @@ def build_parser() -> cli.ArgumentParser:
     sub = p.add_subparsers(dest="verb", metavar="VERB")
     _add_run(sub)
     _add_compare(sub)
+    _add_diff(sub)
     _add_report(sub)
+    _add_calibrate(sub)
     _add_scenarios(sub)
     _add_hub(sub)
     sub.add_parser("vm-run", help="run a command in the SocketCAN micro-VM (hil.vm)", add_help=False)
@@ -149,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     if argv and argv[0] == "vm-run":
         from hil import vm
-        return vm.main(argv[1:]) or 0
+        return vm.main(argv[1:], prog="hil vm-run") or 0
     p = build_parser()
     args = p.parse_args(argv)         # a wrong argument: one line, exit 2 (canbus.cli)
     p.require_verb(args)

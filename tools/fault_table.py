@@ -15,7 +15,7 @@ scenario's expectation fails (its row says FAIL).
 """
 from __future__ import annotations
 
-import argparse
+from canbus import cli
 import json
 import sys
 from pathlib import Path
@@ -149,7 +149,7 @@ def run_all(out: Path, transport: str = "auto", only: list[str] | None = None,
         row = {"scenario": name, "description": sc.description, "code": res.code,
                "expect": sc.expect.to_dict() if sc.expect else {},
                "kill": sc.kills[0].to_dict() if sc.kills else None,
-               "measured": r.get("fault_reaction", {}), "checks": len(checks),
+               "measured": r.get("fault_reaction") or {}, "checks": len(checks),
                "failed": [f"{c['target']} ({c['value']})" for c in failed], "dtcs": dtcs,
                "ok": res.code == 0 and bool(checks) and not failed}
         rows.append(row)
@@ -227,10 +227,11 @@ def write_doc(rows: list[dict], doc: Path = DOC) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m tools.fault_table", description=__doc__.split("\n\n")[0])
+    ap = cli.ArgumentParser(prog="python -m tools.fault_table", description=__doc__.split("\n\n")[0])
     ap.add_argument("--out", default="hil-out/faults", help="run directories (default hil-out/faults)")
     ap.add_argument("--write", action="store_true", help="replace the table in docs/faults.md")
-    ap.add_argument("--transport", choices=("auto", "hub", "socketcan"), default="auto")
+    ap.add_argument("--transport", choices=("auto", "hub", "socketcan"), default="auto",
+                    help="auto: vcan0 if it exists, else the loopback hub (the kills need two processes)")
     ap.add_argument("--only", nargs="*", default=None, metavar="NAME", help="these scenarios only")
     args = ap.parse_args(argv)
     from plant import scenario as scn
