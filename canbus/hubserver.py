@@ -24,7 +24,6 @@ server and flushes the trace before the process exits.
 """
 from __future__ import annotations
 
-import argparse
 import copy
 import queue
 import signal
@@ -150,9 +149,10 @@ def _terminate(signum: int, frame: Any) -> None:
 
 
 def main(argv: list[str] | None = None) -> int:
-    ap = argparse.ArgumentParser(prog="python -m canbus.hubserver", add_help=True,
-                                 description="python-can-remote's server with a bus tap "
-                                             "(the other options are python -m can_remote's)")
+    from canbus import cli
+    ap = cli.ArgumentParser(prog="python -m canbus.hubserver",
+                            description="python-can-remote's server with a bus tap (the other "
+                                        "options, -i -c -H -p ..., are python -m can_remote's)")
     ap.add_argument("--trace", default=None, help="write every frame to this candump -L file")
     ap.add_argument("--trace-channel", default="hub0", help="interface name in the trace")
     ap.add_argument("--deepcopy", action="store_true",

@@ -115,7 +115,7 @@ def test_realtime_plant_paces_on_absolute_deadlines():
 
 
 def test_replayed_and_forged_frames_cannot_hold_the_lockstep_up():
-    """Issue 12: a copy of an older HIL_Sync (any age, 16 cycles too: the 4-bit counter
+    """A copy of an older HIL_Sync (any age, 16 cycles too: the 4-bit counter
     then looks right) or a forged one with a wrong StepCounter is refused, and the
     genuine next HIL_Sync is answered; a copy of an older TCU frame never counts as the
     echo, and the genuine echo still does. Before the fix one replayed HIL_Sync made

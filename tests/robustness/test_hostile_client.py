@@ -1,4 +1,4 @@
-"""A hostile third client on the loopback hub during a lockstep run (issue 12, point 3).
+"""A hostile third client on the loopback hub during a lockstep run.
 
 The bench runs ``one_upshift`` as always (hub, plant and TCU processes, the runner's
 recorder); a thread of this test joins the hub as one more client and, every few
