@@ -11,7 +11,7 @@ run passed. ``DIR`` (default ``hil-out/soak``) gets ``soak.json`` and each run's
 pytest output ``run-N.log``, written when the run has ended (the suite checks that no
 test writes into ``hil-out/`` while it runs).
 
-    python -m tools.soak_suite --repeat 3 --hog             # the proof of issue 12, point 5
+    python -m tools.soak_suite --repeat 3 --hog             # the whole suite three times under a hog
     python -m tools.soak_suite --repeat 2 --hog -- tests/hil -x
 
 Exit codes: 0 every run passed, 1 a run failed, 2 a wrong argument, 130 Ctrl-C.
