@@ -56,7 +56,7 @@ class Engine:
     __slots__ = ("dt", "_fl", "_ml", "_inv_dw", "_imax", "_ped_x", "_ped_y", "_a_air", "_a_fast",
                  "w_idle_warm", "w_idle_cold", "cold_below_C", "_Kp", "_Ki", "_isc_max",
                  "_w_rev", "_w_rev_lo", "w_stall", "cap_stalled",
-                 "_cfg", "T_air", "T_e", "I_isc", "stalled", "rev_cut", "T_max", "T_min", "T_drv",
+                 "_cfg", "spark_authority", "T_air", "T_e", "I_isc", "stalled", "rev_cut", "T_max", "T_min", "T_drv",
                  "interv")
 
     def __init__(self, en, dt: float):
@@ -86,6 +86,7 @@ class Engine:
         # what step() reads, in one tuple (one attribute access in the hot path)
         self._cfg = (self._inv_dw, self._imax, self._fl, self._ml, self._a_air, self._a_fast,
                      self._Kp, self._Ki, self._isc_max, self._w_rev, self._w_rev_lo, dt)
+        self.spark_authority = 1e9                # [Nm] largest cut below the air torque
         self.stalled = False
         self.rev_cut = False
         self.T_air = self.T_e = self.I_isc = 0.0
@@ -201,6 +202,8 @@ class Engine:
         if settle:
             T_air = air_t
         self.T_air = T_air
+        if fast_t < T_air - self.spark_authority:            # spark retard authority
+            fast_t = T_air - self.spark_authority
         tgt = T_air if T_air < fast_t else fast_t            # spark can only reduce
         if tgt < T_isc and we < w_idle + 50.0:               # idle governor has priority
             tgt = T_isc

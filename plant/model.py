@@ -102,7 +102,7 @@ class Plant:
         "vehicle", "dt", "cmd", "driver", "energy", "events", "faults", "fault_params",
         "_J", "_tau", "_tau_V", "_tau_f", "_R", "_comp", "_k_ds", "_c_ds",
         "engine", "_a_cl", "_a_acl", "_w_idle",
-        "tolerances", "_mu_acl", "_mu_cl", "_n_delay", "_rq_line",
+        "tolerances", "_mu_acl", "_mu_cl", "_n_delay", "_rq_line", "_rq_last", "_rq_act", "_rq_seq",
         "_cl_max", "_cl_static", "_k_acl", "_acl_static", "_p_kiss", "_p_max", "_acl_Tmax",
         "_acl_drag", "_x_blk", "_x_eng", "_k_cone",
         "_blk_holds_ratio", "_worn", "_sync_tol", "_th",
@@ -167,8 +167,15 @@ class Plant:
         tol = self.tolerances
         self._mu_acl = tol.get("acl.mu_scale")
         self._mu_cl = tol.get("clutch.mu_scale")
-        self._n_delay = int(round(tol.get("engine.delay_s") / dt))
-        self._rq_line = deque([(TQ_NONE, False, 0.0)] * self._n_delay)
+        # ECU dead times per path [steps]; requests wait in _rq_line as (effective step,
+        # sequence, request) until they act; a newer request that acts earlier wins
+        self._n_delay = (int(round(tol.get("engine.delay_s") / dt)),
+                         int(round(tol.get("engine.spark_delay_s") / dt)))
+        self._rq_line = []
+        self._rq_last = (TQ_NONE, False, 0.0)
+        self._rq_act = (TQ_NONE, False, 0.0, -1)
+        self._rq_seq = -1
+        self.engine.spark_authority = tol.get("engine.spark_authority_Nm")
         self._acl_static = acl.mu_static / acl.mu_kinetic
         self._p_kiss = acl.p_kiss_bar * 1e5
         self._p_max = acl.p_max_bar * 1e5
@@ -349,6 +356,14 @@ class Plant:
             self.faults.discard(name)
             self.fault_params.pop(name, None)
 
+    def _take_request(self, k: int) -> None:
+        """The ECU takes the newest request whose dead time has passed at step k."""
+        due = [it for it in self._rq_line if it[0] <= k]
+        best = max(due, key=lambda it: it[1])
+        if best[1] > self._rq_act[3]:
+            self._rq_act = (*best[2], best[1])
+        self._rq_line = [it for it in self._rq_line if it[0] > k and it[1] > self._rq_act[3]]
+
     def settle_actuators(self) -> None:
         """Set every lagged actuator (air and spark torque, CL capacity, ACL pressure) to
         its present target, as if the commands had been applied long ago."""
@@ -392,7 +407,7 @@ class Plant:
         cl_static, acl_static, p_kiss = self._cl_static, self._acl_static, self._p_kiss
         k_acl = self._k_acl * self._mu_acl            # true capacity per pascal
         mu_cl = self._mu_cl
-        n_delay, rq_line = self._n_delay, self._rq_line
+        delayed = self._n_delay[0] or self._n_delay[1]
         acl_drag = self._acl_drag
         cap_e = self.vehicle.engine.stalled_friction_Nm
         sync_tol = self._sync_tol
@@ -408,6 +423,12 @@ class Plant:
         rq_type = TQ_NONE if ignore else int(cmd.tq_req_type)
         rq_fast = int(cmd.tq_req_path) == PATH_FAST
         rq_val = float(cmd.tq_req_value)
+        if (self._n_delay[0] or self._n_delay[1]) and (rq_type, rq_fast, rq_val) != self._rq_last:
+            req = (rq_type, rq_fast, rq_val)
+            self._rq_last = req
+            self._rq_seq += 1
+            self._rq_line.append((self.k + self._n_delay[1 if rq_fast else 0], self._rq_seq, req))
+            self._rq_line.sort()
         if "engine_stall" in faults and not eng.stalled:
             eng.stalled = True
             events.append(Event(self.t, "stall", "engine", self.omega_e * RPM))
@@ -473,10 +494,11 @@ class Plant:
 
         for _ in range(steps):
             # ======== engine and its ECU
-            if n_delay and not _settle:
-                # ECU dead time: it acts on the request it received engine.delay_s ago
-                rq_line.append((rq_type, rq_fast, rq_val))
-                d_type, d_fast, d_val = rq_line.popleft()
+            if delayed and not _settle:
+                # ECU dead time: it acts on the newest request whose delay has passed
+                if self._rq_line and self._rq_line[0][0] <= k:
+                    self._take_request(k)
+                d_type, d_fast, d_val, _seq = self._rq_act
                 T_e = eng_step(we, m_e, pf, w_idle, d_type, d_fast, d_val, False, events, k * dt)
             else:
                 T_e = eng_step(we, m_e, pf, w_idle, rq_type, rq_fast, rq_val, _settle, events, k * dt)

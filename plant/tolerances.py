@@ -60,8 +60,12 @@ _KEYS = (
         "true dry friction coefficient of the main clutch over the nominal one: the release "
         "actuator is positioned for the commanded capacity, the clutch holds mu_scale times it"),
     Key("engine.delay_s", "s", 0.0, 0.2, 0.0,
-        "dead time of the engine ECU on TCU torque requests (air and spark path alike; a "
-        "combustion event at 3000 rpm in a 4-cylinder is 10 ms)"),
+        "dead time of the engine ECU on TCU torque requests for the air path (slow path; "
+        "one combustion event of a 4-cylinder at 3000 rpm is 10 ms)"),
+    Key("engine.spark_delay_s", "s", 0.0, 0.2, 0.0,
+        "dead time on fast-path (spark) torque requests, 1 to 2 combustion events on a car"),
+    Key("engine.spark_authority_Nm", "Nm", 0.0, 1000.0, 1000.0,
+        "how far the fast path (spark retard) can cut below the air-path torque"),
     Key("oil.temp_C", "degC", -40.0, 150.0, None,
         "gearbox oil temperature at the start (vehicle file thermal.T_oil_init_C)",
         vehicle_key="thermal.T_oil_init_C"),

@@ -128,3 +128,35 @@ def test_command_lines_refuse_a_bad_key_in_one_line(capsys):
     lines = [ln for ln in capsys.readouterr().out.splitlines() if ln.strip()]
     assert len(lines) == 3
     assert "acl.mu_scale" in lines[0] and "road.surfce" in lines[1] and "engine.delay_s" in lines[2]
+
+
+def cut_response(sets, path, n=60):
+    v0 = 2500 * RAD_S / (VEH.driveline.tau[2] * VEH.driveline.tau_f) * VEH.vehicle.wheel_radius_m
+    p = Plant(VEH, gear=3, v0=v0, tolerances=Tolerances(sets))
+    p.driver.pedal = 0.6
+    p.settle_actuators()
+    p.cmd.tq_req_type, p.cmd.tq_req_path, p.cmd.tq_req_value = TQ_EXACT, path, 10.0
+    out = []
+    for _ in range(n):
+        p.advance(1)
+        out.append((p.T_e, p.T_air))
+    return out
+
+
+def test_air_and_spark_paths_have_their_own_dead_times():
+    from plant.model import PATH_FAST
+    fast = cut_response({"engine.delay_s": 0.05, "engine.spark_delay_s": 0.01}, PATH_FAST)
+    T0 = fast[0][0]
+    assert all(t == pytest.approx(T0, rel=2e-3) for t, _ in fast[:9])   # 10 ms: spark waits
+    assert fast[12][0] < T0 - 20.0
+    assert fast[30][0] < 15.0                                          # then cuts within ms
+    slow = cut_response({"engine.delay_s": 0.05, "engine.spark_delay_s": 0.01}, PATH_SLOW)
+    assert slow[45][1] == pytest.approx(slow[0][1], rel=1e-3)           # air waits 50 ms
+    assert slow[59][1] < slow[0][1] - 5.0
+
+
+def test_spark_authority_limits_the_fast_cut():
+    from plant.model import PATH_FAST
+    out = cut_response({"engine.spark_authority_Nm": 40.0}, PATH_FAST, n=30)
+    T_e, T_air = out[-1]
+    assert T_e == pytest.approx(T_air - 40.0, abs=0.5)                 # not down to 10 Nm
