@@ -18,7 +18,7 @@ are left alone (the codec still
 needs them to be E2E-protected).
 
 Who needs what: the plant (``plant/restbus.py``) encodes all of ECU_Engine1,
-ECU_Engine2, GBX_Speeds, GBX_Actuators, VEH_Dynamics, HIL_Sync and decodes the three
+ECU_Engine2, GBX_Speeds, GBX_Actuators, VEH_Dynamics, ESP_WheelSpeeds, HIL_Sync and decodes the three
 TCU frames; the TCU (``tcu/node.py``, ``tcu/adapter.py``) the other way round; the
 report (``hil/trace.py``) decodes them all with the shipped DBC; and the runner's
 recorder (``hil/runner.py``) reads raw bytes without any DBC: HIL_Sync bytes 1..5
@@ -87,6 +87,11 @@ MESSAGES: dict[str, tuple[int, int, int, int, dict[str, str]]] = {
         "CRC": "0|8@1+ (1,0)", "Counter": "8|4@1+ (1,0)",
         "BrakeSwitch": "12|1@1+ (1,0)", "VehicleSpeed": "16|16@1+ (0.01,0)",
         "LongAccel": "32|16@1- (0.001,0)", "BrakePressure": "48|12@1+ (0.05,0)",
+    }),
+    "ESP_WheelSpeeds": (0x128, 8, 10, 41, {
+        "CRC": "0|8@1+ (1,0)", "Counter": "8|4@1+ (1,0)",
+        "WheelSpeedFL": "12|13@1+ (0.03125,0)", "WheelSpeedFR": "25|13@1+ (0.03125,0)",
+        "WheelSpeedRL": "38|13@1+ (0.03125,0)", "WheelSpeedRR": "51|13@1+ (0.03125,0)",
     }),
     "TCU_Status": (0x200, 8, 10, 200, {
         "CRC": "0|8@1+ (1,0)", "Counter": "8|4@1+ (1,0)",

@@ -20,7 +20,8 @@ SYNC_MESSAGE = "HIL_Sync"
 """The plant's lockstep frame: StepCounter k, RunMode, RunState (docs/INTERFACES.md)."""
 TCU_FRAMES = ("TCU_EngineTorqueReq", "TCU_ActuatorReq", "TCU_Status")
 """What the TCU sends every cycle; each echoes the HIL_Sync step in SyncEcho."""
-SENSOR_MESSAGES = ("ECU_Engine1", "ECU_Engine2", "GBX_Speeds", "GBX_Actuators", "VEH_Dynamics")
+SENSOR_MESSAGES = ("ECU_Engine1", "ECU_Engine2", "GBX_Speeds", "GBX_Actuators", "VEH_Dynamics",
+                   "ESP_WheelSpeeds")
 """What the plant (the restbus: engine ECU, gearbox, vehicle) sends and the TCU reads."""
 PLANT_MESSAGES = SENSOR_MESSAGES + (SYNC_MESSAGE,)
 """Every frame the plant sends."""

@@ -338,8 +338,15 @@ class PlantNode:
                 "LongAccel": float(m.a_veh),
                 "BrakePressure": float(d.brake_pressure),
             },
+            "ESP_WheelSpeeds": self._wheel_speeds_kph(m),
         }
         return {n: self.ranges.clamp(n, v) for n, v in vals.items()}
+
+    def _wheel_speeds_kph(self, m) -> dict[str, float]:
+        """ESP_WheelSpeeds: the circumferential speed of each wheel. The model has no
+        tyre slip yet (issue 13 point 2): all four wheels turn at the vehicle's speed."""
+        v = abs(float(m.omega_w)) * self.vehicle.vehicle.wheel_radius_m * 3.6
+        return {"WheelSpeedFL": v, "WheelSpeedFR": v, "WheelSpeedRL": v, "WheelSpeedRR": v}
 
     def _encode(self, name: str, values: dict, t: float) -> list[can.Message]:
         """The frames of message ``name`` to send this cycle (none, one, or a delayed

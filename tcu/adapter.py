@@ -22,8 +22,9 @@ PCT = 0.01               # 1 per %
 STATUS_FIELD = {
     "ECU_Engine1": "st_ecu_engine1", "ECU_Engine2": "st_ecu_engine2",
     "GBX_Speeds": "st_gbx_speeds", "GBX_Actuators": "st_gbx_actuators",
-    "VEH_Dynamics": "st_veh_dynamics",
+    "VEH_Dynamics": "st_veh_dynamics", "ESP_WheelSpeeds": "st_esp_wheel_speeds",
 }
+WHEEL_SIGNALS = ("WheelSpeedFL", "WheelSpeedFR", "WheelSpeedRL", "WheelSpeedRR")
 
 # message -> ((signal, TcuInputs field, scale), ...)
 SIGNAL_MAP: dict[str, tuple[tuple[str, str, float], ...]] = {
@@ -71,6 +72,10 @@ def to_inputs(values: Mapping[str, Mapping[str, Any] | None],
                     x = _num(vals[sig])
                     kw[field] = int(x) if isinstance(scale, int) else float(x) * scale
         kw[STATUS_FIELD[msg]] = int(statuses.get(msg, MsgStatus.TIMEOUT))
+    ws = values.get("ESP_WheelSpeeds")
+    if ws:
+        kw["v_wheels"] = tuple(float(_num(ws.get(s, 0.0))) * KPH for s in WHEEL_SIGNALS)
+    kw["st_esp_wheel_speeds"] = int(statuses.get("ESP_WheelSpeeds", MsgStatus.TIMEOUT))
     return TcuInputs(**kw)
 
 

@@ -74,6 +74,8 @@ class TcuInputs:
     st_gbx_speeds: int = 0
     st_gbx_actuators: int = 0
     st_veh_dynamics: int = 0
+    st_esp_wheel_speeds: int = 0    # received and checked; not used by the strategy yet
+    v_wheels: tuple = (0.0, 0.0, 0.0, 0.0)   # m/s FL, FR, RL, RR (ESP_WheelSpeeds)
 
 
 @dataclass(frozen=True)

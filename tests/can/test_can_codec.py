@@ -28,6 +28,8 @@ TYPICAL = {
                       "CL_TqCapacity": 400.0},
     "VEH_Dynamics": {"BrakeSwitch": 0, "VehicleSpeed": 57.33, "LongAccel": -1.234,
                      "BrakePressure": 12.35},
+    "ESP_WheelSpeeds": {"WheelSpeedFL": 57.34375, "WheelSpeedFR": 57.3125, "WheelSpeedRL": 56.0,
+                        "WheelSpeedRR": 255.96875},
     "TCU_Status": {"Strategy": 0, "LimpMode": 0, "CurrentGear": 2, "TargetGear": 3,
                    "ShiftPhase": 3, "FaultCode": 0, "ShiftCounter": 17, "SyncEcho": 4242},
 }

@@ -17,6 +17,7 @@ CONTRACT = {
     "GBX_Speeds": (0x110, "GBX"),
     "GBX_Actuators": (0x118, "GBX"),
     "VEH_Dynamics": (0x120, "ESP"),
+    "ESP_WheelSpeeds": (0x128, "ESP"),
     "TCU_Status": (0x200, "TCU"),
 }
 E2E_SIGNALS = {"CRC", "Counter"}

@@ -18,6 +18,8 @@ SENSORS = {
     "GBX_Actuators": {"ACL_State": 1, "CL_State": 2, "SleevePos12": -8.0, "SleevePos34": 0.5,
                       "ACL_TqActual": 150.0, "ACL_Pressure": 7.0, "CL_TqCapacity": 380.0},
     "VEH_Dynamics": {"BrakeSwitch": 1, "VehicleSpeed": 36.0, "LongAccel": 1.25, "BrakePressure": 12.0},
+    "ESP_WheelSpeeds": {"WheelSpeedFL": 36.0, "WheelSpeedFR": 36.5, "WheelSpeedRL": 35.5,
+                        "WheelSpeedRR": 36.0},
 }
 
 
@@ -36,6 +38,7 @@ def test_units_through_the_real_codec():
     assert (inp.acl_state, inp.cl_state, inp.interv_state, inp.engine_state, inp.brake_switch) == (1, 2, 3, 1, 1)
     assert inp.T_ACL_act == pytest.approx(150.0) and inp.T_CL_cap == 380.0
     assert inp.a_x == pytest.approx(1.25) and inp.brake_pressure == pytest.approx(12.0)
+    assert inp.v_wheels == pytest.approx((10.0, 36.5 / 3.6, 35.5 / 3.6, 10.0))
     assert all(getattr(inp, adapter.STATUS_FIELD[m]) == MsgStatus.OK for m in RX_MESSAGES)
 
 
