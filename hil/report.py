@@ -284,6 +284,53 @@ def _measure(shift: dict[str, Any], truth: dict[str, np.ndarray] | None, trace: 
         if te is not None and t0 - 1e-9 <= te <= t1 + 0.05 and "clash" in _event_kind(ev):
             clash = True
     shift["clash"] = clash
+    _ride(shift, tt, a)
+
+
+RIDE_WINDOW_S = 1.0        # after the engagement: where shuffle and settling are measured
+SETTLE_BAND_MPS2 = 0.1     # issue 13 point 8
+
+
+def _ride(shift: dict[str, Any], tt: np.ndarray, a: np.ndarray) -> None:
+    """Ride after the engagement (issue 13 point 8): ``shuffle_pp_mps2`` = peak-to-peak
+    of the first oscillation of the acceleration (its first maximum and minimum after
+    the engagement); ``settle_s`` = time after the engagement until the acceleration
+    stays within 0.1 m/s^2 of its mean over the second half of the 1 s window."""
+    te = shift.get("t_engage_s")
+    te = shift["t_end_s"] if te is None else te
+    w = (tt >= te - 1e-9) & (tt <= te + RIDE_WINDOW_S + 1e-9)
+    shift["shuffle_pp_mps2"] = shift["settle_s"] = None
+    if w.sum() < 10:
+        return
+    aw, tw = a[w], tt[w]
+    d = np.diff(aw)
+    ext = [i + 1 for i in range(len(d) - 1) if d[i] * d[i + 1] < 0.0]   # local extrema
+    if len(ext) >= 2:
+        shift["shuffle_pp_mps2"] = round(float(abs(aw[ext[0]] - aw[ext[1]])), 4)
+    else:
+        shift["shuffle_pp_mps2"] = round(float(aw.max() - aw.min()), 4)
+    tail = tw >= te + 0.5 * RIDE_WINDOW_S
+    mean = float(aw[tail].mean())
+    out = np.nonzero(np.abs(aw - mean) > SETTLE_BAND_MPS2)[0]
+    shift["settle_s"] = round(float(tw[out[-1]] - te) + CYCLE_S, 3) if len(out) else 0.0
+
+
+def _run_fields(report: dict[str, Any], truth, trace: DecodedTrace) -> None:
+    """Whole-run fields (issue 13 point 8): ``peak_accel_mps2`` and ``max_wheel_slip``
+    (driven front axle, from ESP_WheelSpeeds against VehicleSpeed above 1 m/s)."""
+    if truth is not None and "a_mps2" in truth:
+        report["peak_accel_mps2"] = round(float(np.max(truth["a_mps2"])), 4)
+    else:
+        vd = trace.get("VEH_Dynamics")
+        report["peak_accel_mps2"] = round(float(np.max(vd["LongAccel"])), 4) if vd is not None and len(vd) else None
+    ws, vd = trace.get("ESP_WheelSpeeds"), trace.get("VEH_Dynamics")
+    if ws is None or vd is None or not len(ws) or not len(vd):
+        report["max_wheel_slip"] = None
+        return
+    v = np.interp(ws.t, vd.t, vd["VehicleSpeed"]) / 3.6
+    front = 0.5 * (ws["WheelSpeedFL"] + ws["WheelSpeedFR"]) / 3.6
+    m = v > 1.0
+    report["max_wheel_slip"] = round(float(np.max(np.abs(front[m] - v[m]) / v[m])), 4) if m.any() else 0.0
 
 
 def _faults(scenario: dict | None, trace: DecodedTrace, events: dict) -> list[dict[str, Any]]:
@@ -387,6 +434,7 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         "shifts": shifts,
         "set": dict((scen or {}).get("set") or {}),   # the plant's tolerances (plant.tolerances)
     }
+    _run_fields(report, truth, trace)
     if meta.get("loop_wall_time_s"):
         report["loop_wall_time_s"] = round(float(meta["loop_wall_time_s"]), 3)
     base = report.get("loop_wall_time_s") or report["wall_time_s"]

@@ -1,0 +1,28 @@
+"""Report fields of issue 13 point 8: shuffle peak-to-peak, settling time, peak accel."""
+import numpy as np
+import pytest
+
+from hil.report import _ride
+
+
+def test_shuffle_and_settling_of_a_damped_oscillation():
+    tt = np.arange(0.0, 3.0, 0.01)
+    te = 1.0
+    a = np.where(tt < te, 1.0, 1.0 + 0.8 * np.exp(-(tt - te) * 4.0) * np.sin(2 * np.pi * 2.0 * (tt - te)))
+    shift = {"t_engage_s": te, "t_end_s": 1.2}
+    _ride(shift, tt, a)
+    # extrema of e^(-s t) sin(w t): tan(w t) = w / s, then every half period
+    w, sg = 2 * np.pi * 2.0, 4.0
+    t1 = np.arctan(w / sg) / w
+    f = lambda t: 0.8 * np.exp(-sg * t) * np.sin(w * t)     # noqa: E731
+    want = f(t1) - f(t1 + np.pi / w)
+    assert shift["shuffle_pp_mps2"] == pytest.approx(want, rel=0.02)
+    # envelope 0.8 e^(-4 t) falls below 0.1 at t = ln(8) / 4 = 0.52 s
+    assert 0.3 < shift["settle_s"] <= 0.53
+
+
+def test_a_smooth_engagement_settles_at_once():
+    tt = np.arange(0.0, 3.0, 0.01)
+    shift = {"t_engage_s": 1.0, "t_end_s": 1.0}
+    _ride(shift, tt, np.full_like(tt, 2.0))
+    assert shift["settle_s"] == 0.0 and shift["shuffle_pp_mps2"] == 0.0
