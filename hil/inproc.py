@@ -35,17 +35,25 @@ class InprocResult:
 def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
         strategy: str | None = None, out: str | Path | None = None,
         progress: Callable[[int, Any], None] | None = None,
-        record: bool = True, bus: str = "local", dbc: str | Path | None = None) -> InprocResult:
+        record: bool = True, bus: str = "local", dbc: str | Path | None = None,
+        mf4: bool = False, nvm: str | Path | None = None) -> InprocResult:
     """Run ``scenario`` to its end; with ``out``, write trace.log, plant.csv and
     events.json there (the report is made by the caller). ``bus``: "virtual" (python-can)
     or "local" (``canbus.bus.LocalBus``: the same behaviour, a quarter of the cost). ``dbc``:
-    a DBC file for both nodes instead of dbc/aclamt.dbc (it must match the contract)."""
+    a DBC file for both nodes instead of dbc/aclamt.dbc (it must match the contract).
+    ``nvm``: the TCU runs its diagnostic server and keeps its fault memory in this file
+    (tcu.uds; without it the TCU has no diagnostic server here, as before).
+    The trace is stamped with simulated time; ``mf4``: the bus also as DIR/trace.mf4."""
     from plant.restbus import PlantNode, LockstepMaster, LockstepTimeout, TCU_FRAMES
     from tcu.node import TcuNode, LockstepFollower
 
     from dbc.codec import Codec
     plant = PlantNode(scenario, vehicle=vehicle, codec=Codec(dbc))
-    tcu = TcuNode(calibration, strategy=strategy or scenario.strategy, codec=Codec(dbc))
+    diag = None
+    if nvm is not None:
+        from tcu.uds.ecu import DiagEcu
+        diag = DiagEcu(nvm, calibration)
+    tcu = TcuNode(calibration, strategy=strategy or scenario.strategy, codec=Codec(dbc), diag=diag)
     channel = f"hil-inproc-{uuid.uuid4().hex[:8]}"
     if bus == "local":
         from canbus.bus import LocalBus
@@ -64,7 +72,8 @@ def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
     if out_dir is not None:
         out_dir.mkdir(parents=True, exist_ok=True)
         if rbus is not None:
-            writer = TraceWriter(out_dir / "trace.log", channel="virtual0")
+            writer = TraceWriter(out_dir / "trace.log", channel="virtual0", sim_time=True,
+                                 mf4=(out_dir / "trace.mf4") if mf4 else None)
     if out_dir is not None:
         plant.stream_truth(out_dir)              # plant.csv as the run goes: flat memory
     master = LockstepMaster(plant, pbus)
@@ -96,6 +105,8 @@ def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
         follower.pump(0)
         drain_recorder()
     finally:
+        if diag is not None:
+            diag.close()
         wall = time.monotonic() - t0
         if writer is not None:
             writer.close()
@@ -115,11 +126,12 @@ def main(argv: list[str] | None = None) -> int:
     from canbus import cli
     from plant import scenario as scn
     ap = cli.ArgumentParser(prog="python -m hil.inproc", description=main.__doc__)
-    ap.add_argument("scenario", nargs="?", default=None)
-    ap.add_argument("--repeat", type=cli.positive_int, default=3)
+    ap.add_argument("scenario", nargs="?", default=None,
+                    help="shipped scenario name or TOML path (default full_acceleration)")
+    ap.add_argument("--repeat", type=cli.positive_int, default=3, help="runs to time (default 3; the best counts)")
     ap.add_argument("--out", type=cli.out_dir, default=None, help="also write trace.log, plant.csv, events.json")
     ap.add_argument("--bus", choices=("virtual", "local"), default="local",
-                    help="python-can virtual (default) or canbus.bus.LocalBus")
+                    help="local: canbus.bus.LocalBus (default); virtual: python-can's virtual bus")
     args = ap.parse_args(argv)
     try:
         sc = scn.load(args.scenario)

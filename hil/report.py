@@ -9,7 +9,7 @@ What comes from where:
     without plant.csv the report falls back to the bus values;
   - clash and stall events: events.json (the plant model's own events).
 
-Definitions (the issue leaves them open; they are stated here once):
+Definitions (stated here once):
   - a shift is a maximal run of TCU cycles whose ShiftPhase is a shift phase
     (HANDOVER .. NEUTRAL, ABORT); it starts at its first such cycle and ends at the
     first cycle back in DRIVE (or any non-shift phase);
@@ -53,7 +53,7 @@ JERK_SMOOTH_SAMPLES = 5              # 50 ms moving average before differentiati
 REFERENCE_TAU = (3.80, 2.06, 1.36, 1.03, 0.79)
 REFERENCE_X_BLOCKER_MM = 3.0
 
-# targets of the full-acceleration test (issue 5, point 6)
+# targets of the full-acceleration test (docs/hil.md, Targets)
 TARGET_ACL_MIN_ACCEL_MPS2 = 0.7
 TARGET_UPSHIFT_MAX_S = 0.6
 TARGET_ENGAGE_SLIP_MAX_RPM = 30.0
@@ -288,11 +288,11 @@ def _measure(shift: dict[str, Any], truth: dict[str, np.ndarray] | None, trace: 
 
 
 RIDE_WINDOW_S = 1.0        # after the engagement: where shuffle and settling are measured
-SETTLE_BAND_MPS2 = 0.1     # issue 13 point 8
+SETTLE_BAND_MPS2 = 0.1     # the band settle_s is measured against [m/s^2]
 
 
 def _ride(shift: dict[str, Any], tt: np.ndarray, a: np.ndarray) -> None:
-    """Ride after the engagement (issue 13 point 8): ``shuffle_pp_mps2`` = peak-to-peak
+    """Ride after the engagement: ``shuffle_pp_mps2`` = peak-to-peak
     of the first oscillation of the acceleration (its first maximum and minimum after
     the engagement); ``settle_s`` = time after the engagement until the acceleration
     stays within 0.1 m/s^2 of its mean over the second half of the 1 s window."""
@@ -316,7 +316,7 @@ def _ride(shift: dict[str, Any], tt: np.ndarray, a: np.ndarray) -> None:
 
 
 def _run_fields(report: dict[str, Any], truth, trace: DecodedTrace) -> None:
-    """Whole-run fields (issue 13 point 8): ``peak_accel_mps2`` and ``max_wheel_slip``
+    """Whole-run fields: ``peak_accel_mps2`` and ``max_wheel_slip``
     (driven front axle, from ESP_WheelSpeeds against VehicleSpeed above 1 m/s)."""
     if truth is not None and "a_mps2" in truth:
         report["peak_accel_mps2"] = round(float(np.max(truth["a_mps2"])), 4)
@@ -361,7 +361,7 @@ def _faults(scenario: dict | None, trace: DecodedTrace, events: dict) -> list[di
 
 
 def check_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
-    """Issue 5, point 6, on the complete upshifts into gears 1..4 of this run (Fig. 8:
+    """The full-acceleration targets (docs/hil.md) on the complete upshifts into gears 1..4 of this run (Fig. 8:
     upshifts 1 to 4; a shift cut by the end of the run, or one into 5th = the ACL
     locked, is listed but not checked)."""
     checks = []
@@ -466,7 +466,8 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         report["fault_reaction"] = measured
         report["targets_checked"] = True
         report["targets"] += fault_checks
-    return report
+    from hil.report_schema import stabilise
+    return stabilise(report)        # the same keys whatever the transport (null where none)
 
 
 # ------------------------------------------------------------------------- writing
@@ -485,10 +486,11 @@ def to_markdown(r: dict[str, Any]) -> str:
     if r.get("description"):
         L += [r["description"], ""]
     L += ["| run | |", "|---|---|",
-          f"| strategy | {r.get('strategy')} |", f"| transport | {r.get('transport')} |",
-          f"| mode | {r.get('mode')} |", f"| simulated time | {_fmt(r.get('sim_time_s'))} s |",
-          f"| wall time | {_fmt(r.get('wall_time_s'))} s |", f"| frames on the bus | {r.get('frames')} |"]
-    if "final_speed_kph" in r:
+          f"| strategy | {_fmt(r.get('strategy'))} |", f"| transport | {_fmt(r.get('transport'))} |",
+          f"| mode | {_fmt(r.get('mode'))} |", f"| simulated time | {_fmt(r.get('sim_time_s'))} s |",
+          f"| wall time | {_fmt(r.get('wall_time_s'))}{'' if r.get('wall_time_s') is None else ' s'} |",
+          f"| frames on the bus | {r.get('frames')} |"]
+    if r.get("final_speed_kph") is not None:
         L.append(f"| final speed / gear | {_fmt(r['final_speed_kph'], 1)} km/h / {r['final_gear']} |")
     if r.get("result"):
         L.append(f"| result | {r['result']} |")
@@ -498,13 +500,14 @@ def to_markdown(r: dict[str, Any]) -> str:
     if not r["shifts"]:
         L.append("No shift in this run.")
     else:
-        L += ["| # | shift | kind | start s | duration s | gearless s | accel min / mean gearless m/s^2 "
+        L += ["| # | shift | kind | start s | engine speed at start rpm | duration s | gearless s "
+              "| accel min / mean gearless m/s^2 "
               "| peak jerk m/s^3 | ACL energy J | clutch energy J | engage slip rpm | clash |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for i, s in enumerate(r["shifts"], 1):
             L.append(
                 f"| {i} | {s['from_gear']}->{s['to_gear']} | {s['kind']}{'' if s['complete'] else ' (cut by the end)'} | "
-                f"{_fmt(s['t_start_s'])} | "
+                f"{_fmt(s['t_start_s'])} | {_fmt(s.get('n_e_start_rpm'), 0)} | "
                 f"{_fmt(s['duration_s'])} | {_fmt(s.get('gearless_s'))} | "
                 f"{_fmt(s.get('min_accel_gearless_mps2'))} / {_fmt(s.get('mean_accel_gearless_mps2'))} | "
                 f"{_fmt(s.get('peak_jerk_mps3'), 1)} | {_fmt(s.get('acl_energy_J'), 0)} | "
@@ -550,20 +553,29 @@ def _json_default(x):
 
 def summary_lines(r: dict[str, Any]) -> list[str]:
     """The one-screen summary the runner prints at the end."""
-    L = [f"scenario {r.get('scenario')} | strategy {r.get('strategy')} | {r.get('transport')} | "
-         f"{r.get('mode')} | {_fmt(r.get('sim_time_s'))} s simulated in {_fmt(r.get('wall_time_s'))} s wall"]
-    if "final_speed_kph" in r:
+    # a report rebuilt from a run by hand knows no transport or wall time: leave them out
+    head = [f"scenario {r.get('scenario') or 'unknown'}", f"strategy {r.get('strategy') or 'unknown'}"]
+    head += [str(r[k]) for k in ("transport", "mode") if r.get(k)]
+    sim = f"{_fmt(r.get('sim_time_s'))} s simulated"
+    if r.get("wall_time_s") is not None:
+        sim += f" in {_fmt(r.get('wall_time_s'))} s wall"
+    L = [" | ".join(head + [sim])]
+    if r.get("final_speed_kph") is not None:
         L.append(f"end: {r['final_speed_kph']:.1f} km/h in gear {r['final_gear']}, "
                  f"max {r['max_speed_kph']:.1f} km/h, {r['frames']} frames")
-    L.append(f"{'shift':7} {'kind':10} {'start':>6} {'dur':>5} {'a_min':>6} {'a_mean':>6} "
+    L.append(f"{'shift':7} {'kind':10} {'start':>6} {'n_e':>5} {'dur':>5} {'a_min':>6} {'a_mean':>6} "
              f"{'jerk':>6} {'E_ACL':>6} {'E_CL':>6} {'slip':>5} clash")
     for s in r["shifts"]:
         kind = s["kind"] if s["complete"] else s["kind"] + "*"
         L.append(f"{s['from_gear']}->{s['to_gear']:<4} {kind:10} {_fmt(s['t_start_s']):>6} "
-                 f"{_fmt(s['duration_s']):>5} {_fmt(s.get('min_accel_gearless_mps2')):>6} "
+                 f"{_fmt(s.get('n_e_start_rpm'), 0):>5} {_fmt(s['duration_s']):>5} {_fmt(s.get('min_accel_gearless_mps2')):>6} "
                  f"{_fmt(s.get('mean_accel_gearless_mps2')):>6} {_fmt(s.get('peak_jerk_mps3'), 1):>6} "
                  f"{_fmt(s.get('acl_energy_J'), 0):>6} {_fmt(s.get('clutch_energy_J'), 0):>6} "
                  f"{_fmt(s.get('engage_slip_rpm'), 1):>5} {_fmt(s.get('clash'))}")
+    L.append("units: start s, n_e = engine speed at the start rpm, dur s, a_min/a_mean gearless m/s^2, "
+             "jerk m/s^3, E_ACL/E_CL J, slip rpm"
+             + ("; * = cut by the end of the run (not judged)" if any(not s["complete"] for s in r["shifts"])
+                else ""))
     if r.get("targets"):
         bad = [c for c in r["targets"] if not c["pass"]]
         L.append(f"targets: {len(r['targets']) - len(bad)}/{len(r['targets'])} pass"

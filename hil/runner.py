@@ -58,8 +58,12 @@ class RunOptions:
     quiet: bool = False
     echo_timeout_s: float | None = None
     dbc: str | None = None                # a DBC file instead of dbc/aclamt.dbc (both children)
+    allow_mismatch: bool = False          # vehicle and calibration disagree: warn instead of refusing
     sets: tuple[str, ...] = ()            # --set KEY=VALUE tolerances (plant.tolerances)
+    nvm: str | None = None                # the TCU's NVM file (fault memory), passed to tcu --nvm
     extra_env: dict[str, str] = field(default_factory=dict)
+    plot: bool = True                     # plot.png (a campaign's points leave it out: it costs a run)
+    log_format: str = "candump"           # "mf4": trace.mf4 (the bus) and decoded.mf4 (hil.mdf) too
 
 
 @dataclass
@@ -225,9 +229,10 @@ def _child_env(cfg: canbus_bus.BusConfig, extra: dict[str, str]) -> dict[str, st
 
 # ------------------------------------------------------------------------ progress
 class Progress:
-    def __init__(self, quiet: bool, total_s: float, stream=sys.stdout):
+    def __init__(self, quiet: bool, total_s: float, stream=None):
         self.quiet = quiet
         self.total_s = total_s
+        stream = stream if stream is not None else sys.stdout   # the one of now, not of import
         self.stream = stream
         self.tty = hasattr(stream, "isatty") and stream.isatty()
         self.last = 0.0
@@ -277,23 +282,23 @@ def validate_inputs(opts: RunOptions) -> scn.Scenario:
     from plant.model import FAULTS as plant_faults
     for i, f in enumerate(sc.faults):
         if f.kind == "plant" and f.name not in plant_faults:
+            from canbus.cli import did_you_mean
             raise RunError(f"refused: scenario {sc.source}: key 'faults[{i}].name': {f.name!r} is not a "
-                           f"plant fault (known: {', '.join(sorted(plant_faults))})", EXIT_CONFIG)
+                           f"plant fault ({did_you_mean(f.name, sorted(plant_faults), 'known')})", EXIT_CONFIG)
         if f.kind == "plant" and f.params:
             raise RunError(f"refused: scenario {sc.source}: key 'faults[{i}].params': the plant model's "
                            f"faults take no parameters", EXIT_CONFIG)
-    if opts.vehicle is not None:
-        from plant import params
-        try:
-            params.load_vehicle(opts.vehicle)
-        except Exception as e:
-            raise RunError(f"refused vehicle {opts.vehicle}: {e}", EXIT_CONFIG) from None
-    if opts.calibration is not None:
-        from tcu import calibration
-        try:
-            calibration.load_calibration(opts.calibration)
-        except Exception as e:
-            raise RunError(f"refused calibration {opts.calibration}: {e}", EXIT_CONFIG) from None
+    from plant import params
+    from tcu import calibration
+    try:
+        vehicle = params.load_vehicle(opts.vehicle)
+    except Exception as e:
+        raise RunError(f"refused vehicle {opts.vehicle}: {e}", EXIT_CONFIG) from None
+    try:
+        cal = calibration.load_calibration(opts.calibration)
+    except Exception as e:
+        raise RunError(f"refused calibration {opts.calibration}: {e}", EXIT_CONFIG) from None
+    _check_agreement(vehicle, cal, opts)
     if opts.dbc is not None:
         from dbc.codec import Codec
         try:
@@ -301,6 +306,23 @@ def validate_inputs(opts: RunOptions) -> scn.Scenario:
         except Exception as e:
             raise RunError(f"refused DBC: {e}", EXIT_CONFIG) from None   # e names the file
     return sc
+
+
+def _check_agreement(vehicle, cal, opts: RunOptions) -> None:
+    """The coupled keys of the vehicle file and the calibration (hil.agreement): a
+    disagreement refuses the run in one line, or is one warning with allow_mismatch."""
+    from hil import agreement
+    bad = agreement.check(vehicle, cal)
+    if not bad:
+        return
+    from plant.params import DEFAULT_VEHICLE_PATH
+    from tcu.calibration import DEFAULT_PATH
+    line = agreement.mismatch_line(bad, str(opts.vehicle or DEFAULT_VEHICLE_PATH),
+                                   str(opts.calibration or DEFAULT_PATH))
+    if not opts.allow_mismatch:
+        raise RunError(f"refused: {line}", EXIT_CONFIG)
+    if not opts.quiet:
+        say(f"warning (--allow-mismatch): {line}")
 
 
 def default_out(sc: scn.Scenario) -> Path:
@@ -316,7 +338,8 @@ def run(opts: RunOptions) -> RunResult:
         return RunResult(e.code, Path(opts.out or "."), None, str(e))
     out = Path(opts.out) if opts.out else default_out(sc)
     out.mkdir(parents=True, exist_ok=True)
-    for stale in ("trace.log", "plant.csv", "events.json", "report.json", "report.md", "plot.png"):
+    for stale in ("trace.log", "plant.csv", "events.json", "report.json", "report.md", "plot.png",
+                  "trace.mf4", "decoded.mf4"):
         try:
             (out / stale).unlink()
         except FileNotFoundError:
@@ -352,7 +375,8 @@ def run(opts: RunOptions) -> RunResult:
             say(f"hub on {hub.url}")
         bus = canbus_bus.open_bus(cfg.interface, cfg.channel)
         recorder = Recorder(bus, TraceWriter(out / "trace.log",
-                                             channel=cfg.channel if kind == "socketcan" else "hub0"))
+                                             channel=cfg.channel if kind == "socketcan" else "hub0",
+                                             sim_time=not opts.realtime, mf4=_mf4_path(out, opts)))
         recorder.start()
         env = _child_env(cfg, opts.extra_env)
         tcu_argv = [sys.executable, "-m", "tcu", *cfg.argv()]
@@ -364,6 +388,8 @@ def run(opts: RunOptions) -> RunResult:
             tcu_argv.append("--realtime")
         if opts.dbc:
             tcu_argv += ["--dbc", str(opts.dbc)]
+        if opts.nvm:
+            tcu_argv += ["--nvm", str(opts.nvm)]
         plant_argv = [sys.executable, "-m", "plant", *cfg.argv(), "--scenario",
                       str(scn.resolve(opts.scenario)), "--out", str(out), "--quiet"]
         if opts.vehicle:
@@ -551,8 +577,10 @@ def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | N
     except Exception as e:  # a report of a broken run must not hide the run's own message
         say(f"no report: {type(e).__name__}: {e}")
         return None
+    _write_mdf(out, opts)
     try:
-        plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, {kind}, {mode})")
+        if opts.plot:
+            plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, {kind}, {mode})")
     except Exception as e:
         say(f"no plot: {type(e).__name__}: {e}")
     if not opts.quiet:
@@ -560,6 +588,21 @@ def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | N
             print(line)
         print(f"files: {out}/report.md, report.json, plot.png, trace.log")
     return r
+
+
+def _mf4_path(out: Path, opts: RunOptions) -> Path | None:
+    return out / "trace.mf4" if opts.log_format == "mf4" else None
+
+
+def _write_mdf(out: Path, opts: RunOptions) -> None:
+    """--log-format mf4: decoded.mf4 beside the bus's trace.mf4 (hil.mdf)."""
+    if opts.log_format != "mf4":
+        return
+    from hil import mdf
+    try:
+        mdf.write_decoded(out, dbc=opts.dbc)
+    except Exception as e:    # a broken run's trace must not hide the run's own message
+        say(f"no decoded.mf4: {type(e).__name__}: {e}")
 
 
 def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | None) -> RunResult:
@@ -579,6 +622,8 @@ def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | N
     t0 = time.monotonic()
     try:
         res = inproc.run(sc, vehicle=vehicle, calibration=cal, strategy=strategy, out=out, dbc=opts.dbc,
+                         mf4=opts.log_format == "mf4",
+                         nvm=opts.nvm,
                          progress=lambda k, p: progress.update(p.t, None, None, p.model.v_veh * 3.6, 0))
         wall = res.wall_time_s
     except LockstepTimeout as e:
@@ -592,7 +637,9 @@ def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | N
             "mode": "lockstep", "wall_time_s": wall, "strategy": strategy,
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
     r = report.write_report(out, meta)
-    plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, virtual, lockstep)")
+    _write_mdf(out, opts)
+    if opts.plot:
+        plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, virtual, lockstep)")
     if not opts.quiet:
         for line in report.summary_lines(r):
             print(line)
@@ -606,14 +653,16 @@ COMPARE_SCENARIOS = (("acl", "full_acceleration"), ("amt", "full_acceleration_am
 
 
 def compare(out: str | Path | None = None, transport: str = "auto", quiet: bool = False,
-            vehicle: str | None = None, calibration: str | None = None, sets=()) -> int:
+            vehicle: str | None = None, calibration: str | None = None,
+            allow_mismatch: bool = False, sets=()) -> int:
     from hil import plot
     out = Path(out or Path(DEFAULT_OUT) / "compare")
     out.mkdir(parents=True, exist_ok=True)
     runs, reports, worst = {}, {}, EXIT_OK
     for strat, name in COMPARE_SCENARIOS:
         res = run(RunOptions(scenario=name, strategy=strat, transport=transport, out=str(out / strat),
-                             quiet=True, vehicle=vehicle, calibration=calibration, sets=tuple(sets)))
+                             quiet=True, vehicle=vehicle, calibration=calibration,
+                             allow_mismatch=allow_mismatch, sets=tuple(sets)))
         if not quiet:
             say(f"{strat}: {'done' if res.code == EXIT_OK else f'failed (code {res.code})'}, "
                 f"files in {out / strat}")

@@ -170,7 +170,7 @@ def _tau5(vehicle: Any) -> float:
         v = getattr(vehicle, name, None)
         if v is not None:
             return float(v)
-    return 0.79  # reference vehicle (DESIGN.md)
+    return 0.79  # the reference sedan's tau_V
 
 
 def _truth_cells(row: tuple) -> list:
@@ -344,7 +344,7 @@ class PlantNode:
 
     def _wheel_speeds_kph(self, m) -> dict[str, float]:
         """ESP_WheelSpeeds: the circumferential speed of each wheel. The model has no
-        tyre slip yet (issue 13 point 2): all four wheels turn at the vehicle's speed."""
+        tyre slip yet: all four wheels turn at the vehicle's speed."""
         v = abs(float(m.omega_w)) * self.vehicle.vehicle.wheel_radius_m * 3.6
         return {"WheelSpeedFL": v, "WheelSpeedFR": v, "WheelSpeedRL": v, "WheelSpeedRR": v}
 

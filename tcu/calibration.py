@@ -41,8 +41,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     },
     "vehicle": {
         "gear_ratios": ("floats:5", 0.3, 8.0, "tau_I..tau_V (5th = ACL path)"),
-        "final_ratio": ("float", 1.0, 10.0, "tau_f"),
-        "wheel_radius": ("float", 0.1, 1.0, "m, R"),
+        "final_ratio": ("float", 1.0, 10.0, "tau_f, final drive ratio (secondary shaft to wheels)"),
+        "wheel_radius": ("float", 0.1, 1.0, "m, R, rolling radius of the driven wheels"),
         "J_e": ("float", 0.01, 2.0, "kg m^2 engine + flywheel"),
         "J_p": ("float", 0.0001, 0.5, "kg m^2 primary shaft side"),
     },
@@ -83,7 +83,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "pedal_on": ("float", 0.0, 1.0, "pedal that starts a launch"),
         "pedal_off": ("float", 0.0, 1.0, "pedal under which a launch is given up (creep)"),
         "creep_torque": ("float", 0.0, 200.0, "Nm, clutch capacity while creeping"),
-        "creep_ramp": ("float", 1.0, 5000.0, "Nm/s"),
+        "creep_ramp": ("float", 1.0, 5000.0, "Nm/s, clutch capacity rate toward creep_torque"),
         "hold_brake_bar": ("float", 0.0, 200.0, "bar, brake over this at standstill: clutch open, no creep"),
         "standstill_speed": ("float", 0.0, 5.0, "m/s, under this the vehicle is at standstill"),
         "creep_speed_max": ("float", 0.1, 10.0, "m/s, over this a rolling car in neutral re-engages a gear"),
@@ -128,9 +128,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     "sync": {
         "dw_rpm": ("float", 1.0, 500.0, "rpm, |delta omega| under this counts as synchronous"),
         "cycles": ("int", 1, 100, "cycles |delta omega| must stay under dw_rpm before engagement"),
-        "kp": ("float", 0.0, 100.0, "Nm/(rad/s), eq. 26"),
-        "ki": ("float", 0.0, 1000.0, "Nm/(rad s^-1 s)"),
-        "kd": ("float", 0.0, 10.0, "Nm s/(rad/s)"),
+        "kp": ("float", 0.0, 100.0, "Nm/(rad/s), k_P of eq. 26"),
+        "ki": ("float", 0.0, 1000.0, "Nm/(rad s^-1 s), k_I of eq. 26"),
+        "kd": ("float", 0.0, 10.0, "Nm s/(rad/s), k_D of eq. 26"),
         "d_filter": ("float", 0.0, 1.0, "s, derivative filter time constant"),
         "i_limit": ("float", 0.0, 500.0, "Nm, anti-windup clamp of the integral term"),
         "out_limit": ("float", 0.0, 1000.0, "Nm, clamp of the PID output"),
@@ -140,37 +140,37 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     "motoring": {
         "enable": ("bool", None, None, "ACL-assisted engine braking at tip-out"),
         "T_acl": ("float", 0.0, 400.0, "Nm, ACL torque while motoring"),
-        "ramp": ("float", 1.0, 50000.0, "Nm/s"),
+        "ramp": ("float", 1.0, 50000.0, "Nm/s, ACL torque rate into and out of the assist"),
         "pedal_max": ("float", 0.0, 1.0, "pedal under which the driver has lifted off"),
         "speed_min": ("float", 0.0, 100.0, "m/s, no assist under this"),
         "gear_min": ("int", 1, 4, "lowest gear with assist"),
     },
     "amt": {
         "cut_torque": ("float", -500.0, 100.0, "Nm, engine torque limit in the gap (MT: lift-off, clamped to motoring)"),
-        "cut_ramp": ("float", 10.0, 1.0e6, "Nm/s"),
+        "cut_ramp": ("float", 10.0, 1.0e6, "Nm/s, engine torque rate down to cut_torque"),
         "cut_threshold": ("float", -100.0, 200.0, "Nm, engine torque under which the clutch may open"),
-        "cl_open_ramp": ("float", 10.0, 1.0e6, "Nm/s"),
+        "cl_open_ramp": ("float", 10.0, 1.0e6, "Nm/s, main clutch capacity rate when opening"),
         "F_synchroniser": ("float", 0.0, 2500.0, "N, synchroniser force"),
         "cl_close_start": ("float", 0.0, 500.0, "Nm, capacity jump at the start of closing (kiss point)"),
-        "cl_close_ramp": ("float", 10.0, 1.0e6, "Nm/s"),
+        "cl_close_ramp": ("float", 10.0, 1.0e6, "Nm/s, main clutch capacity rate when closing, after cl_close_start"),
         "speed_match": ("bool", None, None, "engine speed matched to the primary before closing (EXACT request)"),
         "kp_match": ("float", 0.0, 50.0, "Nm/(rad/s), speed-match gain"),
         "resume_ramp": ("float", 10.0, 1.0e6, "Nm/s, torque back to the driver"),
     },
     "mt": {},  # same keys as amt, filled in below
     "supervision": {
-        "t_handover": ("float", 0.01, 10.0, "s, phase timeouts"),
-        "t_disengage": ("float", 0.01, 10.0, "s"),
+        "t_handover": ("float", 0.01, 10.0, "s, HANDOVER phase timeout (then ABORT, HANDOVER_TIMEOUT)"),
+        "t_disengage": ("float", 0.01, 10.0, "s, DISENGAGE phase timeout (SLEEVE_NOT_NEUTRAL)"),
         "t_sleeve_move": ("float", 0.005, 10.0, "s, a commanded sleeve must have moved by then"),
-        "t_sync": ("float", 0.01, 10.0, "s"),
-        "t_engage": ("float", 0.01, 10.0, "s"),
-        "t_release": ("float", 0.01, 10.0, "s"),
-        "t_torque_cut": ("float", 0.01, 10.0, "s"),
-        "t_clutch_open": ("float", 0.01, 10.0, "s"),
-        "t_synchroniser": ("float", 0.01, 10.0, "s"),
-        "t_clutch_close": ("float", 0.01, 10.0, "s"),
-        "t_torque_resume": ("float", 0.01, 10.0, "s"),
-        "t_launch": ("float", 0.1, 120.0, "s"),
+        "t_sync": ("float", 0.01, 10.0, "s, SYNC phase timeout (SYNC_TIMEOUT)"),
+        "t_engage": ("float", 0.01, 10.0, "s, ENGAGE phase timeout (SLEEVE_NOT_ENGAGED)"),
+        "t_release": ("float", 0.01, 10.0, "s, RELEASE phase timeout (RELEASE_TIMEOUT)"),
+        "t_torque_cut": ("float", 0.01, 10.0, "s, TORQUE_CUT phase timeout (AMT/MT)"),
+        "t_clutch_open": ("float", 0.01, 10.0, "s, CLUTCH_OPEN phase timeout (AMT/MT)"),
+        "t_synchroniser": ("float", 0.01, 10.0, "s, SYNCHRONISER phase timeout (AMT/MT; SYNC_TIMEOUT)"),
+        "t_clutch_close": ("float", 0.01, 10.0, "s, CLUTCH_CLOSE phase timeout (AMT/MT)"),
+        "t_torque_resume": ("float", 0.01, 10.0, "s, TORQUE_RESUME phase timeout (AMT/MT)"),
+        "t_launch": ("float", 0.1, 120.0, "s, LAUNCH longer than this falls back to CREEP"),
         "t_gear_select": ("float", 0.05, 10.0, "s, gear selection in NEUTRAL / CREEP"),
         "t_motoring_exit": ("float", 0.01, 10.0, "s, ACL release after motoring assist"),
         "t_abort": ("float", 0.05, 10.0, "s, an abort not settled by then ends in LIMP"),
@@ -189,8 +189,24 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "acl_response_time": ("float", 0.001, 1.0, "s, first-order model of the ACL pressure response"),
         "cl_slip_time": ("float", 0.01, 10.0, "s, main clutch slipping in DRIVE this long: CLUTCH_NOT_FOLLOWING"),
     },
+    "dtc": {   # the fault memory (tcu/uds/dtc.py, ISO 14229-1 annex D)
+        "fail_step": ("int", 1, 255, "fault detection counter step per failing 10 ms cycle (127: failed)"),
+        "pass_step": ("int", 1, 255, "... per passing cycle (-128: passed)"),
+        "confirm_cycles": ("int", 1, 255, "failed operation cycles in a row that confirm a DTC with the lamp"),
+        "confirm_cycles_no_lamp": ("int", 1, 255, "... a DTC without the warning lamp"),
+        "aging_cycles": ("int", 1, 255, "passed operation cycles after which a confirmed DTC is forgotten"),
+    },
 }
 SCHEMA["mt"] = dict(SCHEMA["amt"])
+
+
+def _unknown(name: str, allowed) -> str:
+    """"unknown key (did you mean 'kp'? allowed: ...)" (difflib; this module imports
+    nothing of the CAN side, so not canbus.cli's helper)."""
+    import difflib
+    allowed = [str(a) for a in allowed]
+    near = difflib.get_close_matches(name, allowed, n=1, cutoff=0.6)
+    return "unknown key (" + (f"did you mean {near[0]!r}? " if near else "") + "allowed: " + ", ".join(allowed) + ")"
 
 
 def _check(key: str, spec: tuple, value: Any) -> Any:
@@ -259,6 +275,7 @@ class Calibration:
     amt: Any
     mt: Any
     supervision: Any
+    dtc: Any
     source: str = field(default="", compare=False)
 
     @property
@@ -288,7 +305,8 @@ def _apply_overrides(raw: dict, overrides: Mapping[str, Any] | None) -> dict:
         elif "." in key:
             sec, sub = key.split(".", 1)
             if sec not in SCHEMA or not sec:
-                raise CalibrationError(key, "unknown section in override")
+                raise CalibrationError(key, "unknown section in override"
+                                       + _unknown(sec, [s for s in SCHEMA if s])[len("unknown key"):])
             out.setdefault(sec, {})[sub] = value
         else:
             out[key] = value
@@ -301,7 +319,7 @@ def validate(raw: Mapping[str, Any], source: str = "") -> Calibration:
     sections = {s for s in SCHEMA if s}
     for key in raw:
         if key not in top_keys and key not in sections:
-            raise CalibrationError(key, "unknown key")
+            raise CalibrationError(key, _unknown(key, [*SCHEMA[""], *sorted(sections)]))
     values: dict[str, Any] = {}
     for key, spec in SCHEMA[""].items():
         if key not in raw:
@@ -315,7 +333,7 @@ def validate(raw: Mapping[str, Any], source: str = "") -> Calibration:
             raise CalibrationError(sec, "missing section" if table is None else "must be a table")
         for k in table:
             if k not in SCHEMA[sec]:
-                raise CalibrationError(f"{sec}.{k}", "unknown key")
+                raise CalibrationError(f"{sec}.{k}", _unknown(k, SCHEMA[sec]))
         fields = {}
         for k, spec in SCHEMA[sec].items():
             if k not in table:

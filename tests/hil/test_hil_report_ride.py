@@ -1,4 +1,4 @@
-"""Report fields of issue 13 point 8: shuffle peak-to-peak, settling time, peak accel."""
+"""Report fields: shuffle peak-to-peak, settling time, peak accel."""
 import numpy as np
 import pytest
 

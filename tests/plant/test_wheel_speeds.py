@@ -1,4 +1,4 @@
-"""ESP_WheelSpeeds on the bus (issue 13 point 2, the bus side): the plant sends the four
+"""ESP_WheelSpeeds on the bus: the plant sends the four
 wheel speeds every cycle with E2E like the other sensor frames; the TCU receives them
 without a fault (it does not use them yet)."""
 import pytest
