@@ -199,6 +199,10 @@ class PlantNode:
         from plant.tolerances import Tolerances
         self.tolerances = Tolerances(scenario.settings)
         self.grade_offset_pct = self.tolerances.get("road.grade_pct")
+        from plant.sensors import Sensors
+        tg = self.tolerances.get
+        self.sensors = Sensors(tg("sensors.jitter_us"), tg("sensors.teeth"), tg("sensors.accel_noise_mps2"),
+                               tg("sensors.seed"), self.vehicle.vehicle.wheel_radius_m)
         factory = model_factory or plant_model.Plant
         kw = {"tolerances": self.tolerances} if scenario.settings else {}
         self.model = factory(self.vehicle, dt=PLANT_DT_S, gear=scenario.gear0, v0=scenario.v0_mps, **kw)
@@ -340,6 +344,7 @@ class PlantNode:
             },
             "ESP_WheelSpeeds": self._wheel_speeds_kph(m),
         }
+        self.sensors.apply(vals)
         return {n: self.ranges.clamp(n, v) for n, v in vals.items()}
 
     def _wheel_speeds_kph(self, m) -> dict[str, float]:

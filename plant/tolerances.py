@@ -73,6 +73,14 @@ _KEYS = (
         "road grade added to the scenario's grade profile (positive uphill)"),
     Key("vehicle.mass_kg", "kg", 800.0, 3500.0, None,
         "vehicle mass incl. load (vehicle file vehicle.mass_kg)", vehicle_key="vehicle.mass_kg"),
+    Key("sensors.jitter_us", "us", 0.0, 50.0, 0.0,
+        "timer jitter of the speed sensors' tooth-period measurement (engine, shafts, wheels); "
+        "0 = exact sensors"),
+    Key("sensors.teeth", "-", 20.0, 120.0, 60.0,
+        "teeth of the engine and shaft sensor wheels (below one tooth per 10 ms a sensor reads 0)"),
+    Key("sensors.accel_noise_mps2", "m/s^2", 0.0, 2.0, 0.0,
+        "standard deviation of white noise on the acceleration sensor (VEH_Dynamics.LongAccel)"),
+    Key("sensors.seed", "-", 0.0, 1e9, 0.0, "seed of the sensor noise (runs stay deterministic)"),
 )
 
 #: every key, by name

@@ -215,3 +215,42 @@ def test_merge_conserves_momentum_and_returns_the_loss():
     assert w[0] == w[1] and w[1] == pytest.approx(rb * w[2]) and w[2] == pytest.approx(tf * w[3])
     assert lost == pytest.approx(ke0 - 0.5 * sum(j * x * x for j, x in zip(J, w)), rel=1e-9)
     assert lost > 0.0
+
+
+# ---- sensors alone (plant.sensors)
+from plant.sensors import Sensors  # noqa: E402
+
+
+def frame_values(rpm=3000.0, kph=50.0, a=1.0):
+    return {"ECU_Engine1": {"EngineSpeed": rpm}, "GBX_Speeds": {"PrimaryShaftSpeed": rpm,
+            "SecondaryShaftSpeed": rpm / 2},
+            "ESP_WheelSpeeds": {s: kph for s in ("WheelSpeedFL", "WheelSpeedFR", "WheelSpeedRL",
+                                                 "WheelSpeedRR")},
+            "VEH_Dynamics": {"LongAccel": a}}
+
+
+def test_sensors_are_exact_by_default_and_seeded_otherwise():
+    v = frame_values()
+    Sensors().apply(v)
+    assert v == frame_values()
+    runs = []
+    for _ in range(2):
+        s = Sensors(jitter_us=2.0, teeth=60, accel_noise_mps2=0.05, seed=7)
+        out = []
+        for _ in range(5):
+            v = frame_values()
+            s.apply(v)
+            out.append(v)
+        runs.append(out)
+    assert runs[0] == runs[1] and runs[0][0] != frame_values()
+
+
+def test_speed_sensor_jitter_and_the_tooth_limit():
+    s = Sensors(jitter_us=2.0, teeth=60, seed=1)
+    w = 3000 * math.pi / 30
+    xs = [s.speed(w, 60) for _ in range(4000)]
+    mean = sum(xs) / len(xs)
+    sd = (sum((x - mean) ** 2 for x in xs) / len(xs)) ** 0.5
+    want = 2e-6 * 60 * w / (2 * math.pi)                        # relative, = 0.6 %
+    assert mean == pytest.approx(w, rel=1e-3) and sd / w == pytest.approx(want, rel=0.05)
+    assert s.speed(2 * math.pi / (60 * 0.01) * 0.99, 60) == 0.0  # no tooth in 10 ms: reads 0
