@@ -40,6 +40,8 @@ REPORT_KEYS: dict[str, tuple[str, str]] = {
     "result": ("string|null", "ok, or failed (code N) with the runner's exit code"),
     "realtime": ("object|null", "real time: overruns (cycles more than 10 ms late) and max_late_ms per "
                  "child; null in lockstep"),
+    "set": ("object", "the plant's tolerance keys in effect ({key: value}; the scenario's [set] table "
+            "with --set over it; empty for the nominal car: docs/plant.md, Tolerances)"),
     "phase_time_s": ("object", "time in each TCU phase over the run [s] (TCU_Status.ShiftPhase names)"),
     "targets_checked": ("boolean", "whether targets were judged (the scenario's `targets = true`, or "
                         "faults with an expected reaction)"),
@@ -48,8 +50,6 @@ REPORT_KEYS: dict[str, tuple[str, str]] = {
                "null without one"),
     "fault_reaction": ("object|null", "what the fault checks measured (detection and safe-state times, "
                        "docs/faults.md); null without faults"),
-    "set": ("object", "the plant's tolerance keys in effect (plant.tolerances: the scenario's [set] "
-            "table and --set); empty when nominal"),
     "peak_accel_mps2": ("number|null", "largest longitudinal acceleration of the run [m/s^2] (plant.csv, "
                         "else VEH_Dynamics)"),
     "max_wheel_slip": ("number|null", "largest driven-axle (front) wheel slip of the run: ESP_WheelSpeeds "
