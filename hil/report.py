@@ -483,7 +483,7 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         "frames": trace.frames,
         "faults": _faults(scen, trace, events),
         "shifts": shifts,
-        "set": dict(scen.settings) if scen is not None else {},   # the plant's tolerances
+        "set": dict(scen.settings) if scen is not None else {},   # the plant's tolerances (plant.tolerances)
     }
     _run_fields(report, truth, trace)
     if meta.get("loop_wall_time_s"):

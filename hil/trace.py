@@ -31,6 +31,8 @@ from dbc.protocol import CYCLE_S  # noqa: E402,F401
 SYNC_ID = 0x010
 TCU_IDS = (0x0A0, 0x0A8, 0x200)
 _LINE = re.compile(r"^\((\d+\.\d+)\)\s+(\S+)\s+([0-9A-Fa-f]{3,8})#([0-9A-Fa-f]*)")
+TRACE_LINE = _LINE
+"""One candump -L line: (timestamp) interface id#data."""
 
 
 def load_db():
@@ -99,7 +101,7 @@ class TraceWriter:
     ``mf4``: the same frames also to an MDF4 bus log (python-can's MF4Writer, asammdf)."""
 
     def __init__(self, path: str | Path, channel: str = "vcan0", flush_every: int = 200,
-                 sim_time: bool = False, mf4: str | Path | None = None):
+                 sim_time: bool = False, mf4: str | Path | None = None, t0: float | None = None):
         import time
         from canbus import log as dbc_log
         self.path = Path(path)
@@ -111,7 +113,7 @@ class TraceWriter:
             self._mf4 = MF4Writer(str(mf4))
         # after the MF4 writer: its file starts at or before t0 (a known python-can MF4Writer behaviour, its GitHub #1629:
         # it counts from its own start and clamps anything earlier to it)
-        self.clock = SimClock(time.time()) if sim_time else None
+        self.clock = SimClock(time.time() if t0 is None else t0) if sim_time else None
         self.n = 0
         self.flush_every = flush_every
         self.lock = threading.Lock()
@@ -148,6 +150,30 @@ class TraceWriter:
                 self._w.stop()
                 if self._mf4 is not None:
                     self._mf4.stop()
+
+
+def restamp(path: str | Path, channel: str = "hub0", sim_time: bool = True,
+            mf4: str | Path | None = None) -> int:
+    """Rewrite a finished trace (the hub's bus tap stamps frames with its wall clock) as
+    :class:`TraceWriter` would have written it: on the simulated axis from its first frame
+    with ``sim_time`` (lockstep), and to an MDF4 bus log too with ``mf4``. The frames and
+    their order stay; the file is replaced atomically. Returns the frames written."""
+    import os
+    path = Path(path)
+    frames = list(read_frames(path))
+    if not frames or (not sim_time and mf4 is None):
+        return len(frames)
+    tmp = path.with_name(path.name + ".restamp")
+    w = TraceWriter(tmp, channel=channel, sim_time=sim_time, mf4=mf4, t0=frames[0][0],
+                    flush_every=10 ** 9)
+    try:
+        for ts, fid, data in frames:
+            w.write(can.Message(timestamp=ts, arbitration_id=fid, data=data, is_extended_id=False,
+                                is_rx=True))
+    finally:
+        w.close()
+    os.replace(tmp, path)
+    return len(frames)
 
 
 def read_frames(path: str | Path) -> Iterator[tuple[float, int, bytes]]:
