@@ -163,7 +163,7 @@ def restamp(path: str | Path, channel: str = "hub0", sim_time: bool = True,
     frames = list(read_frames(path))
     if not frames or (not sim_time and mf4 is None):
         return len(frames)
-    tmp = path.with_name(path.name + ".restamp")
+    tmp = path.with_name(path.stem + ".restamp" + path.suffix)   # the writer picks its format by suffix
     w = TraceWriter(tmp, channel=channel, sim_time=sim_time, mf4=mf4, t0=frames[0][0],
                     flush_every=10 ** 9)
     try:
