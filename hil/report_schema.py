@@ -57,6 +57,10 @@ REPORT_KEYS: dict[str, tuple[str, str]] = {
                "null without one"),
     "fault_reaction": ("object|null", "what the fault checks measured (detection and safe-state times, "
                        "docs/faults.md); null without faults"),
+    "peak_accel_mps2": ("number|null", "largest longitudinal acceleration of the run [m/s^2] (plant.csv, "
+                        "else VEH_Dynamics)"),
+    "max_wheel_slip": ("number|null", "largest driven-axle (front) wheel slip of the run: ESP_WheelSpeeds "
+                       "against VehicleSpeed above 1 m/s; null without ESP_WheelSpeeds"),
 }
 
 SHIFT_KEYS: dict[str, tuple[str, str]] = {
@@ -85,6 +89,10 @@ SHIFT_KEYS: dict[str, tuple[str, str]] = {
     "engage_slip_rpm": ("number|null", "speed difference across the target gear's synchroniser at "
                         "blocker contact, secondary-shaft side [rpm]"),
     "clash": ("boolean", "the plant saw a gear clash in the shift"),
+    "shuffle_pp_mps2": ("number|null", "peak-to-peak of the first oscillation of the acceleration after "
+                        "the engagement (its first maximum and minimum) [m/s^2]"),
+    "settle_s": ("number|null", "time after the engagement until the acceleration stays within "
+                 "0.1 m/s^2 of its mean over 0.5 .. 1.0 s after it [s]"),
 }
 
 TARGET_KEYS: dict[str, tuple[str, str]] = {
