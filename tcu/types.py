@@ -69,6 +69,7 @@ class TcuInputs:
     engine_state: int = 1           # EngineState
     interv_state: int = 0           # TqReqType the ECU applies now
     idle_speed_target: float = 0.0  # rad/s (ECU_Engine2 IdleSpeedTarget; 0 = unknown)
+    T_oil: float = 90.0             # degC gearbox oil (GBX_Speeds GbxOilTemp)
     st_ecu_engine1: int = 0         # MsgStatus
     st_ecu_engine2: int = 0
     st_gbx_speeds: int = 0
@@ -137,6 +138,19 @@ class TcuState:
     T_acl_ho: float = 0.0           # Nm ACL target of the handover
     dw0: float = 0.0                # rad/s omega_p - (omega_p)_next at sync start
     sync_time: float = 0.0          # s since sync start
+    T_sync_plan: float = 0.15       # s planned synchronisation time (tcu.planning, eq. 24)
+    # adaptation (tcu.adaptation): learned ACL gain correction per oil point, the SYNC record
+    ad_corr: tuple = (1.0, 1.0, 1.0)
+    ad_n: int = 0
+    ad_t: float = 0.0
+    ad_Te: float = 0.0
+    ad_Tact: float = 0.0
+    ad_wp0: float = 0.0
+    ad_wp1: float = 0.0
+    ad_shifts: int = 0              # shifts that moved the correction
+    ad_rejects: int = 0             # implausible measurements ignored
+    ad_fault: bool = False          # a learned value was outside its bounds: back to the map
+    acl_gain: float = 1.0           # ACL gain in effect this cycle (map x correction)
     sync_count: int = 0             # consecutive cycles with |dw| under the threshold
     lock_count: int = 0             # consecutive cycles with clutch slip under threshold
     pid_i: float = 0.0              # Nm PID integrator

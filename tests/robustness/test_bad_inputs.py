@@ -1,4 +1,4 @@
-"""Bad files and arguments (issue 8, robustness): a malformed scenario, vehicle or
+"""Bad files and arguments: a malformed scenario, vehicle or
 calibration file, a DBC that does not match, a wrong command-line argument: each gives
 ONE line naming the problem, the documented exit code and no traceback, before any bus
 or child process starts.
@@ -81,7 +81,7 @@ FILES: dict[str, dict[str, tuple]] = {
         "toml_syntax": ("[vehicle\n", ["not valid TOML", "line 1"]),
         "binary": (BINARY, ["not UTF-8 text"]),
         "unknown_key": (_sub(VEHICLE, "mass_kg = 1400.0", "mass_kg = 1400.0\nmas_kg = 3.0"),
-                        ["vehicle.mas_kg", "unknown key"]),
+                        ["vehicle.mas_kg", "unknown key", "did you mean 'mass_kg'?"]),
         "wrong_type": (_sub(VEHICLE, "mass_kg = 1400.0", 'mass_kg = "heavy"'),
                        ["vehicle.mass_kg", "must be a number"]),
         "out_of_range": (_sub(VEHICLE, "mass_kg = 1400.0", "mass_kg = -3.0"),
@@ -94,7 +94,7 @@ FILES: dict[str, dict[str, tuple]] = {
         "toml_syntax": ("strategy = \n", ["not valid TOML", "line 1"]),
         "binary": (BINARY, ["not UTF-8 text"]),
         "unknown_key": (_sub(CALIBRATION, "\nkp = 4.0 ", "\nkp = 4.0\nkpp = 1.0\n#"),
-                        ["'sync.kpp'", "unknown key"]),
+                        ["'sync.kpp'", "unknown key", "did you mean 'kp'?"]),
         "wrong_type": (_sub(CALIBRATION, "\nkp = 4.0 ", '\nkp = "four" '), ["'sync.kp'", "must be a number"]),
         "out_of_range": (_sub(CALIBRATION, "\nkp = 4.0 ", "\nkp = 500.0 "),
                          ["'sync.kp'", "above the maximum 100.0"]),
@@ -265,8 +265,8 @@ def test_bad_file_is_one_line_through_the_interpreter(cli, kind, case, files, tm
 # ---------------------------------------------------------------------- arguments
 # (module, argv, words the one line names). The prog in the line is the verb's.
 ARG_CASES = [
-    ("hil", [], "hil", ["a verb is required", "run, compare, report, scenarios, hub, vm-run"]),
-    ("hil", ["rn"], "hil", ["invalid choice: 'rn'", "(choose from run, compare"]),
+    ("hil", [], "hil", ["a verb is required", "run, compare, diff, report, calibrate, scenarios, hub, vm-run"]),
+    ("hil", ["rn"], "hil", ["invalid choice: 'rn': did you mean 'run'?", "(choose from run, compare"]),
     ("hil", ["--bogus", "run"], "hil", ["unrecognized arguments: --bogus"]),
     ("hil", ["run", "--transport", "cann"], "hil run",
      ["argument --transport: invalid choice: 'cann' (choose from auto, socketcan, hub, virtual)"]),
