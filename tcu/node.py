@@ -24,6 +24,7 @@ stop with the bench). Then the loop ends with ``PeerLost`` (exit code 2 in
 """
 from __future__ import annotations
 
+import sys
 import time
 from typing import Any, Callable
 
@@ -81,10 +82,32 @@ class TcuNode:
         self.saturated = 0
         self.diag = diag
         self.resets = 0
+        self._load_adaptation()
         self.xcp = None          # tcu.xcp.attach: calibration at cycle boundaries, DAQ after a cycle
+
+    def _load_adaptation(self) -> None:
+        """The learned values from the NVM section ``adaptation`` (tcu.adaptation); a bad
+        section gives the defaults, the adaptation fault and one line on stderr."""
+        from tcu import adaptation
+        nvm = getattr(self.diag, "nvm", None)
+        data = nvm.section(adaptation.SECTION) if nvm is not None else {}
+        corr, shifts, problem = adaptation.from_json(self.cal, data)
+        if problem:
+            print(f"tcu: NVM {problem}", file=sys.stderr, flush=True)
+        self.state.ad_corr, self.state.ad_shifts, self.state.ad_fault = corr, shifts, problem is not None
+        self._ad_written = (corr, shifts)
+
+    def _save_adaptation(self) -> None:
+        from tcu import adaptation
+        s, nvm = self.state, getattr(self.diag, "nvm", None)
+        if nvm is None or getattr(nvm, "path", None) is None or (s.ad_corr, s.ad_shifts) == self._ad_written:
+            return
+        nvm.write(adaptation.SECTION, adaptation.to_json(s))
+        self._ad_written = (s.ad_corr, s.ad_shifts)
 
     def reset(self) -> None:
         self.state = self.core.initial_state(self.cal)
+        self._load_adaptation()
         self.codec.reset_rx()
         self.steps = 0
         if self.diag is not None:
@@ -122,6 +145,8 @@ class TcuNode:
             self.diag.monitor(now, self.state, inputs, outputs, oil)
         if self.xcp is not None:                 # DAQ samples this cycle; sent after its frames
             self.xcp.after_cycle(now, inputs, outputs, self.state)
+        if self.state.kind == 0:                 # between shifts: what was learned, to the NVM
+            self._save_adaptation()
         frames = []
         for name, values in _signals(self.adapter, outputs).items():
             if name not in TX_FRAMES:

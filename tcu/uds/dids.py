@@ -32,6 +32,10 @@ class LiveValues:
     omega_e: float = 0.0        # rad/s
     oil_temp_c: float | None = None
     msg_status: tuple = (0, 0, 0, 0, 0)   # MsgStatus of tcu.types.RX_MESSAGES (0 OK)
+    acl_gain: float = 1.0       # ACL gain in effect (tcu.adaptation: map x learned correction)
+    ad_shifts: int = 0          # shifts that moved the learned correction
+    ad_rejects: int = 0         # implausible measurements ignored
+    ad_fault: int = 0           # 1: a learned value was out of bounds, the map is used
 
     def physical(self, did: int) -> float | int:
         """The physical value of a live DID (the unit of its table row)."""
@@ -103,6 +107,10 @@ DIDS: dict[int, Did] = {d.number: d for d in (
     _d(0x0107, "limp mode", 1, "", _uint(1)),
     _d(0x0108, "shift counter", 1, "", _uint(1)),
     _d(0x0109, "strategy", 1, "", _uint(1), labels=Strategy),
+    _d(0x0110, "ACL gain in effect (adaptation)", 2, "", _uint(2, 0.001)),
+    _d(0x0111, "adaptation: shifts learned from", 2, "", _uint(2)),
+    _d(0x0112, "adaptation: measurements rejected", 2, "", _uint(2)),
+    _d(0x0113, "adaptation: fault (learned value out of bounds)", 1, "", _uint(1)),
 )}
 RPM_PER_RAD_S = 30.0 / 3.141592653589793
 _LIVE_GET: dict[int, Callable[[LiveValues], Any]] = {
@@ -116,6 +124,10 @@ _LIVE_GET: dict[int, Callable[[LiveValues], Any]] = {
     0x0107: lambda v: v.limp,
     0x0108: lambda v: v.shift_counter & 0xFF,
     0x0109: lambda v: v.strategy,
+    0x0110: lambda v: v.acl_gain,
+    0x0111: lambda v: min(v.ad_shifts, 0xFFFF),
+    0x0112: lambda v: min(v.ad_rejects, 0xFFFF),
+    0x0113: lambda v: v.ad_fault,
 }
 LIVE_DIDS = tuple(_LIVE_GET)
 

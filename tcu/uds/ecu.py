@@ -71,6 +71,9 @@ class DiagEcu:
         lv.gear, lv.target_gear = int(outputs.current_gear), int(outputs.target_gear)
         lv.phase, lv.fault_code = int(outputs.phase), int(outputs.fault_code)
         lv.limp, lv.strategy = int(outputs.limp), int(outputs.strategy)
+        lv.acl_gain = float(getattr(state, "acl_gain", 1.0))
+        lv.ad_shifts, lv.ad_rejects = int(getattr(state, "ad_shifts", 0)), int(getattr(state, "ad_rejects", 0))
+        lv.ad_fault = int(bool(getattr(state, "ad_fault", False)))
         lv.shift_counter = int(outputs.shift_counter)
         lv.v_veh, lv.omega_e, lv.oil_temp_c = float(inputs.v_veh), float(inputs.omega_e), oil_temp_c
         lv.msg_status = (inputs.st_ecu_engine1, inputs.st_ecu_engine2, inputs.st_gbx_speeds,
