@@ -62,15 +62,15 @@ def build_parser() -> cli.ArgumentParser:
     r = sub.add_parser("read", help="ReadDataByIdentifier")
     r.add_argument("did", nargs="+", help="hex (F190) or name ('vehicle speed')")
     w = sub.add_parser("write", help="WriteDataByIdentifier (extended session, unlocked)")
-    w.add_argument("did")
-    w.add_argument("value")
+    w.add_argument("did", help="hex (F190) or name of a writable DID")
+    w.add_argument("value", help="the new value (text for the VIN)")
     ro = sub.add_parser("routine", help="RoutineControl start (extended session, unlocked)")
     ro.add_argument("rid", help="hex: 0201 reset adaptation, 0203 bus check")
     ro.add_argument("--results", action="store_true", help="request the results instead of starting")
     s = sub.add_parser("session", help="DiagnosticSessionControl")
-    s.add_argument("name", choices=("default", "extended", "programming"))
+    s.add_argument("name", choices=("default", "extended", "programming"), help="the session")
     rs = sub.add_parser("reset", help="ECUReset (at standstill)")
-    rs.add_argument("kind", nargs="?", choices=("hard", "soft"), default="hard")
+    rs.add_argument("kind", nargs="?", choices=("hard", "soft"), default="hard", help="the reset (default hard)")
     return p
 
 

@@ -21,6 +21,7 @@ ENTRY_POINTS = {
     "tools.bench_codec": [], "tools.bench_plant": [], "tools.busload": [],
     "tools.fault_table": [], "tools.fuzz": [], "tools.paper_figures": [], "tools.vm_smoke": [],
     "tools.refdocs": [], "tools.xcp_demo": [], "tcu.xcp.__main__": [], "tools.slcan_pty": [],
+    "tcu.uds.doc": [], "tools.diag": [],
 }
 HIL_VERBS = ("run", "compare", "diff", "report", "calibrate", "scenarios", "hub", "vm-run")
 

@@ -194,3 +194,15 @@ def test_cold_and_hot_oil_shift_as_well(oil_C, tmp_path):
     assert len(ups) >= 2
     for frm, to, kind, dur, aborted in ups:
         assert kind == K.ACL_UP and not aborted and dur < 0.8, (oil_C, shifts)
+
+
+@pytest.mark.parametrize("name", sorted(set(VEHICLES) - {"reference_sedan"}))
+def test_shipped_calibrations_are_derived_not_hand_made(name):
+    """tcu/data/calibration_<car>.toml is what `hil calibrate` writes from the vehicle file
+    and the shipped base calibration (docs/howto-own-car.md), below its header."""
+    from hil import agreement
+    base = ROOT / "tcu" / "data" / "calibration.toml"
+    text, _ = agreement.derive(params.load_vehicle(_vehicle_path(name)), base.read_text(), str(base))
+    shipped = (ROOT / "tcu" / "data" / VEHICLES[name]).read_text().splitlines(keepends=True)
+    assert shipped[0].startswith("# Derived by hil calibrate")
+    assert "".join(shipped[2:]) == text
