@@ -126,6 +126,12 @@ class TcuNode:
             return []
         frames = [can.Message(arbitration_id=i, data=d, is_extended_id=False)
                   for i, d in self.diag.cycle(now)]
+        if getattr(self.diag.server, "adaptation_reset", False):
+            self.diag.server.adaptation_reset = False
+            from tcu import adaptation            # routine 0x0201: back to the calibration's map
+            self.state.ad_corr, self.state.ad_shifts = adaptation.initial(self.cal), 0
+            self.state.ad_fault, self.state.ad_rejects = False, 0
+            self._ad_written = (self.state.ad_corr, 0)
         if self.diag.server.reset_requested is not None:
             self.diag.server.reset_requested = None
             self.resets += 1

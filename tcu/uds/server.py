@@ -308,6 +308,7 @@ class UdsServer:
                 raise Negative(NRC_CNC)
             if self.nvm is not None:
                 self.nvm.write("adaptation", None)
+            self.adaptation_reset = True           # the node drops what it learned (tcu.node)
             return None if spr else head + b"\x00"
         # the bus check takes BUS_CHECK_CYCLES cycles: 0x78 now, the result from tick()
         if sub == 0x01:

@@ -110,3 +110,20 @@ def test_the_adaptation_dids():
     for did, want in ((0x0110, 0.913), (0x0111, 7), (0x0112, 1), (0x0113, 1)):
         d = D.DIDS[did]
         assert abs(d.decode(d.encode(lv.physical(did))) - want) < 1e-3, hex(did)
+
+
+def test_routine_0201_clears_the_section_and_what_the_running_node_learned(tmp_path):
+    from test_diag_services import Srv
+    p = tmp_path / "nvm.json"
+    n = _node(p)
+    n.state.ad_corr, n.state.ad_shifts = (0.9, 0.8, 1.2), 5
+    n._save_adaptation()
+    t = Srv()
+    t.s, t.live = n.diag.server, n.diag.live           # the node's own server
+    t.live.v_veh = 0.0
+    t.unlock()
+    assert t("3101 0201") == "71010201" + "00"
+    n.diag_frames(t.now)
+    assert n.state.ad_corr == (1.0, 1.0, 1.0) and n.state.ad_shifts == 0
+    assert nvm.Nvm.open(p).section("adaptation") == {}
+    assert _node(p).state.ad_corr == (1.0, 1.0, 1.0)
