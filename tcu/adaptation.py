@@ -22,7 +22,8 @@ interpolation weights times ``weight`` x error, limited to ``rate`` per shift. A
 correction outside [gain_min, gain_max] (a bad NVM value, say) is a fault: the
 correction falls back to 1 (the map) and ``ad_fault`` is set.
 
-State (in TcuState, scalars and tuples only): ``ad_corr`` the corrections, ``ad_n``,
+State (in TcuState, scalars only): ``ad_c0..ad_c2`` the corrections at the three oil
+points (``ad_corr`` reads and sets them as a tuple), ``ad_n``,
 ``ad_t``, ``ad_Te``, ``ad_Tact``, ``ad_wp0``, ``ad_wp1`` the running record of the
 synchronisation, ``ad_shifts``/``ad_rejects`` counters, ``ad_fault``.
 """

@@ -130,8 +130,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     },
     "adaptation": {
         "enable": ("bool", None, None, "learn the ACL gain from each ACL upshift's synchronisation (eq. 18)"),
-        "oil_points_C": ("floats:*", -40.0, 200.0, "degC, oil temperatures of the ACL gain map (rising)"),
-        "acl_gain": ("floats:*", 0.3, 3.0, "ACL torque per nominal torque (from its pressure) at each oil point: "
+        "oil_points_C": ("floats:3", -40.0, 200.0, "degC, oil temperatures of the ACL gain map (rising: cold, "
+                         "warm, hot)"),
+        "acl_gain": ("floats:3", 0.3, 3.0, "ACL torque per nominal torque (from its pressure) at each oil point: "
                      "the calibration's map, the learned correction multiplies it"),
         "gain_min": ("float", 0.1, 1.0, "lowest learned correction accepted (outside: fault, back to 1)"),
         "gain_max": ("float", 1.0, 5.0, "highest learned correction accepted (outside: fault, back to 1)"),
@@ -412,8 +413,6 @@ def _cross_checks(cal: Calibration) -> None:
     if cal.sync.dw_rpm > cal.sleeve.engage_dw_max_rpm:
         raise CalibrationError("sync.dw_rpm", "must not exceed sleeve.engage_dw_max_rpm")
     ad = cal.adaptation
-    if len(ad.acl_gain) != len(ad.oil_points_C):
-        raise CalibrationError("adaptation.acl_gain", "must have one entry per adaptation.oil_points_C")
     if any(b <= a for a, b in zip(ad.oil_points_C, ad.oil_points_C[1:])):
         raise CalibrationError("adaptation.oil_points_C", "must be strictly rising")
     if cal.engine.T_min >= cal.engine.T_max:

@@ -1012,7 +1012,7 @@ _OUTPUT: dict[int, Callable[[Ctx, Out], None]] = {
 def initial_state(cal) -> TcuState:
     """Power-up: NEUTRAL, clutch open, no gear; the first cycles select 1st at standstill
     or adopt the gear the gearbox is in when rolling."""
-    return TcuState(phase=P.NEUTRAL, time_since_shift=0.0, ad_corr=adaptation.initial(cal))
+    return TcuState(phase=P.NEUTRAL, time_since_shift=0.0)
 
 
 def step(inputs: TcuInputs, state: TcuState, cal) -> tuple[TcuOutputs, TcuState]:

@@ -140,7 +140,9 @@ class TcuState:
     sync_time: float = 0.0          # s since sync start
     T_sync_plan: float = 0.15       # s planned synchronisation time (tcu.planning, eq. 24)
     # adaptation (tcu.adaptation): learned ACL gain correction per oil point, the SYNC record
-    ad_corr: tuple = (1.0, 1.0, 1.0)
+    ad_c0: float = 1.0              # at adaptation.oil_points_C[0] (cold)
+    ad_c1: float = 1.0              # ... [1] (warm)
+    ad_c2: float = 1.0              # ... [2] (hot)
     ad_n: int = 0
     ad_t: float = 0.0
     ad_Te: float = 0.0
@@ -165,6 +167,15 @@ class TcuState:
     prev_tq_value: float = 0.0
     prev_tq_limit: float = 0.0      # Nm the value of the last ramp (for ramps across NONE)
     guard_count: int = 0            # outputs the invariant guard had to correct (should stay 0)
+
+    @property
+    def ad_corr(self) -> tuple[float, float, float]:
+        """The learned ACL gain corrections at the three oil points."""
+        return (self.ad_c0, self.ad_c1, self.ad_c2)
+
+    @ad_corr.setter
+    def ad_corr(self, v) -> None:
+        self.ad_c0, self.ad_c1, self.ad_c2 = (float(x) for x in v)
 
     def copy(self) -> "TcuState":
         # a shallow copy of scalars; dataclasses.replace costs 8 us a cycle, this 0.7 us
