@@ -16,7 +16,8 @@ the engine, read backwards, gives the true ACL torque:
 and the measured gain is T_ACL_mean / mean(ACL_TqActual). The window leaves out the
 first ``skip_time``; a window shorter than ``min_time`` or with less mean torque than
 ``min_torque`` gives no measurement. A measurement differing from the map's gain by more
-than ``plausible`` (relative) is ignored (counted in ``ad_rejects``). Each accepted
+than ``plausible`` (relative) is ignored (counted in ``ad_rejects``), one within
+``deadband`` moves nothing. Each accepted
 measurement moves the correction of the two neighbouring oil points by their
 interpolation weights times ``weight`` x error, limited to ``rate`` per shift. A
 correction outside [gain_min, gain_max] (a bad NVM value, say) is a fault: the
@@ -122,6 +123,8 @@ def learn(s, cal, T_oil: float) -> None:
     c_now = interp(ad.oil_points_C, s.ad_corr, T_oil)
     if abs(c_meas - c_now) > ad.plausible * c_now or not ad.gain_min <= c_meas <= ad.gain_max:
         s.ad_rejects += 1
+        return
+    if abs(c_meas - c_now) <= ad.deadband * c_now:
         return
     step = max(-ad.rate, min(ad.rate, ad.weight * (c_meas - c_now)))
     w = _weights(ad.oil_points_C, T_oil)

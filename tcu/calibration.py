@@ -138,6 +138,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "gain_max": ("float", 1.0, 5.0, "highest learned correction accepted (outside: fault, back to 1)"),
         "rate": ("float", 0.0, 1.0, "largest change of the correction per shift"),
         "weight": ("float", 0.0, 1.0, "share of a shift's measured error taken per shift"),
+        "deadband": ("float", 0.0, 0.5, "a measured error under this share moves nothing (the map holds still "
+                     "when it is right, against the measurement's own bias)"),
         "plausible": ("float", 0.0, 2.0, "a shift whose measured gain differs from the map's by more than "
                       "this share is ignored (and counted)"),
         "min_torque": ("float", 0.0, 400.0, "Nm, least mean ACL torque in the window that gives a measurement"),
