@@ -87,8 +87,9 @@ def _inputs(p, mu: float) -> TcuInputs:
 
 
 def run(name="reference_sedan", T=9.5, mu=1.0, corr=None, vehicle=None, **overrides):
-    """Full acceleration from standstill; returns (shifts, final state, corrections after
-    each shift that learned). A shift: (from, to, kind, duration, aborted)."""
+    """Full acceleration from standstill; returns (shifts, final state, the learned
+    correction at the oil temperature of the moment after each ACL upshift). A shift:
+    (from, to, kind, duration, aborted)."""
     cal = _cal(name, **overrides)
     veh = vehicle if vehicle is not None else params.load_vehicle(_vehicle_path(name))
     p = model.Plant(veh, dt=0.001, gear=1, v0=0.0)
@@ -100,7 +101,6 @@ def run(name="reference_sedan", T=9.5, mu=1.0, corr=None, vehicle=None, **overri
         t = k * cal.cycle_time
         p.driver.pedal = 0.0 if t < 0.5 else 1.0
         p.advance(10)
-        n_before = s.ad_shifts
         o, s = core.step(_inputs(p, mu), s, cal)
         c = p.cmd
         c.tq_req_type, c.tq_req_path, c.tq_req_value = o.tq_req_type, o.tq_req_path, o.tq_req_value
@@ -112,9 +112,9 @@ def run(name="reference_sedan", T=9.5, mu=1.0, corr=None, vehicle=None, **overri
             cur[4] = True
         if cur is not None and s.kind == K.NONE:
             shifts.append((cur[0], cur[1], cur[2], t - cur[3], cur[4]))
+            if cur[2] == K.ACL_UP:
+                learned.append(adaptation.interp(cal.adaptation.oil_points_C, s.ad_corr, p.T_oil))
             cur = None
-        if s.ad_shifts != n_before:
-            learned.append(adaptation.interp(cal.adaptation.oil_points_C, s.ad_corr, p.T_oil))
     return shifts, s, learned
 
 
@@ -154,8 +154,9 @@ def test_adaptation_learns_a_weaker_pack():
 
 def test_adaptation_holds_still_when_the_truth_matches():
     _, s, learned = run()
-    assert learned, "no shift learned"
-    assert all(abs(c - 1.0) < 0.02 for c in learned), learned
+    _, s, more = run(corr=s.ad_corr)
+    assert len(learned + more) >= 5
+    assert all(c == 1.0 for c in learned + more), learned + more      # the deadband
     assert s.ad_rejects == 0 and not s.ad_fault
 
 
