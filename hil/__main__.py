@@ -2,7 +2,10 @@
 
     hil run [--scenario NAME|PATH] [--vehicle PATH] [--calibration PATH] [--dbc PATH]
             [--transport auto|socketcan|hub|virtual] [--realtime] [--out DIR]
+            [--log-format candump|mf4]
     hil compare [--out DIR] [--transport ...] [--vehicle PATH] [--calibration PATH]
+    hil campaign FILE.toml [--workers N] [--scheduler ADDRESS|local] [--out DIR] [--resume]
+    hil tune FILE.toml [--workers N] [--scheduler ADDRESS|local] [--out DIR]
     hil report DIR              rebuild report.json, report.md and plot.png from a run's files
     hil diff A B [--out DIR]    two run directories side by side, shift by shift: diff.md, diff.png
     hil calibrate --vehicle V [--calibration BASE] (--out CAL | --check)
@@ -23,6 +26,17 @@ from canbus import cli
 from dbc.protocol import STRATEGY_NAMES
 
 
+def _add_set(p) -> None:
+    """--set KEY=VALUE: the plant's tolerance keys (plant.tolerances), listed in the help."""
+    import argparse
+    from plant.tolerances import help_text
+    p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
+                   help="a tolerance or condition for the plant (repeatable; over the "
+                   "scenario's [set] table); keys below")
+    p.epilog = help_text()
+    p.formatter_class = argparse.RawDescriptionHelpFormatter
+
+
 def _add_run(sub) -> None:
     p = sub.add_parser("run", help="plant and TCU as processes on a bus, with a shift report")
     p.add_argument("--scenario", default=None, help="shipped name or TOML path (default full_acceleration)")
@@ -37,14 +51,18 @@ def _add_run(sub) -> None:
     p.add_argument("--port", type=cli.port_or_free, default=0,
                    help="hub port on 127.0.0.1 (default 0: a free one)")
     p.add_argument("--realtime", action="store_true", help="wall-clock paced instead of lockstep")
-    p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/SCENARIO)")
+    p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/ and the scenario file's name)")
     p.add_argument("--check", action="store_true", help="exit 4 if a target of the report fails")
+    _add_set(p)
     p.add_argument("--quiet", action="store_true", help="no progress and no summary")
-    p.add_argument("--nvm", default=None, metavar="PATH",
-                   help="the TCU's NVM file (fault memory; tcu --nvm), kept across runs")
     p.add_argument("--allow-mismatch", action="store_true",
                    help="run although the calibration's car model disagrees with the vehicle file "
                    "(one warning line instead of the refusal; hil calibrate derives one that agrees)")
+    p.add_argument("--log-format", choices=("candump", "mf4"), default="candump",
+                   help="mf4: also trace.mf4 (the bus, ASAM MDF4) and decoded.mf4 (the DBC's "
+                   "signals and the plant's truth) beside trace.log")
+    p.add_argument("--nvm", default=None, metavar="PATH",
+                   help="the TCU's NVM file (fault memory; tcu --nvm), kept across runs")
     p.set_defaults(func=_do_run)
 
 
@@ -54,7 +72,7 @@ def _do_run(args) -> int:
         scenario=args.scenario, vehicle=args.vehicle, calibration=args.calibration,
         strategy=args.strategy, transport=args.transport, realtime=args.realtime,
         out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc, nvm=args.nvm,
-        allow_mismatch=args.allow_mismatch))
+        allow_mismatch=args.allow_mismatch, log_format=args.log_format, sets=tuple(args.set)))
     if res.code == 0 and args.check and res.report is not None:
         if not all(c["pass"] for c in res.report.get("targets", [])):
             return runner.EXIT_TARGETS
@@ -72,6 +90,7 @@ def _add_compare(sub) -> None:
     p.add_argument("--quiet", action="store_true", help="no progress and no table")
     p.add_argument("--allow-mismatch", action="store_true",
                    help="run although the calibration's car model disagrees with the vehicle file")
+    _add_set(p)
     p.set_defaults(func=_do_compare)
 
 
@@ -81,13 +100,60 @@ def _do_compare(args) -> int:
     try:
         runner.validate_inputs(runner.RunOptions(scenario=runner.COMPARE_SCENARIOS[0][1],
                                                  vehicle=args.vehicle, calibration=args.calibration,
-                                                 allow_mismatch=args.allow_mismatch, quiet=args.quiet))
+                                                 allow_mismatch=args.allow_mismatch, quiet=args.quiet,
+                                                 sets=tuple(args.set)))
     except runner.RunError as e:
         runner.say(str(e))
         return e.code
     return runner.compare(args.out, transport=args.transport, quiet=args.quiet,
                           vehicle=args.vehicle, calibration=args.calibration,
-                          allow_mismatch=args.allow_mismatch)
+                          allow_mismatch=args.allow_mismatch, sets=args.set)
+
+
+def _add_campaign(sub) -> None:
+    p = sub.add_parser("campaign", help="many lockstep runs over a grid of scenarios, vehicles, "
+                       "calibrations and tolerances (docs/campaign.md)")
+    p.add_argument("file", help="campaign TOML file")
+    _executor_args(p)
+    p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/campaign/NAME)")
+    p.add_argument("--resume", action="store_true", help="run only the points without a result in --out")
+    p.add_argument("--transport", choices=("virtual", "hub", "socketcan", "auto"), default=None,
+                   help="transport of every point (default: the file's, else virtual)")
+    p.add_argument("--check", action="store_true", help="exit 4 if a point fails a target")
+    p.add_argument("--quiet", action="store_true", help="no progress and no summary")
+    p.set_defaults(func=_do_campaign)
+
+
+def _executor_args(p) -> None:
+    p.add_argument("--workers", type=cli.positive_int, default=None,
+                   help="processes (default: one per core; 1: serial in this process); with "
+                   "--scheduler local the LocalCluster's workers")
+    p.add_argument("--scheduler", default=None, metavar="ADDRESS|local",
+                   help="run the points on dask.distributed: a scheduler address "
+                   "(tcp://host:8786) or 'local' (a LocalCluster here)")
+
+
+def _do_campaign(args) -> int:
+    from hil import campaign
+    return campaign.run_file(args.file, workers=args.workers, scheduler=args.scheduler, out=args.out,
+                             resume=args.resume, quiet=args.quiet, transport=args.transport,
+                             check=args.check)
+
+
+def _add_tune(sub) -> None:
+    p = sub.add_parser("tune", help="calibration parameters chosen by an optimiser over a campaign grid "
+                       "(docs/campaign.md): best_calibration.toml, convergence.png")
+    p.add_argument("file", help="tune TOML file")
+    _executor_args(p)
+    p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/tune/NAME)")
+    p.add_argument("--quiet", action="store_true", help="no line per candidate")
+    p.set_defaults(func=_do_tune)
+
+
+def _do_tune(args) -> int:
+    from hil import tune
+    return tune.run_file(args.file, workers=args.workers, scheduler=args.scheduler, out=args.out,
+                         quiet=args.quiet)
 
 
 def _add_report(sub) -> None:
@@ -111,11 +177,16 @@ def _do_report(args) -> int:
         try:
             o = json.loads(old.read_text())
             meta = {k: o.get(k) for k in ("scenario", "transport", "mode", "wall_time_s", "strategy",
-                                          "loop_wall_time_s", "exit_codes", "result", "realtime", "killed")}
-            meta["targets"] = o.get("targets_checked", False)
+                                          "loop_wall_time_s", "exit_codes", "result", "realtime",
+                                          "provenance")}
+            meta["targets"] = o.get("scenario_targets", o.get("targets_checked", False))
+            meta["killed"] = o.get("killed")
+            cal = report.recorded_input(meta, "calibration")
+            meta["calibration"] = str(cal) if cal is not None else None
         except ValueError:
             pass
-    r = report.write_report(d, meta)
+    # the scenario the provenance names, if unchanged: the run and fault checks come back
+    r = report.write_report(d, meta, scenario=report.recorded_scenario(meta))
     plot.plot_run(d)
     for line in report.summary_lines(r):
         print(line)
@@ -247,6 +318,8 @@ def build_parser() -> cli.ArgumentParser:
     _add_run(sub)
     _add_compare(sub)
     _add_diff(sub)
+    _add_campaign(sub)
+    _add_tune(sub)
     _add_report(sub)
     _add_calibrate(sub)
     _add_scenarios(sub)

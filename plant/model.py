@@ -27,18 +27,26 @@ This module has no dependency on the CAN layer.
 from __future__ import annotations
 
 import math
-from collections import namedtuple
+from collections import deque
 
+from dbc.enums import ClutchState, SleeveTarget12
+
+from .driveline import Energy, _merge, _topology  # noqa: F401
+from .engine import (ENG_IDLE_CONTROL, ENG_OFF, ENG_REV_LIMIT, ENG_RUNNING, ENG_STALLED,  # noqa: F401
+                     PATH_FAST, PATH_SLOW, RAD_S, RPM, TQ_EXACT, TQ_LIMIT_DOWN, TQ_NONE, TQ_RAISE,
+                     Engine)
+from .events import Event
+from .friction import breaks_away, sticks
+from .sleeves import DISENGAGED, ENGAGE, RAIL_NAMES, Rails
+from .vehicle import RoadLoad
 from .params import Vehicle, load_vehicle
-
-from dbc.protocol import RAD_S_PER_RPM as RAD_S, RPM_PER_RAD_S as RPM  # noqa: E402
+from .tolerances import Tolerances
 
 # DBC value tables
-TQ_NONE, TQ_LIMIT_DOWN, TQ_RAISE, TQ_EXACT = 0, 1, 2, 3
-PATH_SLOW, PATH_FAST = 0, 1
-ENG_OFF, ENG_RUNNING, ENG_IDLE_CONTROL, ENG_REV_LIMIT, ENG_STALLED = 0, 1, 2, 3, 4
-CL_OPEN, CL_SLIPPING, CL_LOCKED = 0, 1, 2
-SLEEVE_NEUTRAL, SLEEVE_LOW, SLEEVE_HIGH = 0, 1, 2
+CL_OPEN, CL_SLIPPING, CL_LOCKED = (int(v) for v in (ClutchState.OPEN, ClutchState.SLIPPING,
+                                                   ClutchState.LOCKED))
+SLEEVE_NEUTRAL, SLEEVE_LOW, SLEEVE_HIGH = (int(v) for v in (
+    SleeveTarget12.NEUTRAL, SleeveTarget12.GEAR_1, SleeveTarget12.GEAR_2))
 
 GLAZED_FACTOR = 0.005         # cone friction left on a glazed synchroniser (fault synchro_glazed_*)
 
@@ -56,25 +64,6 @@ FAULTS = {
     "cl_actuator_stuck": "the main clutch capacity freezes at its present value",
     "engine_stall": "combustion stops now (the engine stalls)",
 }
-
-Event = namedtuple("Event", "t kind where value")
-Event.__doc__ = ("A discrete event: t [s]; kind in {lock_up, break_away, clash, stall, engage, "
-                 "disengage, blocker, interlock, rev_limit, unlock_tieup}; where = element "
-                 "('CL', 'ACL', 'rail12', 'rail34', 'engine'); value = a number (gear, slip rpm, ...)")
-
-_N_MAP = 256                  # uniform resampling of the engine curves
-
-
-def _interp(xs, ys, x):
-    if x <= xs[0]:
-        return ys[0]
-    if x >= xs[-1]:
-        return ys[-1]
-    for i in range(1, len(xs)):
-        if x <= xs[i]:
-            f = (x - xs[i - 1]) / (xs[i] - xs[i - 1])
-            return ys[i - 1] + f * (ys[i] - ys[i - 1])
-    return ys[-1]
 
 
 class Commands:
@@ -105,108 +94,6 @@ class Driver:
         self.grade = 0.0
 
 
-class Energy:
-    """Energy bookkeeping after eq. 12 to 15 [J], integrated with mid-step speeds.
-
-    E_e      engine work, integral of T_e omega_e (eq. 12, 1st term)
-    E_in     change of kinetic energy of the powertrain inertias E, P, S (eq. 12, 2nd term)
-    E_d_CL, E_d_ACL, E_d_syn  clutch / synchroniser dissipation (eq. 12, 3rd term, eq. 8)
-    E_s      work delivered to the secondary shaft by gear, ACL and cones (eq. 13, 14)
-    E_veh    change of kinetic energy of vehicle and wheels
-    E_spring potential energy change of the half-shafts
-    E_damping, E_rolling, E_brake, E_aero, E_grade  losses / work against the road
-    residual = E_e - (E_in + E_veh + E_spring + dissipations + road terms); closure()
-    is |residual| relative to the energy turned over.
-    """
-
-    __slots__ = ("E_e", "E_e_abs", "E_in", "E_d_CL", "E_d_ACL", "E_d_syn", "E_s", "E_veh",
-                 "E_spring", "E_damping", "E_rolling", "E_brake", "E_aero", "E_grade",
-                 "KE0_pt", "KE0_veh", "PE0")
-
-    def __init__(self):
-        for k in self.__slots__:
-            setattr(self, k, 0.0)
-
-    @property
-    def E_d(self) -> float:
-        return self.E_d_CL + self.E_d_ACL + self.E_d_syn
-
-    @property
-    def residual(self) -> float:
-        return self.E_e - (self.E_in + self.E_veh + self.E_spring + self.E_d + self.E_damping
-                           + self.E_rolling + self.E_brake + self.E_aero + self.E_grade)
-
-    def closure(self) -> float:
-        """|residual| / energy turned over (engine work or, if larger, the sum of all sinks)."""
-        sinks = (abs(self.E_in) + abs(self.E_veh) + abs(self.E_spring) + self.E_d + self.E_damping
-                 + self.E_rolling + self.E_brake + self.E_aero + abs(self.E_grade))
-        denom = max(self.E_e_abs, sinks, 1e-9)
-        return abs(self.residual) / denom
-
-    def as_dict(self) -> dict:
-        d = {k: getattr(self, k) for k in self.__slots__ if not k.endswith("0") and k != "PE0"}
-        d["E_d"] = self.E_d
-        d["residual"] = self.residual
-        d["closure"] = self.closure()
-        return d
-
-
-def _topology(J, a, b, rb, c, tf):
-    """Clusters of the chain for the rigid links a (CL), b (P-S, ratio rb), c (S-W).
-
-    Returns (cE, cP, cS, kE, kP, kS, invJ0..3): cluster index of each body (W is 3),
-    speed ratio of each body to its cluster's reference (rightmost) body, and the
-    inverse equivalent inertia of each cluster.
-    """
-    J_E, J_P, J_S, J_W = J
-    Jc = [0.0, 0.0, 0.0, J_W]
-    if c:
-        cS, kS = 3, tf
-    else:
-        cS, kS = 2, 1.0
-    Jc[cS] += J_S * kS * kS
-    if b:
-        cP, kP = cS, kS * rb
-    else:
-        cP, kP = 1, 1.0
-    Jc[cP] += J_P * kP * kP
-    if a:
-        cE, kE = cP, kP
-    else:
-        cE, kE = 0, 1.0
-    Jc[cE] += J_E * kE * kE
-    inv = [1.0 / j if j > 0.0 else 0.0 for j in Jc]
-    return cE, cP, cS, kE, kP, kS, inv[0], inv[1], inv[2], inv[3]
-
-
-def _merge(J, topo, w, w_stuck=False, tie=False, e_stuck=False):
-    """Momentum-conserving inelastic merge of the speeds w = [E, P, S, W] onto the
-    rigid clusters of ``topo``; a cluster held to ground (wheels stuck, ACL tie-up,
-    stopped engine) comes to rest. Returns the kinetic energy lost (>= 0)."""
-    J_E, J_P, J_S, J_W = J
-    cE, cP, cS, kE, kP, kS = topo[:6]
-    ke0 = 0.5 * (J_E * w[0] ** 2 + J_P * w[1] ** 2 + J_S * w[2] ** 2 + J_W * w[3] ** 2)
-    p = [0.0, 0.0, 0.0, 0.0]
-    jj = [0.0, 0.0, 0.0, 0.0]
-    for Jb, cb, kb, wb in ((J_E, cE, kE, w[0]), (J_P, cP, kP, w[1]), (J_S, cS, kS, w[2]),
-                           (J_W, 3, 1.0, w[3])):
-        p[cb] += Jb * kb * wb
-        jj[cb] += Jb * kb * kb
-    ref = [p[i] / jj[i] if jj[i] > 0 else 0.0 for i in range(4)]
-    if w_stuck:
-        ref[3] = 0.0
-    if tie:
-        ref[cP] = 0.0
-    if e_stuck:
-        ref[cE] = 0.0
-    w[0] = kE * ref[cE]
-    w[1] = kP * ref[cP]
-    w[2] = kS * ref[cS]
-    w[3] = ref[3]
-    ke1 = 0.5 * (J_E * w[0] ** 2 + J_P * w[1] ** 2 + J_S * w[2] ** 2 + J_W * w[3] ** 2)
-    return max(ke0 - ke1, 0.0)
-
-
 class Plant:
     """The driveline plant. See docs/plant.md and docs/INTERFACES.md ("Plant model")."""
 
@@ -214,18 +101,17 @@ class Plant:
         # configuration
         "vehicle", "dt", "cmd", "driver", "energy", "events", "faults", "fault_params",
         "_J", "_tau", "_tau_V", "_tau_f", "_R", "_comp", "_k_ds", "_c_ds",
-        "_fl", "_ml", "_inv_dw", "_imax", "_ped_x", "_ped_y",
-        "_a_air", "_a_fast", "_a_cl", "_a_acl", "_w_idle", "_w_idle_cold", "_cold_below",
-        "_Kp", "_Ki", "_isc_max", "_w_rev", "_w_rev_lo", "_w_stall",
+        "engine", "_a_cl", "_a_acl", "_w_idle",
+        "tolerances", "_mu_acl", "_mu_cl", "_n_delay", "_rq_line",
         "_cl_max", "_cl_static", "_k_acl", "_acl_static", "_p_kiss", "_p_max", "_acl_Tmax",
-        "_acl_drag", "_x_blk", "_x_eng", "_x_il", "_v_perN", "_v_max", "_k_cone",
-        "_blk_holds_ratio", "_worn", "_sync_tol", "_dog_k", "_th",
+        "_acl_drag", "_x_blk", "_x_eng", "_k_cone",
+        "_blk_holds_ratio", "_worn", "_sync_tol", "_th",
         # state
         "k", "t", "omega_e", "omega_p", "omega_s", "omega_w", "theta_ds",
-        "T_air", "T_e", "I_isc", "stalled", "rev_cut",
+        "T_e",
         "T_CL_cap", "p_ACL", "cl_locked", "acl_locked", "w_stuck",
         "_m_cl", "_m_acl", "_m_w", "_e_stuck", "_m_e", "_tie",
-        "x_12", "x_34", "_blk", "_d_prev", "_clash_armed", "g_mech", "T_oil",
+        "rails", "road", "g_mech", "T_oil",
         # outputs
         "T_e_driver", "T_e_max", "T_e_min", "T_ACL", "T_ACL_cap", "acl_state", "T_CL", "cl_state",
         "v_veh", "a_veh", "engine_state", "interv_state", "gear_engaged", "n_idle_target",
@@ -234,9 +120,13 @@ class Plant:
     )
 
     def __init__(self, vehicle: Vehicle | None = None, dt: float = 0.001, gear: int = 1,
-                 v0: float = 0.0, omega_e0: float | None = None, omega_p0: float | None = None):
+                 v0: float = 0.0, omega_e0: float | None = None, omega_p0: float | None = None,
+                 tolerances: Tolerances | None = None):
         if vehicle is None:
             vehicle = load_vehicle()
+        tol = tolerances if tolerances is not None else Tolerances()
+        vehicle = tol.apply_vehicle(vehicle)
+        self.tolerances = tol
         if not dt > 0:
             raise ValueError("dt must be > 0")
         if gear not in (0, 1, 2, 3, 4, 5):
@@ -265,32 +155,20 @@ class Plant:
         self._comp = bool(dl.compliance)
         self._k_ds = dl.k_ds
         self._c_ds = dl.c_ds
-        # engine curves resampled on a uniform speed grid (O(1) lookup in the step)
-        w_top = en.speed_rpm[-1] * RAD_S
-        xs = [x * RAD_S for x in en.speed_rpm]
-        self._inv_dw = (_N_MAP - 1) / w_top
-        self._imax = _N_MAP - 2
-        grid = [w_top * i / (_N_MAP - 1) for i in range(_N_MAP)]
-        self._fl = [_interp(xs, en.full_load_Nm, g) for g in grid]
-        self._ml = [_interp(xs, en.motoring_Nm, g) for g in grid]
-        self._ped_x = list(en.pedal)
-        self._ped_y = list(en.pedal_fraction)
-        self._a_air = 1.0 - math.exp(-dt / en.tau_air_s)
-        self._a_fast = 1.0 - math.exp(-dt / en.tau_fast_s)
+        self.engine = Engine(en, dt)
+        self._w_idle = self.engine.w_idle_warm
         self._a_cl = 1.0 - math.exp(-dt / cl.tau_s)
         self._a_acl = 1.0 - math.exp(-dt / acl.tau_s)
-        self._w_idle = en.idle_rpm * RAD_S
-        self._w_idle_cold = (en.idle_rpm + en.idle_cold_extra_rpm) * RAD_S
-        self._cold_below = en.idle_cold_below_C
-        self._Kp = en.idle_Kp
-        self._Ki = en.idle_Ki
-        self._isc_max = en.idle_T_max_Nm
-        self._w_rev = en.rev_limit_rpm * RAD_S
-        self._w_rev_lo = (en.rev_limit_rpm - en.rev_limit_hyst_rpm) * RAD_S
-        self._w_stall = en.stall_rpm * RAD_S
         self._cl_max = cl.T_max_Nm
         self._cl_static = cl.static_factor
         self._k_acl = v.k_ACL                       # Nm/Pa at mu_kinetic
+        # the truth the TCU does not know (plant.tolerances): the actuators use the
+        # nominal maps, the friction elements transmit mu_scale times that
+        tol = self.tolerances
+        self._mu_acl = tol.get("acl.mu_scale")
+        self._mu_cl = tol.get("clutch.mu_scale")
+        self._n_delay = int(round(tol.get("engine.delay_s") / dt))
+        self._rq_line = deque([(TQ_NONE, False, 0.0)] * self._n_delay)
         self._acl_static = acl.mu_static / acl.mu_kinetic
         self._p_kiss = acl.p_kiss_bar * 1e5
         self._p_max = acl.p_max_bar * 1e5
@@ -298,9 +176,6 @@ class Plant:
         self._acl_drag = acl.drag_Nm_s
         self._x_blk = sy.x_blocker_mm * 1e-3
         self._x_eng = sy.x_engaged_mm * 1e-3
-        self._x_il = sy.x_interlock_mm * 1e-3
-        self._v_perN = sy.v_per_N
-        self._v_max = sy.v_max
         sin_a = math.sin(math.radians(sy.cone_half_angle_deg))
         self._k_cone = sy.mu_cone * sy.r_cone_m / sin_a          # cone torque per newton [m]
         # blocking condition: cone torque >= indexing torque of the blocker chamfers
@@ -308,7 +183,8 @@ class Plant:
         self._blk_holds_ratio = self._k_cone / index
         self._worn = sy.worn_factor
         self._sync_tol = sy.sync_tol_rpm * RAD_S
-        self._dog_k = sy.dog_mu / sy.dog_radius_m                # N per Nm of tooth torque
+        self.rails = Rails(sy, dl.tau, dt)
+        self.road = RoadLoad(v.vehicle)
         self._th = (th.C_oil_J_K, th.h_W_K, th.T_amb_C, th.acl_heat_share)
 
     def _initial_state(self, gear, v0, omega_e0, omega_p0) -> None:
@@ -318,10 +194,11 @@ class Plant:
         self.omega_w = v0 / R
         self.omega_s = self.omega_w * tf
         self.theta_ds = 0.0
-        self.x_12 = self.x_34 = 0.0
-        self._blk = [0, 0]
-        self._d_prev = [0.0, 0.0]
-        self._clash_armed = [True, True]
+        rails = self.rails
+        rails.x[:] = [0.0, 0.0]
+        rails.blk[:] = [0, 0]
+        rails.d_prev[:] = [0.0, 0.0]
+        rails.armed[:] = [True, True]
         self.g_mech = 0
         self.acl_locked = False
         self.p_ACL = 0.0
@@ -330,10 +207,10 @@ class Plant:
             self.g_mech = gear
             x = self._x_eng if gear in (2, 4) else -self._x_eng
             if gear <= 2:
-                self.x_12 = x
+                rails.x[0] = x
                 cmd.sleeve_target_12 = SLEEVE_LOW if gear == 1 else SLEEVE_HIGH
             else:
-                self.x_34 = x
+                rails.x[1] = x
                 cmd.sleeve_target_34 = SLEEVE_LOW if gear == 3 else SLEEVE_HIGH
             self.omega_p = self.omega_s * self._tau[gear - 1]
         elif gear == 5:
@@ -366,37 +243,48 @@ class Plant:
         self._m_cl = self._m_acl = self._m_w = self._m_e = 0.0
         self._e_stuck = False
         self._tie = False
-        self.stalled = False
-        self.rev_cut = False
         self.T_oil = self.vehicle.thermal.T_oil_init_C
         # engine torque states: air path at the driver demand of the initial speed
-        T_max, T_min = self._maps(self.omega_e)
-        if self.omega_e <= self._w_idle * 1.05:
-            self.I_isc = min(-T_min, self._isc_max)   # idle controller holds idle
-        else:
-            self.I_isc = 0.0
-        T_drv = max(T_min, T_min + self.I_isc) if self.omega_e <= self._w_idle * 1.05 else T_min
-        self.T_air = T_drv
-        self.T_e = T_drv
+        eng = self.engine
+        eng.start(self.omega_e)
+        self.T_e = eng.T_e
         self.T_ACL = self.T_CL = self.T_gi = self.T_syn_12 = self.T_syn_34 = 0.0
         self.domega_e = self.domega_p = self.domega_s = 0.0
         self.P_e = self.P_d = self.P_s = self.P_in = 0.0
         self.a_veh = 0.0
         e = self.energy
         e.KE0_pt, e.KE0_veh, e.PE0 = self._energies()
-        self._outputs(T_drv, T_max, T_min, 0)
+        self._outputs()
 
-    def _maps(self, w):
-        """Full-load and motoring torque at engine speed w [rad/s]."""
-        x = w * self._inv_dw
-        if x < 0.0:
-            x = 0.0
-        i = int(x)
-        if i > self._imax:
-            i = self._imax
-        f = x - i
-        fl, ml = self._fl, self._ml
-        return fl[i] + (fl[i + 1] - fl[i]) * f, ml[i] + (ml[i + 1] - ml[i]) * f
+    # the sleeves' state, kept by plant.sleeves.Rails
+    @property
+    def x_12(self) -> float:
+        return self.rails.x[0]
+
+    @property
+    def x_34(self) -> float:
+        return self.rails.x[1]
+
+    @property
+    def _blk(self) -> list:
+        return self.rails.blk
+
+    # the engine's state, kept by plant.engine.Engine
+    @property
+    def T_air(self) -> float:
+        return self.engine.T_air
+
+    @property
+    def I_isc(self) -> float:
+        return self.engine.I_isc
+
+    @property
+    def stalled(self) -> bool:
+        return self.engine.stalled
+
+    @property
+    def rev_cut(self) -> bool:
+        return self.engine.rev_cut
 
     def _energies(self):
         J_E, J_P, J_S, J_W = self._J
@@ -405,11 +293,12 @@ class Plant:
         pe = 0.5 * self._k_ds * self.theta_ds ** 2 if self._comp else 0.0
         return ke_pt, ke_v, pe
 
-    def _outputs(self, T_drv, T_max, T_min, interv) -> None:
-        self.T_e_driver = T_drv
-        self.T_e_max = T_max
-        self.T_e_min = T_min
-        self.interv_state = interv
+    def _outputs(self) -> None:
+        eng = self.engine
+        self.T_e_driver = eng.T_drv
+        self.T_e_max = eng.T_max
+        self.T_e_min = eng.T_min
+        self.interv_state = eng.interv
         self.T_ACL_cap = self._k_acl * max(0.0, self.p_ACL - self._p_kiss)
         self.v_veh = self.omega_w * self._R
         if self.cl_locked:
@@ -430,19 +319,8 @@ class Plant:
             self.gear_engaged = 5
         else:
             self.gear_engaged = 0
-        self.n_idle_target = (self._w_idle_cold if self.T_oil < self._cold_below else self._w_idle) * RPM
-        if self.stalled:
-            self.engine_state = ENG_STALLED
-        elif self.rev_cut:
-            self.engine_state = ENG_REV_LIMIT
-        elif self.I_isc > 0.5 and T_drv > self._ped_torque(T_max, T_min) + 0.5:
-            self.engine_state = ENG_IDLE_CONTROL
-        else:
-            self.engine_state = ENG_RUNNING
-
-    def _ped_torque(self, T_max, T_min):
-        pf = _interp(self._ped_x, self._ped_y, min(max(self.driver.pedal, 0.0), 1.0))
-        return T_min + pf * (T_max - T_min)
+        self.n_idle_target = eng.w_idle(self.T_oil) * RPM
+        self.engine_state = eng.state_code(self.driver.pedal)
 
     # ------------------------------------------------------------------ API
     def inject_fault(self, name: str, **params) -> None:
@@ -507,34 +385,31 @@ class Plant:
         J = self._J
         tau, tV, tf, R = self._tau, self._tau_V, self._tau_f, self._R
         comp, k_ds, c_ds = self._comp, self._k_ds, self._c_ds
-        fl, ml, inv_dw, imax = self._fl, self._ml, self._inv_dw, self._imax
-        a_air, a_fast, a_cl, a_acl = self._a_air, self._a_fast, self._a_cl, self._a_acl
-        Kp, Ki, isc_max = self._Kp, self._Ki, self._isc_max
-        w_rev, w_rev_lo, w_stall = self._w_rev, self._w_rev_lo, self._w_stall
-        cl_static, acl_static, k_acl, p_kiss = self._cl_static, self._acl_static, self._k_acl, self._p_kiss
+        eng = self.engine
+        eng_step = eng.step
+        a_cl, a_acl = self._a_cl, self._a_acl
+        w_stall = eng.w_stall
+        cl_static, acl_static, p_kiss = self._cl_static, self._acl_static, self._p_kiss
+        k_acl = self._k_acl * self._mu_acl            # true capacity per pascal
+        mu_cl = self._mu_cl
+        n_delay, rq_line = self._n_delay, self._rq_line
         acl_drag = self._acl_drag
         cap_e = self.vehicle.engine.stalled_friction_Nm
-        x_blk, x_eng, x_il, sync_tol, dog_k = self._x_blk, self._x_eng, self._x_il, self._sync_tol, self._dog_k
+        sync_tol = self._sync_tol
         C_oil, h_oil, T_amb, heat_share = self._th
-        veh = self.vehicle.vehicle
 
         # ---- inputs constant over this call
         pedal = min(max(drv.pedal, 0.0), 1.0)
-        pf = _interp(self._ped_x, self._ped_y, pedal)
-        grade = drv.grade
-        m_g = veh.mass_kg * veh.g
-        T_grade = R * m_g * math.sin(grade)                          # at the wheels
-        cap_roll = R * veh.rolling_coeff * m_g * math.cos(grade)
-        cap_brake = veh.brake_torque_per_bar * max(drv.brake_pressure, 0.0)
-        cap_w = cap_roll + cap_brake
-        share_brake = cap_brake / cap_w if cap_w > 0.0 else 0.0
-        k_aero = 0.5 * veh.air_density * veh.CdA_m2 * R * R * R    # T_aero = k_aero w|w|
+        pf = eng.pedal_fraction(pedal)
+        road = self.road
+        road.update(drv.grade, drv.brake_pressure)
+        T_grade, cap_w, share_brake, k_aero = road.T_grade, road.cap_w, road.share_brake, road.k_aero
         ignore = "engine_ignores_intervention" in faults
         rq_type = TQ_NONE if ignore else int(cmd.tq_req_type)
         rq_fast = int(cmd.tq_req_path) == PATH_FAST
         rq_val = float(cmd.tq_req_value)
-        if "engine_stall" in faults and not self.stalled:
-            self.stalled = True
+        if "engine_stall" in faults and not eng.stalled:
+            eng.stalled = True
             events.append(Event(self.t, "stall", "engine", self.omega_e * RPM))
         cl_tgt = min(max(float(cmd.T_CL_req), 0.0), self._cl_max)
         cl_frozen = "cl_actuator_stuck" in faults
@@ -544,7 +419,9 @@ class Plant:
             p_tgt = self._acl_p_target(float(cmd.T_ACL_req))
         p_frozen = "acl_pressure_stuck" in faults
         F = max(float(cmd.F_shift), 0.0)
-        v_sl = min(self._v_max, self._v_perN * F)
+        rails = self.rails
+        rails_move = rails.move
+        v_sl = rails.speed(F)
         k_cone = self._k_cone
         cone_ok = [k_cone, k_cone]
         holds = [self._blk_holds_ratio >= 1.0, self._blk_holds_ratio >= 1.0]
@@ -559,24 +436,22 @@ class Plant:
         Fc = [F * cone_ok[0], F * cone_ok[1]]
         stuck_rail = ["sleeve_stuck_12" in faults, "sleeve_stuck_34" in faults]
         tg12, tg34 = int(cmd.sleeve_target_12), int(cmd.sleeve_target_34)
-        x_tgt = [0.0 if tg12 == 0 else (-x_eng if tg12 == 1 else x_eng),
-                 0.0 if tg34 == 0 else (-x_eng if tg34 == 1 else x_eng)]
+        x_tgt = [rails.target(tg12), rails.target(tg34)]
 
         # ---- state into locals
         k = self.k
         we, wp, ws, ww, th = self.omega_e, self.omega_p, self.omega_s, self.omega_w, self.theta_ds
-        T_air, T_e, I_isc = self.T_air, self.T_e, self.I_isc
-        stalled, rev_cut = self.stalled, self.rev_cut
+        T_e = self.T_e
+        stalled = eng.stalled
         cap_cl, p_acl = self.T_CL_cap, self.p_ACL
         cl_lk, acl_lk, w_stuck = self.cl_locked, self.acl_locked, self.w_stuck
         m_cl, m_acl, m_w = self._m_cl, self._m_acl, self._m_w
         g = self.g_mech
-        xr = [self.x_12, self.x_34]
-        blk = self._blk
-        d_prev = self._d_prev
-        armed = self._clash_armed
+        xr = rails.x
+        blk = rails.blk
+        d_prev = rails.d_prev
         T_oil = self.T_oil
-        w_idle = self._w_idle_cold if T_oil < self._cold_below else self._w_idle
+        w_idle = eng.w_idle(T_oil)
         E_e = en.E_e; E_e_abs = en.E_e_abs; E_cl = en.E_d_CL; E_acl = en.E_d_ACL; E_syn = en.E_d_syn
         E_s = en.E_s; E_damp = en.E_damping; E_roll = en.E_rolling; E_brk = en.E_brake
         E_aero = en.E_aero; E_grd = en.E_grade
@@ -589,9 +464,7 @@ class Plant:
         e_stuck, m_e = self._e_stuck, self._m_e
         tie = self._tie
         ic = [i0, i1, i2, i3]
-        rails_idle = (xr[0] == x_tgt[0] and not blk[0]) and (xr[1] == x_tgt[1] and not blk[1])
-        T_max = T_min = T_drv = 0.0
-        interv = 0
+        rails_idle = rails.idle(x_tgt)
         T_cl = T_a = Tsyn0 = Tsyn1 = Tgi = 0.0
         aE = aP = aS = aW = 0.0
         P_e = P_d = P_s = 0.0
@@ -600,87 +473,13 @@ class Plant:
 
         for _ in range(steps):
             # ======== engine and its ECU
-            x = we * inv_dw
-            if x < 0.0:
-                x = 0.0
-            i = int(x)
-            if i > imax:
-                i = imax
-            f = x - i
-            T_max = fl[i] + (fl[i + 1] - fl[i]) * f            # full-load curve
-            T_min = ml[i] + (ml[i + 1] - ml[i]) * f            # motoring curve (< 0)
-            if stalled:
-                T_drv = 0.0
-                interv = 0
-                T_air = 0.0
-                I_isc = 0.0
-                # a stalled engine is friction only: the motoring curve against the
-                # rotation, static friction of the same size at zero speed (below)
-                sgn_e = 1.0 if we > 0.0 else (-1.0 if we < 0.0 else m_e)
-                T_e = (T_min if T_min < -cap_e else -cap_e) * sgn_e
+            if n_delay and not _settle:
+                # ECU dead time: it acts on the request it received engine.delay_s ago
+                rq_line.append((rq_type, rq_fast, rq_val))
+                d_type, d_fast, d_val = rq_line.popleft()
+                T_e = eng_step(we, m_e, pf, w_idle, d_type, d_fast, d_val, False, events, k * dt)
             else:
-                T_ped = T_min + pf * (T_max - T_min)            # pedal-to-torque map
-                e_isc = w_idle - we                             # idle speed control (PI)
-                I_isc += Ki * e_isc * dt
-                if I_isc < 0.0:
-                    I_isc = 0.0
-                elif I_isc > isc_max:
-                    I_isc = isc_max
-                u = Kp * e_isc + I_isc
-                if u < 0.0:
-                    u = 0.0
-                elif u > isc_max:
-                    u = isc_max
-                T_isc = T_min + u
-                T_drv = T_ped if T_ped > T_isc else T_isc
-                # torque intervention (type, value, path)
-                if rq_type == TQ_NONE:
-                    air_t = T_drv
-                    fast_t = 1e9
-                    interv = 0
-                else:
-                    if rq_type == TQ_LIMIT_DOWN:
-                        tq = rq_val if rq_val < T_drv else T_drv
-                        interv = 1 if rq_val < T_drv else 0
-                    elif rq_type == TQ_RAISE:
-                        tq = rq_val if rq_val > T_drv else T_drv
-                        interv = 2 if rq_val > T_drv else 0
-                    else:
-                        tq = rq_val
-                        interv = 3
-                    if rq_fast:
-                        # spark path: the air keeps the driver's charge (or more), spark cuts
-                        air_t = T_drv if rq_type == TQ_LIMIT_DOWN else (rq_val if rq_val > T_drv else T_drv)
-                        fast_t = tq
-                    else:
-                        air_t = tq
-                        fast_t = 1e9
-                if air_t > T_max:
-                    air_t = T_max
-                elif air_t < T_min:
-                    air_t = T_min
-                T_air += (air_t - T_air) * a_air                # slow air path, first order
-                if _settle:
-                    T_air = air_t
-                tgt = T_air if T_air < fast_t else fast_t       # spark can only reduce
-                if tgt < T_isc and we < w_idle + 50.0:          # idle governor has priority
-                    tgt = T_isc
-                # rev limiter (fuel cut with hysteresis)
-                if rev_cut:
-                    if we < w_rev_lo:
-                        rev_cut = False
-                elif we > w_rev:
-                    rev_cut = True
-                    events.append(Event(k * dt, "rev_limit", "engine", we * RPM))
-                if rev_cut:
-                    tgt = T_min
-                if tgt > T_max:
-                    tgt = T_max
-                elif tgt < T_min:
-                    tgt = T_min
-                T_e += (tgt - T_e) * a_fast                      # fast (spark) path
-                if _settle:
-                    T_e = tgt
+                T_e = eng_step(we, m_e, pf, w_idle, rq_type, rq_fast, rq_val, _settle, events, k * dt)
 
             # ======== actuators
             if not cl_frozen:
@@ -688,8 +487,10 @@ class Plant:
             if not p_frozen:
                 p_acl += (p_tgt - p_acl) * a_acl                 # ACL pressure lag
             cap_a = k_acl * (p_acl - p_kiss) if p_acl > p_kiss else 0.0
+            cap_ct = cap_cl * mu_cl                              # true CL capacity
             # ======== torques of the non-rigid elements and the rigid clusters
-            for _it in range(5):
+            broke = 0                     # elements that broke away in this step (bits CL, ACL, W, E)
+            for _it in range(20):
                 TE = 0.0 if e_stuck else T_e
                 TP = 0.0
                 TS = 0.0
@@ -698,7 +499,7 @@ class Plant:
                 if not cl_lk:
                     s = we - wp
                     sg = 1.0 if s > 0.0 else (-1.0 if s < 0.0 else m_cl)
-                    T_cl = cap_cl * sg
+                    T_cl = cap_ct * sg
                     TE -= T_cl
                     TP += T_cl
                 if not acl_lk and not tie:
@@ -723,12 +524,6 @@ class Plant:
                     TP -= Tsyn1 / tj
                 else:
                     Tsyn1 = 0.0
-                if comp:
-                    rel = ws / tf - ww                          # half-shaft twist rate
-                    Tk = k_ds * (th + 0.5 * rel * dt)           # spring at the predicted mid-step twist
-                    Td = c_ds * rel
-                    TS -= (Tk + Td) / tf
-                    TW += Tk + Td
                 # wheel friction (rolling + brakes) when sliding
                 if not w_stuck:
                     sg = 1.0 if ww > 0.0 else (-1.0 if ww < 0.0 else m_w)
@@ -739,6 +534,25 @@ class Plant:
                 Tc[cS] += TS * kS
                 Tc[cP] += TP * kP
                 Tc[cE] += TE * kE
+                if comp:
+                    # half-shaft spring and damper, implicit midpoint (trapezoidal) rule:
+                    # T = k_ds (theta + rel_mid dt / 2) + c_ds rel_mid with the mid-step twist
+                    # rate rel_mid of this step, so its work equals the change of the spring's
+                    # potential energy plus the damper's loss exactly. rel_mid is affine in T
+                    # (the clusters S and W are distinct here, kS = 1); held clusters
+                    # (tie-up, stuck wheels, stuck engine) do not move.
+                    free_S = not ((tie and cP == cS) or (e_stuck and cE == cS))
+                    rel = ws / tf - ww
+                    r0 = rel + 0.5 * dt * ((Tc[cS] * ic[cS] if free_S else 0.0) / tf
+                                           - (0.0 if w_stuck else Tc[3] * ic[3]))
+                    r1 = -0.5 * dt * ((ic[cS] / (tf * tf) if free_S else 0.0)
+                                      + (0.0 if w_stuck else ic[3]))
+                    q = 0.5 * k_ds * dt + c_ds
+                    T_sd = (k_ds * th + q * r0) / (1.0 - q * r1)
+                    rel_m = r0 + r1 * T_sd
+                    Td = c_ds * rel_m
+                    Tc[cS] -= T_sd / tf
+                    Tc[3] += T_sd
                 A[0] = Tc[0] * ic[0]
                 A[1] = Tc[1] * ic[1]
                 A[2] = Tc[2] * ic[2]
@@ -751,9 +565,11 @@ class Plant:
                     if cP == 3:
                         cap_t = cap_t + cap_w if w_stuck else cap_t
                     hold = Tc[cP]
-                    if hold > cap_t or hold < -cap_t or not g:
+                    d = breaks_away(hold, cap_t)
+                    if d or not g:
                         tie = False
                         m_acl = 1.0 if hold > 0.0 else -1.0
+                        broke |= 2
                         if cP == 3:
                             w_stuck = False
                             m_w = m_acl
@@ -764,11 +580,13 @@ class Plant:
                         T_a = (hold + T_wf) / kt
                     else:
                         T_a = hold / kt
-                elif w_stuck:
+                if w_stuck and not (tie and cP == 3):
                     hold = Tc[3]
-                    if hold > cap_w or hold < -cap_w:
+                    d = 0.0 if -cap_w <= hold <= cap_w else breaks_away(hold, cap_w)
+                    if d:
                         w_stuck = False                         # vehicle breaks away
-                        m_w = 1.0 if hold > 0.0 else -1.0
+                        m_w = d
+                        broke |= 4
                         continue
                     A[3] = 0.0
                     T_wf = -hold
@@ -778,9 +596,11 @@ class Plant:
                         m_e = 0.0
                         continue
                     hold = Tc[cE] / kE                          # torque at the crank to hold still
-                    if hold > cap_e or hold < -cap_e:
+                    d = breaks_away(hold, cap_e)
+                    if d:
                         e_stuck = False                         # a stopped engine is turned over
-                        m_e = 1.0 if hold > 0.0 else -1.0
+                        m_e = d
+                        broke |= 8
                         T_e = -cap_e * m_e
                         continue
                     A[cE] = 0.0
@@ -792,10 +612,12 @@ class Plant:
                 if cl_lk:
                     Tla = TE - J_E * aE                          # torque the locked CL carries
                     T_cl = Tla
-                    lim = cap_cl * cl_static
-                    if Tla > lim or Tla < -lim:
+                    lim = cap_ct * cl_static
+                    d = 0.0 if -lim <= Tla <= lim else breaks_away(Tla, lim)
+                    if d:
                         cl_lk = False                           # break-away
-                        m_cl = 1.0 if Tla > 0.0 else -1.0
+                        m_cl = d
+                        broke |= 1
                         events.append(Event(k * dt, "break_away", "CL", Tla))
                         topo = _topology(J, cl_lk, g or acl_lk, rb, c_rigid, tf)
                         cE, cP, cS, kE, kP, kS, i0, i1, i2, i3 = topo
@@ -808,9 +630,11 @@ class Plant:
                     if acl_lk:
                         T_a = Tlb
                         lim = cap_a * acl_static
-                        if Tlb > lim or Tlb < -lim:
+                        d = 0.0 if -lim <= Tlb <= lim else breaks_away(Tlb, lim)
+                        if d:
                             acl_lk = False
-                            m_acl = 1.0 if Tlb > 0.0 else -1.0
+                            m_acl = d
+                            broke |= 2
                             events.append(Event(k * dt, "break_away", "ACL", Tlb))
                             topo = _topology(J, cl_lk, g, rb, c_rigid, tf)
                             cE, cP, cS, kE, kP, kS, i0, i1, i2, i3 = topo
@@ -821,7 +645,99 @@ class Plant:
                         Tgi = Tlb                                # T_gi (eq. 5, 9), primary side
                 else:
                     Tgi = 0.0
+                if not _settle and _it < 19:
+                    # a sliding friction element whose torque would reverse its slip within
+                    # this step (or, at zero slip, drive it against the direction it slides
+                    # in) sticks now (its slip crosses zero inside the step; Modelica
+                    # PartialFriction: forward/backward sliding -> stuck): momentum-conserving
+                    # merge at the start of the step, the kinetic energy of the slip booked as
+                    # the element's loss, then the stuck mode is solved again (it breaks away
+                    # there if it cannot hold). Friction never does positive work.
+                    ev = 0
+                    if not cl_lk and cap_ct > 1e-3:
+                        s = we - wp
+                        s1 = s + (aE - aP) * dt
+                        if s * s1 <= 0.0 and sticks(s, s1, m_cl, not broke & 1):
+                            ev = 1
+                    if not ev and not acl_lk and not tie and cap_a > 1e-3:
+                        s = wp - tV * ws
+                        s1 = s + (aP - tV * aS) * dt
+                        if s * s1 <= 0.0 and sticks(s, s1, m_acl, not broke & 2):
+                            ev = 2
+                    if not ev and not w_stuck and cap_w > 0.0:
+                        s1 = ww + aW * dt
+                        if ww * s1 <= 0.0 and sticks(ww, s1, m_w, not broke & 4):
+                            ev = 3
+                    if not ev and stalled and not e_stuck and cE != 3:
+                        s1 = we + aE * dt
+                        if we * s1 <= 0.0 and sticks(we, s1, m_e, not broke & 8):
+                            ev = 4
+                    if not ev and (blk[0] or blk[1]):
+                        for r in (0, 1):
+                            if blk[r]:
+                                tj = tau[blk[r] - 1]
+                                s = wp / tj - ws                # cone slip (eq. 10)
+                                s1 = s + (aP / tj - aS) * dt
+                                if s * s1 <= 0.0 and sticks(s, s1, 0.0, False):
+                                    ev = 5 + r
+                                    break
+                    if ev:
+                        if ev >= 5:
+                            # the cone synchronises within this step: the blocker ring
+                            # indexes through and the gear engages now
+                            r = ev - 5
+                            jb = blk[r]
+                            blk[r] = 0
+                            if acl_lk:
+                                acl_lk = False
+                                events.append(Event((k + 1) * dt, "unlock_tieup", "ACL", jb))
+                            g = jb
+                            rb = tau[jb - 1]
+                            rails_idle = False
+                            events.append(Event((k + 1) * dt, "engage", "rail12" if r == 0 else "rail34", jb))
+                        elif ev == 1:
+                            cl_lk = True
+                            m_cl = 0.0
+                            events.append(Event((k + 1) * dt, "lock_up", "CL", cap_ct))
+                        elif ev == 2 and g:
+                            tie = True                          # shafts to rest, ACL in gear
+                            m_acl = 0.0
+                            if cP == 3:
+                                w_stuck = True
+                                m_w = 0.0
+                            events.append(Event((k + 1) * dt, "lock_up", "ACL_tieup", cap_a))
+                        elif ev == 2:
+                            acl_lk = True
+                            m_acl = 0.0
+                            rb = tV
+                            events.append(Event((k + 1) * dt, "lock_up", "ACL", cap_a))
+                        elif ev == 3:
+                            w_stuck = True                      # the vehicle comes to rest
+                            m_w = 0.0
+                        else:
+                            e_stuck = True                      # the stalled engine comes to rest
+                            m_e = 0.0
+                        topo = _topology(J, cl_lk, g or acl_lk, rb, c_rigid, tf)
+                        cE, cP, cS, kE, kP, kS, i0, i1, i2, i3 = topo
+                        ic[0] = i0; ic[1] = i1; ic[2] = i2; ic[3] = i3
+                        wv = [we, wp, ws, ww]
+                        lost = _merge(J, topo, wv, w_stuck, tie, e_stuck)
+                        we, wp, ws, ww = wv
+                        if ev >= 5:
+                            E_syn += lost
+                        elif ev == 1:
+                            E_cl += lost
+                        elif ev == 2:
+                            E_acl += lost
+                        elif ev == 3:
+                            E_brk += lost * share_brake
+                            E_roll += lost * (1.0 - share_brake)
+                        else:
+                            E_e -= lost                         # absorbed by engine friction
+                        continue
                 break
+            else:
+                raise RuntimeError(f"plant: the friction modes did not settle in 20 iterations at t={k * dt:.3f} s")
             if _settle:
                 break
 
@@ -880,67 +796,9 @@ class Plant:
             if comp:
                 th += (mS / tf - mW) * dt                       # trapezoidal twist: energy-consistent
 
-            # ---- zero crossings: lock-up, standstill, synchronisation
-            if not cl_lk and cap_cl > 1e-3:
-                s0 = we - wp
-                s1 = we_n - wp_n
-                if (s0 > 0.0 and s1 <= 0.0) or (s0 < 0.0 and s1 >= 0.0):
-                    cl_lk = True
-                    m_cl = 0.0
-                    dirty = True
-                    topo = _topology(J, True, g or acl_lk, rb, c_rigid, tf)
-                    wv = [we_n, wp_n, ws_n, ww_n]
-                    E_cl += _merge(J, topo, wv, w_stuck, tie, e_stuck)
-                    we_n, wp_n, ws_n, ww_n = wv
-                    events.append(Event((k + 1) * dt, "lock_up", "CL", cap_cl))
-            if g and not tie and cap_a > 1e-3:
-                s0 = wp - tV * ws
-                s1 = wp_n - tV * ws_n
-                if (s0 > 0.0 and s1 <= 0.0) or (s0 < 0.0 and s1 >= 0.0):
-                    # shafts come to rest with the ACL pressed in gear: tie-up sticks
-                    tie = True
-                    m_acl = 0.0
-                    lost = 0.5 * J_P * wp_n * wp_n + 0.5 * J_S * ws_n * ws_n
-                    wp_n = ws_n = 0.0
-                    if cE == cP:
-                        lost += 0.5 * J_E * we_n * we_n
-                        we_n = 0.0
-                    if cP == 3:
-                        lost += 0.5 * J_W * ww_n * ww_n
-                        ww_n = 0.0
-                        w_stuck = True
-                        m_w = 0.0
-                    E_acl += lost
-                    events.append(Event((k + 1) * dt, "lock_up", "ACL_tieup", cap_a))
-            if not acl_lk and not g and cap_a > 1e-3:
-                s0 = wp - tV * ws
-                s1 = wp_n - tV * ws_n
-                if (s0 > 0.0 and s1 <= 0.0) or (s0 < 0.0 and s1 >= 0.0):
-                    acl_lk = True
-                    m_acl = 0.0
-                    rb = tV
-                    dirty = True
-                    topo = _topology(J, cl_lk, True, rb, c_rigid, tf)
-                    wv = [we_n, wp_n, ws_n, ww_n]
-                    E_acl += _merge(J, topo, wv, w_stuck, tie, e_stuck)
-                    we_n, wp_n, ws_n, ww_n = wv
-                    events.append(Event((k + 1) * dt, "lock_up", "ACL", cap_a))
-            if not w_stuck and cap_w > 0.0 and ((ww > 0.0 and ww_n <= 0.0) or (ww < 0.0 and ww_n >= 0.0)):
-                w_stuck = True
-                m_w = 0.0
-                lost = 0.5 * J_W * ww_n * ww_n
-                ww_n = 0.0
-                if cS == 3:
-                    lost += 0.5 * J_S * ws_n * ws_n
-                    ws_n = 0.0
-                if cP == 3:
-                    lost += 0.5 * J_P * wp_n * wp_n
-                    wp_n = 0.0
-                if cE == 3:
-                    lost += 0.5 * J_E * we_n * we_n
-                    we_n = 0.0
-                E_brk += lost * share_brake
-                E_roll += lost * (1.0 - share_brake)
+            # ---- synchronisation within the tolerance (the cone's zero crossing is the
+            # stick test above): the blocker ring indexes through, the gear engages;
+            # a momentum-conserving merge, its loss booked to the cone
             for r in ((0, 1) if (blk[0] or blk[1]) else ()):
                 jb = blk[r]
                 if jb:
@@ -955,8 +813,8 @@ class Plant:
                             events.append(Event((k + 1) * dt, "unlock_tieup", "ACL", jb))
                         g = jb
                         rb = tj
-                        dirty = True
                         topo = _topology(J, cl_lk, True, rb, c_rigid, tf)
+                        cE, cP, cS, kE, kP, kS, i0, i1, i2, i3 = topo
                         wv = [we_n, wp_n, ws_n, ww_n]
                         E_syn += _merge(J, topo, wv, w_stuck, tie, e_stuck)
                         we_n, wp_n, ws_n, ww_n = wv
@@ -964,105 +822,48 @@ class Plant:
                         rails_idle = False
                     else:
                         d_prev[r] = d1
-            # a stalled engine coming to rest sticks (its friction holds it)
-            if stalled and not e_stuck and cE != 3 and ((we > 0.0 and we_n <= 0.0) or (we < 0.0 and we_n >= 0.0)):
-                e_stuck = True
-                m_e = 0.0
-                lost = 0.5 * J_E * we_n * we_n
-                we_n = 0.0
-                if cP == cE:
-                    lost += 0.5 * J_P * wp_n * wp_n
-                    wp_n = 0.0
-                if cS == cE:
-                    lost += 0.5 * J_S * ws_n * ws_n
-                    ws_n = 0.0
-                E_e -= lost                                     # absorbed by engine friction
+            ic[0] = i0; ic[1] = i1; ic[2] = i2; ic[3] = i3
             we, wp, ws, ww = we_n, wp_n, ws_n, ww_n
             k += 1
             if not stalled and we < w_stall:
-                stalled = True
+                stalled = eng.stalled = True
                 events.append(Event(k * dt, "stall", "engine", we * RPM))
 
             # ======== sleeves (only while one moves or blocks)
             if not rails_idle:
                 for r in (0, 1):
-                    x = xr[r]
                     xt = x_tgt[r]
-                    if x == xt and not blk[r]:
+                    if xr[r] == xt and not blk[r]:
                         continue
                     if stuck_rail[r] or v_sl <= 0.0:
                         continue
-                    lo, hi = (1, 2) if r == 0 else (3, 4)
-                    rail_gear = g if g in (lo, hi) else 0
-                    if rail_gear:
-                        xs_ = 1.0 if x > 0.0 else -1.0
-                        if xt * xs_ > 0.0 and abs(xt) >= abs(x):
-                            x = x + xs_ * v_sl * dt
-                            if abs(x) > abs(xt):
-                                x = xt
-                        else:
-                            # pulling out of gear: the loaded dog teeth resist (eq. 9, case 2)
-                            F_res = dog_k * abs(Tgi * rb)
-                            if F > F_res:
-                                v = min(self._v_max, self._v_perN * (F - F_res))
-                                x -= xs_ * v * dt
-                                if abs(x) < x_blk:
-                                    g = 0
-                                    rb = tV
-                                    dirty = True
-                                    events.append(Event(k * dt, "disengage", "rail12" if r == 0 else "rail34", rail_gear))
-                                    armed[r] = True
-                    elif blk[r]:
-                        side = 1.0 if x > 0.0 else -1.0
-                        if xt * side <= 0.0:
-                            blk[r] = 0                          # target changed: back off
-                            x -= side * v_sl * dt
-                    else:
-                        step = v_sl * dt
-                        x_new = x + step if xt > x else x - step
-                        if (xt - x) * (xt - x_new) <= 0.0:
-                            x_new = xt
-                        other = xr[1 - r]
-                        if abs(x_new) > x_il and abs(x_new) > abs(x) and abs(other) > x_il:
-                            x_new = x_il if x_new > 0.0 else -x_il     # interlock
-                            if abs(x) <= x_il and armed[r]:
-                                events.append(Event(k * dt, "interlock", "rail12" if r == 0 else "rail34", other))
-                                armed[r] = False
-                        if abs(x) < x_blk <= abs(x_new):
-                            jg = hi if x_new > 0.0 else lo
-                            tj = tau[jg - 1]
-                            d = wp / tj - ws
-                            if g or acl_lk:
-                                other_ok = not g
-                            else:
-                                other_ok = True
-                            if -sync_tol < d < sync_tol and other_ok:
-                                if acl_lk:
-                                    acl_lk = False
-                                    events.append(Event(k * dt, "unlock_tieup", "ACL", jg))
-                                g = jg
-                                rb = tj
-                                dirty = True
-                                topo = _topology(J, cl_lk, True, rb, c_rigid, tf)
-                                wv = [we, wp, ws, ww]
-                                E_syn += _merge(J, topo, wv, w_stuck, tie, e_stuck)
-                                we, wp, ws, ww = wv
-                                events.append(Event(k * dt, "engage", "rail12" if r == 0 else "rail34", jg))
-                            else:
-                                x_new = x_blk if x_new > 0.0 else -x_blk
-                                blk[r] = jg
-                                d_prev[r] = d
-                                if not holds[r]:
-                                    if armed[r]:
-                                        events.append(Event(k * dt, "clash", "rail12" if r == 0 else "rail34", d * RPM))
-                                        armed[r] = False
-                                else:
-                                    events.append(Event(k * dt, "blocker", "rail12" if r == 0 else "rail34", d * RPM))
-                        if abs(x_new) < x_il:
-                            armed[r] = True
-                        x = x_new
-                    xr[r] = x
-                rails_idle = (xr[0] == x_tgt[0] and not blk[0]) and (xr[1] == x_tgt[1] and not blk[1])
+                    act = rails_move(r, xt, g, acl_lk, abs(Tgi * rb), wp, ws, F, v_sl, holds[r],
+                                     events, k * dt)
+                    if act == DISENGAGED:
+                        g = 0
+                        rb = tV
+                        dirty = True
+                        if tie:
+                            # the shafts rest with the ACL stuck at zero slip: without the
+                            # gear the tie-up becomes a locked ACL (break-away against its
+                            # static capacity from the next step)
+                            tie = False
+                            acl_lk = True
+                            m_acl = 0.0
+                    elif act == ENGAGE:
+                        jg = rails.jg
+                        if acl_lk:
+                            acl_lk = False
+                            events.append(Event(k * dt, "unlock_tieup", "ACL", jg))
+                        g = jg
+                        rb = tau[jg - 1]
+                        dirty = True
+                        topo = _topology(J, cl_lk, True, rb, c_rigid, tf)
+                        wv = [we, wp, ws, ww]
+                        E_syn += _merge(J, topo, wv, w_stuck, tie, e_stuck)
+                        we, wp, ws, ww = wv
+                        events.append(Event(k * dt, "engage", RAIL_NAMES[r], jg))
+                rails_idle = rails.idle(x_tgt)
             if dirty:
                 # topology changed through a lock-up, an engagement or a disengagement
                 topo = _topology(J, cl_lk, g or acl_lk, rb, c_rigid, tf)
@@ -1077,15 +878,13 @@ class Plant:
         self.k = k
         self.t = k * dt
         self.omega_e, self.omega_p, self.omega_s, self.omega_w, self.theta_ds = we, wp, ws, ww, th
-        self.T_air, self.T_e, self.I_isc = T_air, T_e, I_isc
-        self.stalled, self.rev_cut = stalled, rev_cut
+        self.T_e = eng.T_e = T_e
         self.T_CL_cap, self.p_ACL = cap_cl, p_acl
         self.cl_locked, self.acl_locked, self.w_stuck = cl_lk, acl_lk, w_stuck
         self._m_cl, self._m_acl, self._m_w = m_cl, m_acl, m_w
         self._e_stuck, self._m_e = e_stuck, m_e
         self._tie = tie
         self.g_mech = g
-        self.x_12, self.x_34 = xr
         self.T_oil = T_oil
         self.T_CL = T_cl
         self.T_ACL = T_a
@@ -1102,4 +901,4 @@ class Plant:
         en.E_in = ke_pt - en.KE0_pt
         en.E_veh = ke_v - en.KE0_veh
         en.E_spring = pe - en.PE0
-        self._outputs(T_drv, T_max, T_min, interv)
+        self._outputs()
