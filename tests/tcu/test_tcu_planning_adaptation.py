@@ -2,10 +2,9 @@
 oil temperature, on every shipped vehicle with its derived calibration.
 
 The closed loop couples the TCU core and the plant in-process as test_tcu_closed_loop
-does. A pack whose friction differs from the nominal map is made here by the loop: the
-plant is asked for mu x the TCU's request and the TCU is shown the plant's capacity / mu
-(what the pressure says at nominal friction), which is an ACL transmitting mu times the
-torque its pressure reports."""
+does. A pack whose friction differs from the nominal map is the plant's tolerance
+``acl.mu_scale``: the actuator keeps the nominal map (ACL_TqActual is the nominal torque
+of the pressure), the pack transmits mu_scale times that."""
 from __future__ import annotations
 
 import math
@@ -18,6 +17,7 @@ from tcu.calibration import load_calibration
 from tcu.types import ShiftKind as K, ShiftPhase as P, TcuInputs
 
 from plant import model, params  # noqa: E402
+from plant.tolerances import Tolerances  # noqa: E402
 
 ROOT = Path(__file__).resolve().parents[2]
 RPM = math.pi / 30.0
@@ -76,11 +76,11 @@ def test_plan_caps_the_plateau_on_a_small_engine():
 
 
 # ------------------------------------------------------------------ closed loop
-def _inputs(p, mu: float) -> TcuInputs:
+def _inputs(p) -> TcuInputs:
     return TcuInputs(
         omega_e=p.omega_e, omega_p=p.omega_p, omega_s=p.omega_s, T_e=p.T_e, T_driver=p.T_e_driver,
         T_e_max=p.T_e_max, T_e_min=p.T_e_min, pedal=p.driver.pedal, x_12=p.x_12, x_34=p.x_34,
-        T_ACL_act=p.T_ACL_cap / mu, acl_state=p.acl_state, cl_state=p.cl_state, T_CL_cap=p.T_CL_cap,
+        T_ACL_act=p.T_ACL_cap, acl_state=p.acl_state, cl_state=p.cl_state, T_CL_cap=p.T_CL_cap,
         v_veh=p.v_veh, a_x=p.a_veh, brake_pressure=p.driver.brake_pressure,
         brake_switch=int(p.driver.brake_pressure > 0.5), engine_state=p.engine_state,
         interv_state=p.interv_state, T_oil=p.T_oil)
@@ -92,7 +92,7 @@ def run(name="reference_sedan", T=9.5, mu=1.0, corr=None, vehicle=None, **overri
     (from, to, kind, duration, aborted)."""
     cal = _cal(name, **overrides)
     veh = vehicle if vehicle is not None else params.load_vehicle(_vehicle_path(name))
-    p = model.Plant(veh, dt=0.001, gear=1, v0=0.0)
+    p = model.Plant(veh, dt=0.001, gear=1, v0=0.0, tolerances=Tolerances({"acl.mu_scale": mu}))
     s = core.initial_state(cal)
     if corr is not None:
         s.ad_corr = tuple(corr)
@@ -101,10 +101,10 @@ def run(name="reference_sedan", T=9.5, mu=1.0, corr=None, vehicle=None, **overri
         t = k * cal.cycle_time
         p.driver.pedal = 0.0 if t < 0.5 else 1.0
         p.advance(10)
-        o, s = core.step(_inputs(p, mu), s, cal)
+        o, s = core.step(_inputs(p), s, cal)
         c = p.cmd
         c.tq_req_type, c.tq_req_path, c.tq_req_value = o.tq_req_type, o.tq_req_path, o.tq_req_value
-        c.T_ACL_req, c.T_CL_req = o.T_ACL_req * mu, o.T_CL_req
+        c.T_ACL_req, c.T_CL_req = o.T_ACL_req, o.T_CL_req
         c.sleeve_target_12, c.sleeve_target_34, c.F_shift = o.sleeve_target_12, o.sleeve_target_34, o.F_shift
         if s.kind != K.NONE and cur is None:
             cur = [s.from_gear, s.target_gear, s.kind, t, False]
@@ -142,14 +142,16 @@ def test_adaptation_converges_from_25_percent_off_within_5_shifts(start):
     assert abs(learned[0] - 1.0) < abs(start - 1.0)      # moves toward the truth from the first
 
 
-def test_adaptation_learns_a_weaker_pack():
-    """The pack transmits 0.8 x its nominal torque (1 / 0.8 = a 25 % start error): the
-    gain in effect approaches 0.8 within 5 shifts."""
-    _, s, learned = run(mu=0.8)
-    _, s, more = run(mu=0.8, corr=s.ad_corr)
+@pytest.mark.parametrize("mu", [0.75, 1.25])
+def test_adaptation_learns_a_pack_25_percent_off_its_map(mu):
+    """acl.mu_scale 0.75 / 1.25: the gain in effect is within 3 % of it after 5 ACL
+    upshifts, and the upshifts after the first run are ACL shifts without abort."""
+    _, s, learned = run(mu=mu)
+    shifts, s, more = run(mu=mu, corr=s.ad_corr)
     learned += more
     assert len(learned) >= 5, learned
-    assert abs(learned[4] - 0.8) < 0.03, learned
+    assert abs(learned[4] - mu) < 0.03 * mu, learned
+    assert all(k == K.ACL_UP and not ab for a, b, k, d, ab in shifts if b == a + 1), shifts
 
 
 def test_adaptation_holds_still_when_the_truth_matches():
