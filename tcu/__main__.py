@@ -5,8 +5,8 @@
 
 It follows the plant's HIL_Sync (lockstep, default) or runs its own 10 ms clock
 (--realtime), and ends when the plant sends HIL_Sync RunState=STOP. It answers a UDS
-tester on 0x7E1/0x7DF (tcu.uds, docs/diag.md) and keeps its fault memory in the NVM file
-of ``--nvm PATH`` (a corrupt or foreign file: the defaults, DTC P0603-46 and one line on
+tester on 0x7E1/0x7DF (tcu.uds, docs/diag.md) and keeps its fault memory and what it
+learned (the ACL gain over oil temperature, tcu.adaptation) in the NVM file of ``--nvm PATH`` (a corrupt or foreign file: the defaults, DTC P0603-46 and one line on
 stderr; the run goes on). ``--xcp`` adds the XCP on CAN measurement and calibration
 slave (docs/xcp.md).
 
@@ -48,7 +48,8 @@ def build_parser() -> cli.ArgumentParser:
     p.add_argument("--first-timeout", type=cli.positive_float, default=None,
                    help="seconds to wait for the plant at the start (default 120)")
     p.add_argument("--nvm", default=None, metavar="PATH",
-                   help="NVM file (fault memory, tester-written identification; docs/diag.md); "
+                   help="NVM file (fault memory, tester-written identification, the learned ACL gain; "
+                   "docs/diag.md, docs/tcu.md); "
                    "default none: kept in RAM for this run only")
     p.add_argument("--xcp", action="store_true",
                    help="XCP on CAN slave for measurement and calibration (ids in dbc/xcp.py, docs/xcp.md)")
