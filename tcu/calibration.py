@@ -45,6 +45,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "wheel_radius": ("float", 0.1, 1.0, "m, R, rolling radius of the driven wheels"),
         "J_e": ("float", 0.01, 2.0, "kg m^2 engine + flywheel"),
         "J_p": ("float", 0.0001, 0.5, "kg m^2 primary shaft side"),
+        "mass": ("float", 300.0, 5000.0, "kg, m, vehicle mass with the wheels' inertia referred to the road "
+                 "(the ACL's push on the car while it fills the gap, eq. 22)"),
     },
     "engine": {
         "T_max": ("float", 10.0, 1000.0, "Nm, never request more (also when ECU limits are not valid)"),
@@ -119,6 +121,30 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "handover_tol": ("float", 0.0, 200.0, "Nm, |gear torque| (eq. 9) counted as unloaded"),
         "shaper_delay": ("floats:5", 0.0, 0.5, "s per gear shifted from: zero-vibration shaping of the ACL rise "
                          "(half of the driveline shuffle period; 0 = off)"),
+    },
+    "planning": {
+        "engine_margin": ("float", 0.0, 0.5, "share of engine.T_max kept free at either end of the engine's range "
+                          "for the synchronisation control (eq. 25, 26) when the ACL plateau is planned"),
+        "sync_time_max": ("float", 0.05, 2.0, "s, longest synchronisation the plan may stretch to when the engine "
+                          "cannot reach the target time (eq. 24)"),
+    },
+    "adaptation": {
+        "enable": ("bool", None, None, "learn the ACL gain from each ACL upshift's synchronisation (eq. 18)"),
+        "oil_points_C": ("floats:3", -40.0, 200.0, "degC, oil temperatures of the ACL gain map (rising: cold, "
+                         "warm, hot)"),
+        "acl_gain": ("floats:3", 0.3, 3.0, "ACL torque per nominal torque (from its pressure) at each oil point: "
+                     "the calibration's map, the learned correction multiplies it"),
+        "gain_min": ("float", 0.1, 1.0, "lowest learned correction accepted (outside: fault, back to 1)"),
+        "gain_max": ("float", 1.0, 5.0, "highest learned correction accepted (outside: fault, back to 1)"),
+        "rate": ("float", 0.0, 1.0, "largest change of the correction per shift"),
+        "weight": ("float", 0.0, 1.0, "share of a shift's measured error taken per shift"),
+        "deadband": ("float", 0.0, 0.5, "a measured error under this share moves nothing (the map holds still "
+                     "when it is right, against the measurement's own bias)"),
+        "plausible": ("float", 0.0, 2.0, "a shift whose measured gain differs from the map's by more than "
+                      "this share is ignored (and counted)"),
+        "min_torque": ("float", 0.0, 400.0, "Nm, least mean ACL torque in the window that gives a measurement"),
+        "min_time": ("float", 0.0, 1.0, "s, least synchronisation window that gives a measurement"),
+        "skip_time": ("float", 0.0, 0.5, "s, start of the synchronisation left out (transients)"),
     },
     "downshift": {
         "T_acl_min": ("float", 0.0, 400.0, "Nm, power downshift ACL plateau lower bound"),
@@ -269,6 +295,8 @@ class Calibration:
     launch: Any
     schedule: Any
     upshift: Any
+    planning: Any
+    adaptation: Any
     downshift: Any
     sync: Any
     motoring: Any
@@ -386,6 +414,9 @@ def _cross_checks(cal: Calibration) -> None:
         raise CalibrationError("launch.rpm_target_min", "must not exceed launch.rpm_target_max")
     if cal.sync.dw_rpm > cal.sleeve.engage_dw_max_rpm:
         raise CalibrationError("sync.dw_rpm", "must not exceed sleeve.engage_dw_max_rpm")
+    ad = cal.adaptation
+    if any(b <= a for a, b in zip(ad.oil_points_C, ad.oil_points_C[1:])):
+        raise CalibrationError("adaptation.oil_points_C", "must be strictly rising")
     if cal.engine.T_min >= cal.engine.T_max:
         raise CalibrationError("engine.T_min", "must be below engine.T_max")
 

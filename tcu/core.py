@@ -24,10 +24,10 @@ CLUTCH_CLOSE -> TORQUE_RESUME.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from typing import Callable
 
-from tcu import invariants, schedule, supervision
+from tcu import adaptation, invariants, planning, schedule, supervision
 from tcu.supervision import bit
 from tcu.types import (ClutchState, EngineState, FaultCode as F, Gear, MsgStatus, ShiftKind as K,
                        ShiftPhase as P, SleeveTarget as S, Strategy, TcuInputs, TcuOutputs,
@@ -225,28 +225,18 @@ def _start_shift(c: Ctx) -> None:
     s.kickdown = False
     lo, hi = c.sig.T_lo, c.sig.T_hi
     s.prev_tq_limit = clamp(min(c.inp.T_driver, c.inp.T_e), lo, hi)   # ramps start at the engine
+    adaptation.start(s)
     if kind in (K.ACL_UP, K.ACL_DOWN):
         _plan_acl_shift(c)
 
 
 def _plan_acl_shift(c: Ctx) -> None:
-    """ACL plateau from eq. 24 (the map of Fig. 7): for the target synchronisation time
-    dt the engine and ACL torques differ by dT = J*/dt * omega_s (tau_next - tau_i);
-    with the engine at the driver's torque the ACL takes T_drv - dT, clamped."""
-    s, cal, inp = c.s, c.cal, c.inp
-    sec = cal.upshift if s.kind == K.ACL_UP else cal.downshift
-    dT = cal.J_star / sec.sync_time * inp.omega_s * (cal.tau(s.target_gear) - cal.tau(s.from_gear))
-    T_drv = clamp(inp.T_driver, 0.0, c.sig.T_hi)
-    if dT > 0.0:
-        # downshift: the engine (at the driver's torque) exceeds the ACL by dT (eq. 23)
-        T_acl = min(T_drv - dT, c.sig.T_hi - dT)
-    else:
-        # upshift: Fig. 7 would keep the engine at T_drv and put T_drv - dT on the ACL;
-        # but the engine rises only slowly (air path) while it falls fast (spark path),
-        # so the ACL stays at the driver's torque and the engine dips by |dT| instead:
-        # at the end of the synchronisation it only has to come back to T_drv.
-        T_acl = min(T_drv - dT, T_drv)
-    s.T_acl_plateau = clamp(T_acl, sec.T_acl_min, sec.T_acl_max)
+    """ACL plateau and sync time from the car (tcu.planning: eq. 22-24, the map of Fig. 7
+    with the engine's range of the moment and a margin for the sync control)."""
+    s, inp = c.s, c.inp
+    p = planning.plan(c.cal, s.kind == K.ACL_UP, inp.omega_s, s.from_gear, s.target_gear,
+                      inp.T_driver, c.sig.T_lo, c.sig.T_hi)
+    s.T_acl_plateau, s.T_sync_plan = p.T_acl, p.sync_time
 
 
 def g_need_limp(c: Ctx) -> bool:
@@ -482,6 +472,8 @@ def a_shift_done(c: Ctx) -> None:
     s.time_since_shift = 0.0
     s.consecutive_aborts = 0
     s.faults_latched &= ~supervision.SHIFT_EVENT_MASK
+    if c.strategy() == Strategy.ACL_AMT:
+        adaptation.learn(s, c.cal, c.inp.T_oil)        # what the synchronisation showed
 
 
 def a_adopt_gear(c: Ctx) -> None:
@@ -662,6 +654,7 @@ def _enter(c: Ctx, phase: int) -> None:
         s.pid_i = 0.0
         s.pid_e_prev = 0.0
         s.pid_d = 0.0
+        adaptation.start(s)
     elif phase == P.ABORT:
         s.consecutive_aborts += 1
         s.time_since_shift = 0.0                 # a retry waits schedule.min_interval
@@ -789,7 +782,7 @@ def _sync_torque(c: Ctx) -> float:
     (sync.reference_ramp) or is (omega_p)_next itself."""
     s, cal, inp = c.s, c.cal, c.inp
     dt, k = cal.cycle_time, cal.sync
-    T_sync = (cal.upshift if s.kind == K.ACL_UP else cal.downshift).sync_time
+    T_sync = s.T_sync_plan
     w_next = inp.omega_s * cal.tau(s.target_gear)
     v = cal.vehicle
     wdot_next = inp.a_x / v.wheel_radius * v.final_ratio * cal.tau(s.target_gear)
@@ -1031,6 +1024,10 @@ def step(inputs: TcuInputs, state: TcuState, cal) -> tuple[TcuOutputs, TcuState]
     s.time_since_shift = min(s.time_since_shift + dt, 1.0e9)
     if s.kind != K.NONE:
         s.shift_time += dt
+    raw = inputs
+    s.acl_gain = g = adaptation.gain(cal, s.ad_corr, inputs.T_oil)
+    if g != 1.0:            # the core reasons in true ACL torque (tcu.adaptation)
+        inputs = replace(inputs, T_ACL_act=inputs.T_ACL_act * g)
     sig = _derive(inputs, s, cal)
     c = Ctx(inputs, s, cal, sig)
     supervision.evaluate(c)
@@ -1076,4 +1073,8 @@ def step(inputs: TcuInputs, state: TcuState, cal) -> tuple[TcuOutputs, TcuState]
     if out.tq_req_type != Q.NONE:
         s.prev_tq_limit = out.tq_req_value
     s.pedal_prev = inputs.pedal
+    if s.phase == P.SYNC and s.kind == K.ACL_UP:
+        adaptation.record(s, cal, s.sync_time, raw.T_e, raw.T_ACL_act, raw.omega_p)
+    if g != 1.0:            # the bus carries the nominal torque of the pressure
+        out = replace(out, T_ACL_req=min(out.T_ACL_req / g, cal.acl.T_cap))
     return out, s
