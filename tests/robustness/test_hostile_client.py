@@ -230,31 +230,46 @@ def _tcu_refusals(log: Path) -> dict[str, dict[str, int]]:
     return {}
 
 
-def test_a_hostile_client_changes_nothing(tmp_path):
+ATTEMPTS = 3
+"""A hostile client that lags (a busy machine) can land a copy carrying the counter the
+TCU expects next, which no 4-bit counter refuses: that attempt is run again, and only
+a clean attempt is judged; three lagging attempts fail the test (never a skip)."""
+
+
+def _hostile_run(tmp_path: Path, attempt: int):
     from canbus.hub import free_port
     from hil.runner import RunOptions, run
-    clean = tmp_path / "clean"
-    inproc.run(scn.load(SCENARIO), out=clean)
     port = free_port()
     hostile = Hostile(f"ws://127.0.0.1:{port}/")
     hostile.start()
+    out = tmp_path / f"hostile{attempt}"
     try:
-        res = run(RunOptions(scenario=SCENARIO, transport="hub", port=port, quiet=True,
-                             out=str(tmp_path / "hostile")))
+        res = run(RunOptions(scenario=SCENARIO, transport="hub", port=port, quiet=True, out=str(out)))
     finally:
         hostile.done.set()
         hostile.join(10)
     assert hostile.error is None, hostile.error
-    out = tmp_path / "hostile"
     assert res.code == 0, (res.message, (out / "plant.log").read_text()[-2000:])
+    return hostile, out
+
+
+def test_a_hostile_client_changes_nothing(tmp_path):
+    clean = tmp_path / "clean"
+    inproc.run(scn.load(SCENARIO), out=clean)
+    db = cantools.database.load_file(str(DBC_PATH))
+    lagged = []
+    for attempt in range(ATTEMPTS):
+        hostile, out = _hostile_run(tmp_path, attempt)
+        bad = _undetectable_copies(out / "trace.log", db, hostile.frames)
+        if not bad:
+            break
+        lagged.append(f"attempt {attempt + 1}: {len(bad)} copies, e.g. {bad[0]}")
+    else:
+        pytest.fail("the hostile client lagged in every attempt, so copies carried the counter due "
+                    f"next (no 4-bit counter can refuse them): {lagged}")
     sent = hostile.sent
     for kind in ("sync_replay", "sync_forged", "tcu_replay", "sensor_replay", "corrupt"):
         assert sent.get(kind, 0) >= 5, sent
-    db = cantools.database.load_file(str(DBC_PATH))
-    bad = _undetectable_copies(out / "trace.log", db, hostile.frames)
-    if bad:
-        pytest.skip(f"the hostile client lagged so far that {len(bad)} copies carried the counter "
-                    f"due next (no 4-bit counter can refuse them): {bad[:3]}")
     # the same run: the plant's truth byte for byte, the TCU's commands every cycle
     assert (out / "plant.csv").read_bytes() == (clean / "plant.csv").read_bytes()
     want, got = _tcu_commands(clean / "trace.log", db), _tcu_commands(out / "trace.log", db)
