@@ -34,6 +34,7 @@ class Coupling:
     relation: str                     # "eq" (must equal: derived), "le"/"ge" (must be <= / >=)
     unit: str
     why: str
+    rel_tol: float = 0.0              # "eq" within this relative band (a quantity a car varies in use)
 
 
 def _v(section: str, key: str) -> Callable[[Vehicle], Any]:
@@ -55,7 +56,8 @@ COUPLED: tuple[Coupling, ...] = (
              "ceiling of every torque request: a lower one cuts the engine in every handover"),
     Coupling("vehicle.mass", "vehicle.mass_kg + vehicle.J_wheels / vehicle.wheel_radius_m^2",
              lambda v: v.vehicle.mass_kg + v.vehicle.J_wheels / v.vehicle.wheel_radius_m ** 2, "eq", "kg",
-             "the ACL's push on the car in the gap (eq. 22), which the sync plan must follow"),
+             "the ACL's push on the car in the gap (eq. 22), which the sync plan must follow; a loaded "
+             "car weighs more than its nominal mass, so within 40 % it agrees", rel_tol=0.4),
     Coupling("engine.idle_rpm", "engine.idle_rpm", _v("engine", "idle_rpm"), "eq", "rpm",
              "idle speed assumed when the ECU sends none"),
     Coupling("engine.response_time", "engine.tau_air_s", _v("engine", "tau_air_s"), "eq", "s",
@@ -94,7 +96,8 @@ class Mismatch:
         elif isinstance(cv, (list, tuple)) and not isinstance(vv, (list, tuple)):
             bad = [x for x in cv if not _agrees(c, x, vv)]
             cv = bad[0] if bad else cv
-        return f"{ck} = {_show(cv)}{unit} {rel} the vehicle's {vk} = {_show(vv)}{unit}"
+        band = f" (beyond +-{c.rel_tol:.0%})" if c.rel_tol else ""
+        return f"{ck} = {_show(cv)}{unit} {rel} the vehicle's {vk} = {_show(vv)}{unit}{band}"
 
 
 def _show(v: Any) -> str:
@@ -110,15 +113,18 @@ def _cal_value(cal: Calibration, key: str) -> Any:
     return getattr(getattr(cal, sec), k)
 
 
-def _close(a: float, b: float) -> bool:
-    return math.isclose(float(a), float(b), rel_tol=REL_TOL, abs_tol=1e-12)
+def _close(a: float, b: float, rel_tol: float = REL_TOL) -> bool:
+    return math.isclose(float(a), float(b), rel_tol=max(rel_tol, REL_TOL), abs_tol=1e-12)
 
 
-def _agrees(c: Coupling, cv: Any, vv: Any) -> bool:
+def _agrees(c: Coupling, cv: Any, vv: Any, strict: bool = False) -> bool:
+    """Whether the calibration's value ``cv`` fits the vehicle's ``vv``; ``strict``: an
+    "eq" key exactly (what a derived calibration writes), else within its rel_tol."""
     if c.relation == "eq":
+        tol = REL_TOL if strict else c.rel_tol
         if isinstance(vv, (list, tuple)):
-            return len(cv) == len(vv) and all(_close(a, b) for a, b in zip(cv, vv))
-        return _close(cv, vv)
+            return len(cv) == len(vv) and all(_close(a, b, tol) for a, b in zip(cv, vv))
+        return _close(cv, vv, tol)
     values = cv if isinstance(cv, (list, tuple)) else (cv,)
     if c.relation == "le":
         return all(x <= vv or _close(x, vv) for x in values)
@@ -192,7 +198,7 @@ def derive(vehicle: Vehicle, base_text: str, base_src: str, header: str = "") ->
         raise DeriveError(f"base calibration {base_src}: {e}") from None
     for c in COUPLED:
         value = c.value(vehicle)
-        if c.relation != "eq" or _agrees(c, _cal_value(base, c.cal_key), value):
+        if c.relation != "eq" or _agrees(c, _cal_value(base, c.cal_key), value, strict=True):
             continue                         # keys that agree keep their text
         sec, _, key = c.cal_key.partition(".")
         value = [float(x) for x in value] if isinstance(value, (list, tuple)) else float(value)

@@ -249,7 +249,11 @@ class ReceiverModel:
                                  {m: self.status(m, now) for m in RX_MESSAGES})
 
 
-def _close(a: float, b: float) -> bool:
+def _close(a, b) -> bool:
+    """Equal within float rounding; a tuple field (the four wheel speeds) element by element."""
+    if isinstance(a, tuple) or isinstance(b, tuple):
+        return (isinstance(a, tuple) and isinstance(b, tuple) and len(a) == len(b)
+                and all(_close(x, y) for x, y in zip(a, b)))
     return a == b or math.isclose(a, b, rel_tol=1e-9, abs_tol=1e-6)
 
 

@@ -85,7 +85,8 @@ def calibration_md() -> str:
             if name in coupled:
                 c = coupled[name]
                 rel = {"eq": "=", "le": "<=", "ge": ">="}[c.relation]
-                meaning += f" (*coupled*: {rel} the vehicle file's `{c.vehicle_key}`)"
+                band = f" within {c.rel_tol:.0%}" if c.rel_tol else ""
+                meaning += f" (*coupled*: {rel} the vehicle file's `{c.vehicle_key}`{band})"
             L.append(f"| `{name}` | {kind} | {_md_cell(unit)} | {rng} | {_md_cell(_num(table.get(k, '-')))} | "
                      f"{_md_cell(meaning)} |")
         L.append("")

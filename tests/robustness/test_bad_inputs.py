@@ -125,7 +125,7 @@ FILES: dict[str, dict[str, tuple]] = {
         "value_table": (_sub(DBC, '16 "LIMP" ;', '16 "LIMPHOME" ;'),
                         ["TCU_Status.ShiftPhase value table: value 16: expected 'LIMP', found 'LIMPHOME'"]),
         "many_problems": (_all_data_ids_plus_one(DBC), ["HIL_Sync E2EDataID: expected 16, found 17",
-                                                        "... and 6 more"]),
+                                                        f"... and {len(contract.MESSAGES) - contract.MAX_LISTED} more"]),
         "huge_start_bit": (_sub(DBC, "SG_ PedalPosition : 16|8@1+", "SG_ PedalPosition : 4294967295|8@1+"),
                            ["signal PedalPosition at start bit 4294967295", "outside any CAN frame"]),
         "zero_scale": (_sub(DBC, "SG_ FaultCode : 32|8@1+ (1,0)", "SG_ FaultCode : 32|8@1+ (0,0)"),
@@ -388,10 +388,10 @@ def test_contract_error_is_a_codec_error_with_every_problem(files):
         Codec(path)
     e = exc.value
     assert isinstance(e, CodecError) and isinstance(e, ValueError)
-    assert len(e.problems) == 9 and all("E2EDataID" in p for p in e.problems)
+    assert len(e.problems) == len(contract.MESSAGES) and all("E2EDataID" in p for p in e.problems)
     text = str(e)
     assert "\n" not in text and text.startswith(f"{path} does not match the bus contract")
-    assert text.count("E2EDataID: expected") == contract.MAX_LISTED and text.endswith("... and 6 more")
+    assert text.count("E2EDataID: expected") == contract.MAX_LISTED and text.endswith(f"... and {len(contract.MESSAGES) - contract.MAX_LISTED} more")
 
 
 def test_check_contract_false_loads_a_mismatched_dbc(files):
