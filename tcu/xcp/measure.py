@@ -47,7 +47,7 @@ ENUMS = {
 _UNITS = (  # (prefix or exact name, unit), first match wins
     ("omega_", "rad/s"), ("idle_speed_target", "rad/s"), ("dw0", "rad/s"), ("pid_e_prev", "rad/s"),
     ("T_", "Nm"), ("tq_req_value", "Nm"), ("prev_tq_", "Nm"), ("pid_", "Nm"), ("acl_ramp", "Nm"),
-    ("prev_T_", "Nm"), ("x_", "m"), ("v_veh", "m/s"), ("a_x", "m/s^2"), ("brake_pressure", "bar"),
+    ("prev_T_", "Nm"), ("x_", "m"), ("v_veh", "m/s"), ("v_wheels", "m/s"), ("a_x", "m/s^2"), ("brake_pressure", "bar"),
     ("F_shift", "N"), ("pedal_rate", "1/s"), ("pedal", "1"), ("pedal_prev", "1"),
 )
 
@@ -71,6 +71,7 @@ class Variable:
     size: int
     unit: str
     enum: str | None
+    index: int | None = None   # an element of a tuple field (the four wheel speeds): field_0 ...
 
     @property
     def address(self) -> int:
@@ -90,13 +91,17 @@ def layout() -> list[Variable]:
     for group, cls in GROUPS:
         proto = cls()
         for f in dataclasses.fields(cls):
-            dt = _dtype(getattr(proto, f.name))
-            if dt == "i32" and f.name in U8_FIELDS:
-                dt = "u8"
-            size = 4 if dt != "u8" else 1
-            out.append(Variable(f"{group}.{f.name}", group, f.name, dt, off, size,
-                                unit_of(f.name) if dt == "f32" else "", ENUMS.get(f.name)))
-            off += 4
+            default = getattr(proto, f.name)
+            items = list(enumerate(default)) if isinstance(default, tuple) else [(None, default)]
+            for i, d in items:
+                dt = _dtype(d)
+                if dt == "i32" and f.name in U8_FIELDS:
+                    dt = "u8"
+                size = 4 if dt != "u8" else 1
+                name = f"{group}.{f.name}" if i is None else f"{group}.{f.name}_{i}"
+                out.append(Variable(name, group, f.name, dt, off, size,
+                                    unit_of(f.name) if dt == "f32" else "", ENUMS.get(f.name), i))
+                off += 4
     return out
 
 
@@ -123,7 +128,8 @@ def pack(inputs: TcuInputs | None, outputs: TcuOutputs | None, state: TcuState |
     recs = {"in": inputs if inputs is not None else TcuInputs(),
             "out": outputs if outputs is not None else TcuOutputs(),
             "state": state if state is not None else TcuState()}
-    values = [getattr(recs[v.group], v.field) for v in VARIABLES]
+    values = [getattr(recs[v.group], v.field) if v.index is None else getattr(recs[v.group], v.field)[v.index]
+              for v in VARIABLES]
     try:
         return _STRUCT.pack(*values)
     except (struct.error, OverflowError, TypeError, ValueError):

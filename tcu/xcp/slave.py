@@ -72,10 +72,11 @@ RES_CALPAG, RES_DAQ, RES_STIM, RES_PGM = 0x01, 0x04, 0x08, 0x10
 MAX_CTO, MAX_DTO = xcp_ids.MAX_CTO, xcp_ids.MAX_DTO
 COMM_MODE_BASIC = 0x40 | 0x80          # Intel byte order, byte granularity, slave block mode, optional
 MAX_DAQ = 4                           # DAQ lists
-MAX_ODT_TOTAL = 10
-"""ODTs over all lists: one DTO frame each per 10 ms event. 10 frames of 135 bits
-(worst-case stuffing) every 10 ms are 27 % of 500 kbit/s on top of the DBC's 23 %:
-the bus stays <= 50 % whatever a master configures (docs/xcp.md, Bus load)."""
+MAX_ODT_TOTAL = 9
+"""ODTs over all lists: one DTO frame each per 10 ms event. 9 frames of 135 bits
+(worst-case stuffing) every 10 ms are 24.3 % of 500 kbit/s on top of the DBC's 25.65 %
+(with ESP_WheelSpeeds): the bus stays <= 50 % whatever a master configures
+(docs/xcp.md, Bus load); the 20-signal DAQ of tools/xcp_demo.py needs 9."""
 MAX_ODT_ENTRIES = 7                   # per ODT: one byte each at least
 MAX_ODT_ENTRY_SIZE = MAX_DTO - 1
 TIMESTAMP_SIZE = 4                    # DWORD
