@@ -14,8 +14,9 @@ Definitions (the issue leaves them open; they are stated here once):
     (HANDOVER .. NEUTRAL, ABORT); it starts at its first such cycle and ends at the
     first cycle back in DRIVE (or any non-shift phase);
   - gearless: plant gear_engaged == 0 (no dog clutch engaged) within the shift;
-  - peak jerk: the largest |da/dt| within the shift, da/dt by central differences of the
-    10 ms acceleration after a 50 ms moving average;
+  - peak jerk: the largest |da/dt| within the shift of the vehicle's longitudinal
+    acceleration (plant.csv a_mps2, the truth; the bus LongAccel without it), da/dt by
+    central differences of the 10 ms samples after a 50 ms centred moving average;
   - engage slip: the speed difference across the synchroniser of the target gear,
     |n_p / tau_to - n_s| [rpm, secondary-shaft side, where the sleeve turns], when the
     sleeve reaches blocker-ring contact: the value of the plant's ``blocker`` (or
@@ -53,9 +54,13 @@ JERK_SMOOTH_SAMPLES = 5              # 50 ms moving average before differentiati
 REFERENCE_TAU = (3.80, 2.06, 1.36, 1.03, 0.79)
 REFERENCE_X_BLOCKER_MM = 3.0
 
-# targets of the full-acceleration test (issue 5, point 6)
+# targets of the full-acceleration test (issue 5, point 6; duration 0.6 -> 0.8 s and the
+# jerk by issue 16, point 7: a jerk-limited step each way costs time)
 TARGET_ACL_MIN_ACCEL_MPS2 = 0.7
-TARGET_UPSHIFT_MAX_S = 0.6
+TARGET_UPSHIFT_MAX_S = 0.8
+TARGET_JERK_FULL_MPS3 = 15.0         # full-throttle upshifts (pedal >= FULL_THROTTLE at the start)
+TARGET_JERK_PART_MPS3 = 10.0         # part-load upshifts
+FULL_THROTTLE = 0.9
 TARGET_ENGAGE_SLIP_MAX_RPM = 30.0
 TARGET_CONVENTIONAL_MAX_ACCEL_MPS2 = 0.0
 
@@ -220,6 +225,7 @@ def _measure(shift: dict[str, Any], truth: dict[str, np.ndarray] | None, trace: 
     if truth is not None:
         shift["n_e_start_rpm"] = round(float(truth["n_e_rpm"][i_start]), 0)
         pedal, brake = float(truth["pedal"][i_start]), float(truth["brake_bar"][i_start])
+        shift["pedal"] = round(pedal, 3)
         shift["load"] = "braking" if brake > 0.5 else ("power_on" if pedal > 0.05 else "coast")
     gearless = w & (gear == 0)
     if gearless.any():
@@ -325,11 +331,16 @@ def check_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
         strat = s.get("strategy", "acl")
         a_min = s.get("min_accel_gearless_mps2")
         if strat == "acl":
-            checks.append(_check(name, "gearless accel min >= 0.7 m/s^2", a_min,
-                                 a_min is not None and a_min >= TARGET_ACL_MIN_ACCEL_MPS2))
+            full = s.get("pedal") is None or s["pedal"] >= FULL_THROTTLE
+            if full:
+                checks.append(_check(name, "gearless accel min >= 0.7 m/s^2", a_min,
+                                     a_min is not None and a_min >= TARGET_ACL_MIN_ACCEL_MPS2))
             d = s["duration_s"]
-            checks.append(_check(name, "handover to end of release <= 0.6 s", d,
+            checks.append(_check(name, "handover to end of release <= 0.8 s", d,
                                  s["complete"] and d <= TARGET_UPSHIFT_MAX_S))
+            j, j_max = s.get("peak_jerk_mps3"), (TARGET_JERK_FULL_MPS3 if full else TARGET_JERK_PART_MPS3)
+            checks.append(_check(name, f"peak jerk <= {j_max:g} m/s^3 ({'full throttle' if full else 'part load'})",
+                                 j, j is not None and j <= j_max))
         else:
             checks.append(_check(name, f"{strat}: gearless accel falls to <= 0 m/s^2", a_min,
                                  a_min is not None and a_min <= TARGET_CONVENTIONAL_MAX_ACCEL_MPS2))

@@ -45,6 +45,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "wheel_radius": ("float", 0.1, 1.0, "m, R"),
         "J_e": ("float", 0.01, 2.0, "kg m^2 engine + flywheel"),
         "J_p": ("float", 0.0001, 0.5, "kg m^2 primary shaft side"),
+        "mass": ("float", 100.0, 10000.0, "kg, vehicle mass plus the wheels' inertia / R^2 (the TCU's model: "
+                 "jerk limits, predicted acceleration)"),
     },
     "engine": {
         "T_max": ("float", 10.0, 1000.0, "Nm, never request more (also when ECU limits are not valid)"),
@@ -119,6 +121,15 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "handover_tol": ("float", 0.0, 200.0, "Nm, |gear torque| (eq. 9) counted as unloaded"),
         "shaper_delay": ("floats:5", 0.0, 0.5, "s per gear shifted from: zero-vibration shaping of the ACL rise "
                          "(half of the driveline shuffle period; 0 = off)"),
+    },
+    "comfort": {
+        "pedal_points": ("floats:*", 0.0, 1.0, "pedal breakpoints of jerk_max"),
+        "jerk_max": ("floats:*", 1.0, 200.0, "m/s^3, longitudinal jerk every torque trajectory of a shift "
+                     "(handover, release, torque recovery, abort, clutch closing) is planned for, per pedal point"),
+        "gear_factor": ("floats:5", 0.1, 10.0, "jerk_max factor per gear the torque moves in (the handover: the "
+                        "gear shifted from; the release: the gear shifted into)"),
+        "release_shaper_delay": ("floats:5", 0.0, 0.5, "s per gear shifted into: zero-vibration shaping of "
+                                 "the release and torque recovery (half a shuffle period; 0 = off)"),
     },
     "downshift": {
         "T_acl_min": ("float", 0.0, 400.0, "Nm, power downshift ACL plateau lower bound"),
@@ -254,6 +265,7 @@ class Calibration:
     schedule: Any
     upshift: Any
     downshift: Any
+    comfort: Any
     sync: Any
     motoring: Any
     amt: Any
@@ -341,6 +353,12 @@ def _cross_checks(cal: Calibration) -> None:
     for i in range(n):
         if s.downshift_rpm[i] >= s.upshift_rpm[i]:
             raise CalibrationError(f"schedule.downshift_rpm[{i}]", "must be below schedule.upshift_rpm at the same pedal")
+    cf = cal.comfort
+    if len(cf.jerk_max) != len(cf.pedal_points):
+        raise CalibrationError("comfort.jerk_max", f"must have as many entries as comfort.pedal_points "
+                               f"({len(cf.pedal_points)})")
+    if any(cf.pedal_points[i] >= cf.pedal_points[i + 1] for i in range(len(cf.pedal_points) - 1)):
+        raise CalibrationError("comfort.pedal_points", "must be strictly increasing")
     if s.kickdown_release >= s.kickdown_pedal:
         raise CalibrationError("schedule.kickdown_release", "must be below schedule.kickdown_pedal")
     sl = cal.sleeve

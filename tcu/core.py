@@ -146,6 +146,53 @@ def torque_limits(inp: TcuInputs, cal) -> tuple[float, float]:
     return lo, hi
 
 
+# ------------------------------------------------ jerk-limited torque trajectories
+# (issue 16, point 1). Every torque ramp of a shift is planned from the longitudinal
+# jerk it gives: a wheel torque W changing at dW/dt moves the car at
+# jerk = dW/dt * tau_f / (R m_eq), with m_eq = m + J* (tau tau_f / R)^2 the mass the
+# wheels drive while the engine is coupled through gear tau (J* = J_e + J_p, sec. 5.1).
+# W is referred to the primary side: W = T_g tau_gear + T_ACL tau_V (eq. 5).
+def m_eq(cal, gear: int) -> float:
+    """kg, equivalent translational mass with the engine coupled through gear (0: none)."""
+    v = cal.vehicle
+    k = cal.tau(gear) * v.final_ratio / v.wheel_radius
+    return v.mass + cal.J_star * k * k
+
+
+def jerk_max(c: Ctx, gear: int = 0) -> float:
+    """m/s^3, the calibrated jerk limit at this pedal (load), times the gear's factor."""
+    cf = c.cal.comfort
+    k = cf.gear_factor[gear - 1] if 1 <= gear <= 5 else 1.0
+    return k * schedule.interp(cf.pedal_points, cf.jerk_max, c.inp.pedal)
+
+
+def trajectory_time(c: Ctx, dW: float, gear: int) -> float:
+    """s a change dW [Nm, primary side times ratio] of wheel torque takes at jerk_max."""
+    v = c.cal.vehicle
+    return abs(dW) * v.final_ratio / (v.wheel_radius * jerk_max(c, gear) * m_eq(c.cal, gear))
+
+
+def jerk_rate(c: Ctx, gear: int, d_tau: float) -> float:
+    """Nm/s of a torque acting through the ratio d_tau that keeps the jerk at jerk_max
+    (no limit, 1e9 Nm/s, when the torque does not reach the wheels: d_tau = 0)."""
+    v = c.cal.vehicle
+    if d_tau == 0.0:
+        return 1.0e9
+    return jerk_max(c, gear) * m_eq(c.cal, gear) * v.wheel_radius / (v.final_ratio * abs(d_tau))
+
+
+def shaped_progress(t: float, T: float, delay: float) -> float:
+    """0..1 along a ramp of duration T, zero-vibration shaped: half of it starts at once,
+    half delay later (delay = half a shuffle period cancels that mode; 0 = a plain ramp).
+    Its steepest slope is 1/T, so the shaping never raises the jerk."""
+    a = min(t / T, 1.0) if T > 0.0 else 1.0
+    if delay <= 0.0:
+        return a
+    b = min(max(t - delay, 0.0) / T, 1.0) if T > 0.0 else (1.0 if t >= delay else 0.0)
+    return 0.5 * (a + b)
+
+
+
 def _derive(inp: TcuInputs, s: TcuState, cal) -> Sig:
     sl = cal.sleeve
     x12, x34 = inp.x_12 / MM, inp.x_34 / MM
@@ -678,6 +725,10 @@ def _enter(c: Ctx, phase: int) -> None:
             s.prev_T_CL_req = max(s.prev_T_CL_req, c.conv().cl_close_start)
     elif phase == P.DRIVE:
         s.kind = K.NONE
+    elif phase == P.HANDOVER:
+        _plan_handover(c)
+    elif phase == P.RELEASE:
+        _plan_release(c)
 
 
 # ------------------------------------------------------------------ phase outputs
@@ -751,21 +802,63 @@ def o_handover(c: Ctx, o: Out) -> None:
     if s.from_gear == 5:                      # the locked ACL is the gear: slip it to the plateau
         _acl(c, o, s.T_acl_plateau, sec.acl_ramp_down)
         return
-    # eq. 9: the gear is unloaded when T_ACL = T_e - J* omega_dot
-    T_unload = c.T_drv() - cal.J_star * c.sig.wdot_p
-    s.T_acl_ho = clamp(T_unload, 0.0, s.T_acl_plateau)
-    d = sec.shaper_delay[s.from_gear - 1]
-    if d > 0.0:
-        # zero-vibration shaper: half the ramp now, half delayed by half a shuffle period
-        t = s.phase_time + dt
-        shaped = 0.5 * min(sec.acl_ramp_up * t, s.T_acl_ho) + \
-            0.5 * min(sec.acl_ramp_up * max(t - d, 0.0), s.T_acl_ho)
-        _acl(c, o, shaped, sec.acl_ramp_up)
-    else:
-        _acl(c, o, s.T_acl_ho, sec.acl_ramp_up)
+    # eq. 9: the gear is unloaded when T_ACL = T_e - J* omega_dot. One jerk-limited
+    # trajectory (planned at entry, _plan_handover) moves the ACL 0 -> T_acl_ho and the
+    # engine T_e0 -> T_e1: the gear torque falls linearly to 0. Then eq. 9 on the measured
+    # omega_dot corrects what the plan missed, at the jerk limit.
+    p = shaped_progress(s.phase_time + dt, s.traj_time, sec.shaper_delay[s.from_gear - 1])
+    if p < 1.0:
+        _acl(c, o, p * s.T_acl_ho, sec.acl_ramp_up)
+        _tq(o, Q.EXACT, s.traj_T0 + p * (s.traj_T1 - s.traj_T0))
+        return
+    s.T_acl_ho = clamp(c.T_drv() - cal.J_star * c.sig.wdot_p, 0.0, s.T_acl_plateau)
     T_eng = clamp(s.T_acl_ho + cal.J_star * c.sig.wdot_p, c.sig.T_lo, c.sig.T_hi)
+    i = cal.tau(s.from_gear)
+    _acl(c, o, s.T_acl_ho, min(sec.acl_ramp_up, jerk_rate(c, s.from_gear, i - cal.tau(5))))
     start = s.prev_tq_value if s.prev_tq_type != Q.NONE else s.prev_tq_limit
-    _tq(o, Q.EXACT, ramp(start, T_eng, sec.tq_ramp_down, dt))
+    _tq(o, Q.EXACT, ramp(start, T_eng, min(sec.tq_ramp_down, jerk_rate(c, s.from_gear, i)), dt))
+
+
+def gap_accel(c: Ctx, T_acl: float) -> float:
+    """m/s^2 predicted with no gear engaged and the ACL transmitting T_acl through 5th
+    (the road load is left out: the plan only needs the size of the step)."""
+    v = c.cal.vehicle
+    return T_acl * c.cal.tau(5) * v.final_ratio / v.wheel_radius / m_eq(c.cal, 0)
+
+
+def _plan_handover(c: Ctx) -> None:
+    """Plan the handover: the end state (ACL T_acl_ho, engine T_e1 = T_acl_ho + J* omega_dot
+    at the gap's predicted acceleration: eq. 9 with the gear unloaded) and the duration from
+    the wheel-torque step at jerk_max, W = T_e tau_i - T_ACL (tau_i - tau_V) with the engine's
+    inertia in m_eq."""
+    s, cal = c.s, c.cal
+    s.traj_T0 = s.prev_tq_limit
+    if not 1 <= s.from_gear <= 4:
+        s.traj_time = 0.0
+        return
+    v, i = cal.vehicle, cal.tau(s.from_gear)
+    T_ho = s.T_acl_plateau
+    for _ in range(2):                       # J* omega_dot at the gap acceleration of T_ho
+        Jw1 = cal.J_star * gap_accel(c, T_ho) / v.wheel_radius * v.final_ratio * i
+        T_ho = clamp(c.T_drv() - Jw1, 0.0, s.T_acl_plateau)
+    s.T_acl_ho = T_ho
+    s.traj_T1 = clamp(T_ho + Jw1, c.sig.T_lo, c.sig.T_hi)
+    dW = s.traj_T0 * i - (s.traj_T1 * i - T_ho * (i - cal.tau(5)))
+    s.traj_time = trajectory_time(c, dW, s.from_gear)
+
+
+def _plan_release(c: Ctx) -> None:
+    """Duration of the release and torque recovery: W rises from the ACL's share plus the
+    new gear's to the driver's torque through the new gear alone."""
+    s, cal = c.s, c.cal
+    s.traj_T0 = s.prev_tq_value if s.prev_tq_type != Q.NONE else c.T_drv()
+    s.traj_acl0 = s.acl_ramp
+    g = s.target_gear
+    if g == 5:
+        dW = (c.T_drv() - s.traj_T0) * cal.tau(5)
+    else:
+        dW = (c.T_drv() - s.traj_T0) * cal.tau(g) + s.traj_acl0 * (cal.tau(g) - cal.tau(5))
+    s.traj_time = trajectory_time(c, dW, g)
 
 
 def o_disengage(c: Ctx, o: Out) -> None:
@@ -836,12 +929,23 @@ def o_engage(c: Ctx, o: Out) -> None:
 
 
 def o_release(c: Ctx, o: Out) -> None:
+    """ACL down and engine back to the driver along one jerk-limited trajectory."""
     s, cal = c.s, c.cal
     o.T_CL = cal.clutch.T_full
     _hold_gear(c, o, s.target_gear)
-    if s.target_gear != 5:
-        _acl(c, o, 0.0, cal.upshift.acl_ramp_down)
-    _tq_ramp_to_driver(c, o, cal.upshift.tq_ramp_up)
+    g = s.target_gear
+    d = cal.comfort.release_shaper_delay[g - 1] if 1 <= g <= 5 else 0.0
+    t = s.phase_time + cal.cycle_time
+    p = shaped_progress(t, s.traj_time, d)
+    if g != 5:
+        # the ACL request runs acl.lead_time ahead on the planned trajectory (a pure time
+        # advance cancels the pressure lag of a known trajectory; a derivative lead on a
+        # falling ramp would fall below it)
+        o.T_ACL = (1.0 - shaped_progress(t + cal.acl.lead_time, s.traj_time, d)) * s.traj_acl0
+    if p >= 1.0:
+        _tq(o, Q.NONE, 0.0, TqReqPath.SLOW)
+    else:
+        _tq(o, Q.EXACT, s.traj_T0 + p * (c.T_drv() - s.traj_T0))
 
 
 def _tq_cut(c: Ctx, o: Out) -> None:
@@ -965,7 +1069,8 @@ def o_abort(c: Ctx, o: Out) -> None:
     g = c.sig.gear_meas if 1 <= c.sig.gear_meas <= 4 else 0
     if g == 0 and 1 <= s.from_gear <= 4 and c.dw_rpm(s.from_gear) <= cal.sleeve.engage_dw_max_rpm:
         g = s.from_gear
-    _acl(c, o, 0.0, cal.upshift.acl_ramp_down)
+    gj = g if g else 5
+    _acl(c, o, 0.0, min(cal.upshift.acl_ramp_down, jerk_rate(c, gj, cal.tau(gj) - cal.tau(5))))
     keep = g != 0 and c.sig.engine_running and inp.omega_e >= cal.launch.open_rpm * RPM
     if g != 0:
         o.rails(_rails_select(c, g), cal.sleeve.F_engage)
@@ -973,7 +1078,7 @@ def o_abort(c: Ctx, o: Out) -> None:
         o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_disengage)
     if keep and c.engaged(g):
         o.T_CL = ramp(s.prev_T_CL_req, cal.clutch.T_full, cal.launch.cl_ramp, dt)
-        _tq_ramp_to_driver(c, o, cal.upshift.tq_ramp_up, Q.LIMIT_DOWN)
+        _tq_ramp_to_driver(c, o, min(cal.upshift.tq_ramp_up, jerk_rate(c, g, cal.tau(g))), Q.LIMIT_DOWN)
     else:
         o.T_CL = 0.0 if not keep else ramp(s.prev_T_CL_req, 0.0, cal.amt.cl_open_ramp, dt)
         _tq(o, Q.LIMIT_DOWN, clamp(cal.amt.cut_torque, c.sig.T_lo, c.sig.T_hi))

@@ -142,6 +142,10 @@ class TcuState:
     pid_i: float = 0.0              # Nm PID integrator
     pid_e_prev: float = 0.0         # rad/s previous error
     pid_d: float = 0.0              # Nm filtered derivative term
+    traj_T0: float = 0.0            # Nm engine torque at the start of a torque trajectory (handover, release)
+    traj_acl0: float = 0.0          # Nm ACL torque at the start of the release
+    traj_T1: float = 0.0            # Nm engine torque planned for the end of the handover
+    traj_time: float = 0.0          # s duration of the jerk-limited trajectory of the phase
     exiting: bool = False           # MOTORING_ASSIST: ramping the ACL back down
     # memory of the previous outputs (ramps start from them)
     prev_T_ACL_req: float = 0.0

@@ -52,6 +52,7 @@ def _write_run(d, n=250):
             row["E_ACL_J"] = 10.0 * k
             row["E_CL_J"] = 1.0 * k
             row["v_kph"] = 30.0
+            row["pedal"] = 1.0                   # full throttle: the full-load targets apply
             cw.writerow([row[c] for c in TRUTH_COLUMNS])
     (d / "events.json").write_text(json.dumps({
         "scenario": "synthetic", "tau": [3.8, 2.06, 1.36, 1.03, 0.79], "x_blocker_mm": 3.0,
@@ -91,7 +92,9 @@ def test_report_fields_and_targets(tmp_path):
     assert r["sim_time_s"] == pytest.approx(2.5)
     by = {c["target"]: c for c in r["targets"]}
     assert by["gearless accel min >= 0.7 m/s^2"]["pass"]
-    assert not by["handover to end of release <= 0.6 s"]["pass"]     # 0.70 s
+    assert by["handover to end of release <= 0.8 s"]["pass"]     # 0.70 s (the target was 0.6 s before issue 16)
+    # the acceleration steps 2.0 -> 1.1 m/s^2 within 10 ms: far over the full-throttle jerk target
+    assert s["peak_jerk_mps3"] > 15.0 and not by["peak jerk <= 15 m/s^3 (full throttle)"]["pass"]
     md = (tmp_path / "report.md").read_text()
     assert "| 1 | 1->2 | upshift |" in md and "FAIL" in md
     assert json.loads((tmp_path / "report.json").read_text())["shifts"][0]["to_gear"] == 2

@@ -95,7 +95,7 @@ def test_full_throttle_acl_upshifts_1_2_3_4(full_acl):
     for (tgt, t0, dur, a_gap, rpm, dw), a_min in zip(sh[:3], gap_minima(log)):
         assert a_min >= 0.7, f"gearless acceleration down to {a_min:.2f} m/s^2 in the upshift to {tgt}"
         assert 3450 <= rpm <= 3600, f"upshift to {tgt} at {rpm:.0f} rpm"
-        assert dur is not None and dur <= 0.6, f"upshift to {tgt} took {dur:.2f} s"
+        assert dur is not None and dur <= 0.8, f"upshift to {tgt} took {dur:.2f} s"
         assert a_gap >= 0.7, f"gearless acceleration {a_gap:.2f} m/s^2 in the upshift to {tgt}"
         assert dw <= 30.0, f"engagement at {dw:.1f} rpm"
     assert not [e for e in p.events if e.kind in ("clash", "stall", "unlock_tieup")]
