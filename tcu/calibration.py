@@ -155,6 +155,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "pedal_max": ("float", 0.0, 1.0, "pedal under which the driver has lifted off"),
         "speed_min": ("float", 0.0, 100.0, "m/s, no assist under this"),
         "gear_min": ("int", 1, 4, "lowest gear with assist"),
+        "decel_min": ("float", 0.0, 5.0, "m/s^2, assist only if it adds at least this deceleration (pays for its heat)"),
+        "decel_per_kw_min": ("float", 0.0, 10.0, "m/s^2 per kW of ACL heat under which the assist does not pay"),
     },
     "amt": {
         "cut_torque": ("float", -500.0, 100.0, "Nm, engine torque limit in the gap (MT: lift-off, clamped to motoring)"),

@@ -328,7 +328,21 @@ def g_tip_out(c: Ctx) -> bool:
     return (m.enable and c.strategy() == Strategy.ACL_AMT and not c.abort_req
             and m.gear_min <= c.s.current_gear <= 4 and inp.pedal <= m.pedal_max
             and inp.T_driver <= 0.0 and inp.v_veh >= m.speed_min and inp.brake_switch == 0
-            and c.s.current_gear == c.sig.gear_meas)
+            and c.s.current_gear == c.sig.gear_meas and assist_pays(c))
+
+
+def assist_pays(c: Ctx) -> bool:
+    """Tip-out assist only where it pays for its heat (issue 16, point 6). The ACL at
+    T_acl between the primary (gear i) and 5th adds the deceleration
+    a = T_acl (tau_i - tau_V) tau_f / (R m_eq) and dissipates P = T_acl omega_s (tau_i - tau_V)
+    (eq. 8), so a / P = tau_f / (R m_eq omega_s): assist when a >= motoring.decel_min and
+    a / P >= motoring.decel_per_kw_min."""
+    m, cal, v = c.cal.motoring, c.cal, c.cal.vehicle
+    g = c.s.current_gear
+    d_tau = cal.tau(g) - cal.tau(5)
+    a = m.T_acl * d_tau * v.final_ratio / (v.wheel_radius * m_eq(cal, g))
+    P_kw = m.T_acl * max(c.inp.omega_s, 0.0) * d_tau * 1.0e-3     # kW
+    return a >= m.decel_min and (P_kw <= 0.0 or a / P_kw >= m.decel_per_kw_min)
 
 
 def _unloaded_torque(c: Ctx) -> float:
@@ -453,6 +467,14 @@ def _rolling(c: Ctx) -> bool:
 def g_rolling_in_gear_locked(c: Ctx) -> bool:
     return (_rolling(c) and 1 <= c.sig.gear_meas <= 4
             and abs(c.sig.slip_cl) <= c.cal.clutch.lock_slip_rpm * RPM and not c.sig.clutch_open)
+
+
+def g_rolling_in_5th(c: Ctx) -> bool:
+    """Power-up rolling in 5th: both sleeves neutral, the ACL locked (the gear), the main
+    clutch closed: adopt it as it is (issue 16, point 6: no pseudo-shift, the engine keeps
+    the driver's torque)."""
+    return (_rolling(c) and c.sig.gear_meas == 5 and not c.sig.clutch_open
+            and abs(c.sig.slip_cl) <= c.cal.clutch.lock_slip_rpm * RPM)
 
 
 def g_rolling_in_gear_open(c: Ctx) -> bool:
@@ -682,6 +704,7 @@ TRANSITIONS: tuple[Transition, ...] = (
       _latcher(F.SLEEVE_NOT_ENGAGED), F.SLEEVE_NOT_ENGAGED),
     T(P.NEUTRAL, P.CREEP, "1st gear engaged at standstill", g_neutral_gear1, a_gear1),
     T(P.NEUTRAL, P.DRIVE, "rolling in gear, clutch locked", g_rolling_in_gear_locked, a_adopt_gear),
+    T(P.NEUTRAL, P.DRIVE, "rolling in 5th, ACL and clutch locked", g_rolling_in_5th, a_adopt_gear),
     T(P.NEUTRAL, P.CLUTCH_CLOSE, "rolling in gear, clutch open", g_rolling_in_gear_open, a_reengage_in_gear),
     T(P.NEUTRAL, P.SYNCHRONISER, "rolling in neutral", g_rolling_no_gear, a_reengage),
     # abort and limp

@@ -147,10 +147,20 @@ def test_kickdown_power_downshift_with_acl():
 
 
 def test_tip_out_motoring_assist():
-    pedal = lambda t: 0.5 if t < 3.0 else max(0.0, 0.5 - (t - 3.0) / 0.2 * 0.5)
-    log, s, p = run("acl", T=6.0, pedal=pedal, gear=3, v0=60 / 3.6)
+    # 3rd at 35 km/h: the assist adds about 0.2 m/s^2 at 0.07 m/s^2 per kW: it pays (issue 16)
+    pedal = lambda t: 0.15 if t < 3.0 else max(0.0, 0.15 - (t - 3.0) / 0.2 * 0.15)
+    log, s, p = run("acl", T=6.0, pedal=pedal, gear=3, v0=35 / 3.6)
     ma = [(o, inp) for t, o, inp in log if o.phase == P.MOTORING_ASSIST]
     assert ma and max(o.T_ACL_req for o, _ in ma) > 0.0
+    assert s.guard_count == 0
+
+
+def test_tip_out_assist_not_made_where_it_does_not_pay():
+    # 4th at 60 km/h (the tip_out scenario): 0.085 m/s^2 for its heat, under motoring.decel_min
+    pedal = lambda t: 0.3 if t < 3.0 else max(0.0, 0.3 - (t - 3.0) / 0.2 * 0.3)
+    log, s, p = run("acl", T=6.0, pedal=pedal, gear=4, v0=60 / 3.6)
+    assert any(o.phase == P.DRIVE and o.current_gear == 4 for t, o, _ in log if t > 3.5)
+    assert not [o for _, o, _ in log if o.phase == P.MOTORING_ASSIST]
     assert s.guard_count == 0
 
 

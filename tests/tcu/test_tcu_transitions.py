@@ -517,6 +517,17 @@ def test_neutral_adopts_gear_when_rolling(cal):
     assert s.current_gear == 3 and out.sleeve_target_34 == S.LOW
 
 
+@covers("NEUTRAL->DRIVE:rolling in 5th, ACL and clutch locked")
+def test_neutral_adopts_5th_at_power_up(cal):
+    # issue 16, point 6: 5th (ACL locked, both sleeves neutral) is a gear at power-up too:
+    # no pseudo-shift, the ACL stays locked, the main clutch closed, no torque request
+    out, s = go(driving(cal, 5, 2540, 0.27), core.initial_state(cal), cal,
+                "NEUTRAL->DRIVE:rolling in 5th, ACL and clutch locked")
+    assert s.current_gear == 5 and out.current_gear == 5
+    assert out.T_ACL_req == cal.acl.T_lock and out.T_CL_req == cal.clutch.T_full
+    assert out.tq_req_type == Q.NONE
+
+
 @covers("NEUTRAL->CLUTCH_CLOSE:rolling in gear, clutch open")
 def test_neutral_rolling_in_gear_clutch_open(cal):
     inp = driving(cal, 3, 2500, 0.5, omega_e=1500 * RPM, T_CL_cap=0.0, cl_state=CS.OPEN)
