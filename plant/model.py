@@ -386,6 +386,16 @@ class Plant:
         e.KE0_pt, e.KE0_veh, e.PE0 = self._energies()
         self._outputs(T_drv, T_max, T_min, 0)
 
+    def start_engine_at_pedal(self) -> None:
+        """A run that starts rolling starts in steady state: the air path and the engine
+        torque at the driver's demand of the present pedal (not at the motoring torque;
+        issue 16, point 6). At idle speed the idle controller's start is kept."""
+        if self.stalled or self.omega_e <= self._w_idle * 1.05:
+            return
+        T_max, T_min = self._maps(self.omega_e)
+        pf = _interp(self._ped_x, self._ped_y, min(max(self.driver.pedal, 0.0), 1.0))
+        self.T_air = self.T_e = T_min + pf * (T_max - T_min)
+
     def _maps(self, w):
         """Full-load and motoring torque at engine speed w [rad/s]."""
         x = w * self._inv_dw

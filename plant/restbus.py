@@ -198,6 +198,9 @@ class PlantNode:
         self.vehicle = vehicle if vehicle is not None else plant_params.load_vehicle(None)
         factory = model_factory or plant_model.Plant
         self.model = factory(self.vehicle, dt=PLANT_DT_S, gear=scenario.gear0, v0=scenario.v0_mps)
+        if hasattr(self.model, "start_engine_at_pedal"):
+            self._apply_driver(0.0)
+            self.model.start_engine_at_pedal()     # rolling starts at the driver's torque
         self.runmode = runmode
         self.ranges = _Ranges(codec.db)           # the ranges of the DBC in use
         self.tau5 = _tau5(self.vehicle)
