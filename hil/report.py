@@ -421,6 +421,16 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
     report["targets"] = check_targets(report) if checked else []
     if meta.get("killed") is not None:
         report["killed"] = meta["killed"]
+    kd = meta.get("kickdown_reference")
+    if kd and truth is not None:
+        # issue 16, point 5: speed 3 s after the kick-down pedal against the run without it
+        i = min(int(np.searchsorted(truth["t_s"], kd["t_judge_s"] - 1e-9)), len(truth["t_s"]) - 1)
+        gain = round(float(truth["v_kph"][i]) - kd["v_ref_kph"], 2)
+        report["kickdown_gain_kph"] = gain
+        report["kickdown_reference"] = kd
+        report["targets_checked"] = True
+        report["targets"].append(_check("kick-down", "kickdown_gain_kph > 0 (3 s after the pedal)",
+                                        gain, gain > 0.0))
     from hil import expect
     fault_checks, measured = expect.evaluate(scen or {}, trace, truth, events, shifts, meta)
     if fault_checks:

@@ -542,6 +542,7 @@ def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | N
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
     if not (out / "trace.log").is_file():
         return None
+    meta["kickdown_reference"] = _kickdown_reference(sc, opts, strategy)
     try:
         r = report.write_report(out, meta)
     except Exception as e:  # a report of a broken run must not hide the run's own message
@@ -556,6 +557,23 @@ def _finish(out: Path, sc: scn.Scenario, kind: str, mode: str, strategy: str | N
             print(line)
         print(f"files: {out}/report.md, report.json, plot.png, trace.log")
     return r
+
+
+def _kickdown_reference(sc: scn.Scenario, opts: RunOptions, strategy: str | None) -> dict | None:
+    """The same run with kick-down off (hil/kickdown.py), for a scenario with a kick-down."""
+    from hil import kickdown
+    if kickdown.pedal_time(sc) is None:
+        return None
+    vehicle = None
+    try:
+        if opts.vehicle:
+            from plant import params
+            vehicle = params.load_vehicle(opts.vehicle)
+        return kickdown.reference(sc, vehicle=vehicle, calibration=opts.calibration,
+                                  strategy=strategy, dbc=opts.dbc)
+    except Exception as e:   # the reference is a measurement: its failure must not hide the run
+        say(f"no kick-down reference: {type(e).__name__}: {e}")
+        return None
 
 
 def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | None) -> RunResult:
@@ -587,6 +605,7 @@ def _run_inproc(sc: scn.Scenario, opts: RunOptions, out: Path, strategy: str | N
     meta = {"scenario": sc.name, "scenario_def": sc.to_dict(), "transport": "virtual",
             "mode": "lockstep", "wall_time_s": wall, "strategy": strategy,
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
+    meta["kickdown_reference"] = _kickdown_reference(sc, opts, strategy)
     r = report.write_report(out, meta)
     plot.plot_run(out, title=f"{sc.name} ({strategy or 'acl'}, virtual, lockstep)")
     if not opts.quiet:

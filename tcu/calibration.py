@@ -54,6 +54,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "idle_rpm": ("float", 300.0, 2000.0, "rpm, idle speed used when the ECU sends none"),
         "max_rpm": ("float", 3000.0, 12000.0, "rpm, above this a speed reading is implausible"),
         "response_time": ("float", 0.005, 1.0, "s, first-order model of the torque response (supervision)"),
+        "full_load_rpm": ("floats:*", 0.0, 12000.0, "rpm, breakpoints of the TCU's full-load curve (kick-down)"),
+        "full_load_Nm": ("floats:*", 0.0, 1000.0, "Nm, full-load torque at full_load_rpm; scaled online by "
+                         "ECU_Engine2 EngineTqMax"),
     },
     "clutch": {
         "T_full": ("float", 50.0, 1000.0, "Nm, main clutch capacity commanded in gear"),
@@ -106,6 +109,14 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "kickdown_rate": ("float", 0.0, 100.0, "1/s, pedal rate that arms kick-down"),
         "kickdown_release": ("float", 0.0, 1.0, "pedal under this ends kick-down"),
         "kickdown_rpm": ("float", 500.0, 8000.0, "rpm, kick-down downshifts while the lower gear stays under this"),
+        "kickdown_upshift_rpm": ("float", 500.0, 8000.0, "rpm, upshift line while kick-down is armed "
+                                 "(full throttle: near the power peak)"),
+        "kickdown_horizon": ("float", 0.5, 20.0, "s, horizon of the predicted speed gain of a kick-down"),
+        "kickdown_shift_time": ("float", 0.05, 3.0, "s, expected duration of a power downshift (the gap) "
+                                "in the gain prediction"),
+        "kickdown_gain_min": ("float", -10.0, 10.0, "m/s, a kick-down predicted to gain less speed over the "
+                              "horizon is not made"),
+        "kickdown_max_steps": ("int", 1, 3, "largest number of gears one kick-down may skip down"),
         "max_gear": ("int", 1, 5, "highest gear the schedule uses"),
         "tipout_rate": ("float", 0.0, 100.0, "1/s, no upshift while the pedal falls faster (tip-out)"),
         "pedal_rate_filter": ("float", 0.0, 1.0, "s, time constant of the pedal-rate filter"),
@@ -361,6 +372,11 @@ def _cross_checks(cal: Calibration) -> None:
                                f"({len(cf.pedal_points)})")
     if any(cf.pedal_points[i] >= cf.pedal_points[i + 1] for i in range(len(cf.pedal_points) - 1)):
         raise CalibrationError("comfort.pedal_points", "must be strictly increasing")
+    e = cal.engine
+    if len(e.full_load_Nm) != len(e.full_load_rpm):
+        raise CalibrationError("engine.full_load_Nm", "must have as many entries as engine.full_load_rpm")
+    if any(e.full_load_rpm[i] >= e.full_load_rpm[i + 1] for i in range(len(e.full_load_rpm) - 1)):
+        raise CalibrationError("engine.full_load_rpm", "must be strictly increasing")
     if s.kickdown_release >= s.kickdown_pedal:
         raise CalibrationError("schedule.kickdown_release", "must be below schedule.kickdown_pedal")
     sl = cal.sleeve

@@ -269,7 +269,8 @@ def _start_shift(c: Ctx) -> None:
     tgt, kind = _schedule(c)
     s.from_gear, s.target_gear, s.kind = s.current_gear, tgt, kind
     s.shift_time = 0.0
-    s.kickdown = False
+    # kick-down stays armed through its downshift and any upshift (issue 16, point 5): the
+    # upshift line stays near the power peak until the pedal comes back under kickdown_release
     lo, hi = c.sig.T_lo, c.sig.T_hi
     s.prev_tq_limit = clamp(min(c.inp.T_driver, c.inp.T_e), lo, hi)   # ramps start at the engine
     if kind in (K.ACL_UP, K.ACL_DOWN):
@@ -1150,6 +1151,13 @@ def initial_state(cal) -> TcuState:
     return TcuState(phase=P.NEUTRAL, time_since_shift=0.0)
 
 
+def kickdown_may_arm(s: TcuState) -> bool:
+    """Kick-down arms in DRIVE and during an upshift (ACL or conventional, issue 16 point 5):
+    the downshift itself waits for DRIVE and schedule.min_interval."""
+    return s.phase == P.DRIVE or (s.phase in SHIFT_PHASES and s.phase != P.MOTORING_ASSIST
+                                  and s.kind in (K.ACL_UP, K.CONV_UP))
+
+
 def step(inputs: TcuInputs, state: TcuState, cal) -> tuple[TcuOutputs, TcuState]:
     """One 10 ms cycle: (inputs, state, calibration) -> (outputs, new state). Pure."""
     s = state.copy()
@@ -1163,8 +1171,8 @@ def step(inputs: TcuInputs, state: TcuState, cal) -> tuple[TcuOutputs, TcuState]
     c = Ctx(inputs, s, cal, sig)
     supervision.evaluate(c)
     s.kickdown = schedule.update_kickdown(s.kickdown, inputs.pedal, s.pedal_prev,
-                                          inputs.v_veh >= cal.launch.creep_speed_max
-                                          and s.phase == P.DRIVE, cal)
+                                          inputs.v_veh >= cal.launch.creep_speed_max, cal,
+                                          kickdown_may_arm(s))
     k = dt / (cal.schedule.pedal_rate_filter + dt)
     s.pedal_rate += k * ((inputs.pedal - s.pedal_prev) / dt - s.pedal_rate)
     s.last_transition = -1

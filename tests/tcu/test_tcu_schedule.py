@@ -74,7 +74,7 @@ def test_tip_out_suppresses_the_upshift(cal):
 
 def test_min_interval_between_shifts(cal):
     inp = driving(cal, 1, 3600, 1.0)
-    s = state(P.DRIVE, current_gear=1, time_since_shift=0.0)
+    s = state(P.DRIVE, current_gear=1, time_since_shift=0.0, pedal_prev=1.0)   # floored before: no kick-down
     out, s = step(inp, s, cal)
     assert out.phase == P.DRIVE
     s = replace(s, time_since_shift=cal.schedule.min_interval)
@@ -96,3 +96,33 @@ def test_gear_for_speed(cal):
     up, down = schedule.lines_rpm(0.3, cal)
     n = schedule.gear_rpm(inp.omega_s, g, cal)
     assert down < n < up
+
+
+def test_kickdown_gear_from_the_predicted_speed_gain(cal):
+    # issue 16, point 5: 4th at 70 km/h (2490 rpm): 3rd pulls harder for longer than the
+    # gap costs -> kick-down; 4th at 3300 rpm: 3rd (4360 rpm) would be back at its upshift
+    # line within the horizon, a second gap: it would not gain speed -> no kick-down
+    low = driving(cal, 4, 2490, 1.0)
+    assert schedule.kickdown_gain(low, 4, 3, cal) > 0.0
+    assert schedule.kickdown_target(low, 4, cal) == 3
+    high = driving(cal, 4, 3300, 1.0)
+    assert schedule.kickdown_gain(high, 4, 3, cal) < 0.0
+    assert schedule.kickdown_target(high, 4, cal) == 4
+    assert want(cal, 4, 3300, 1.0, kickdown=True) == (4, K.NONE)
+
+
+def test_kickdown_uses_the_ecu_full_load_torque(cal):
+    # ECU_Engine2 says the engine gives half its model's torque now: the same ratio scales
+    # every gear's prediction, so the gain halves too
+    inp = driving(cal, 4, 2490, 1.0)
+    half = replace(inp, T_e_max=0.5 * schedule.full_load(2490, inp, cal))
+    assert schedule.predicted_accel(half, 3, cal) < 0.55 * schedule.predicted_accel(inp, 3, cal)
+
+
+def test_kickdown_armed_during_an_upshift_and_holds_the_power_peak_line(cal):
+    s = state(P.HANDOVER, current_gear=3, from_gear=3, target_gear=4, kind=K.ACL_UP, pedal_prev=0.5)
+    out, s = step(driving(cal, 3, 3500, 1.0), s, cal)
+    assert s.kickdown
+    # armed: full throttle goes up near the power peak, not at the 3500 rpm line
+    assert want(cal, 3, 3600, 1.0, kickdown=True) == (3, K.NONE)
+    assert want(cal, 3, cal.schedule.kickdown_upshift_rpm + 1, 1.0, kickdown=True) == (4, K.ACL_UP)

@@ -107,7 +107,7 @@ def test_drive_engine_speed_low_opens_clutch(cal):
 
 @covers("DRIVE->HANDOVER:upshift (ACL)")
 def test_drive_upshift_acl_at_3500(cal):
-    s = state(P.DRIVE, current_gear=1)
+    s = state(P.DRIVE, current_gear=1, pedal_prev=1.0)      # floored before: no kick-down
     out, s1 = step(driving(cal, 1, 3490, 1.0), s, cal)
     assert s1.phase == P.DRIVE                              # not yet
     out, s2 = go(driving(cal, 1, 3505, 1.0), s, cal, "DRIVE->HANDOVER:upshift (ACL)")
@@ -125,7 +125,8 @@ def test_drive_power_downshift_acl(cal):
 @covers("DRIVE->TORQUE_CUT:upshift (conventional)")
 def test_drive_upshift_conventional(cal_amt):
     inp = driving(cal_amt, 1, 3505, 1.0)
-    out, s = go(inp, state(P.DRIVE, current_gear=1), cal_amt, "DRIVE->TORQUE_CUT:upshift (conventional)")
+    out, s = go(inp, state(P.DRIVE, current_gear=1, pedal_prev=1.0), cal_amt,
+                "DRIVE->TORQUE_CUT:upshift (conventional)")
     assert s.kind == K.CONV_UP and out.tq_req_type == Q.LIMIT_DOWN and out.T_ACL_req == 0.0
     assert out.strategy == 1
 
@@ -490,7 +491,7 @@ def test_neutral_with_first_engaged_waits_for_the_engine(cal):
 
 
 def test_abort_delays_the_retry(cal):
-    s = shifting(P.SYNC, phase_time=cal.supervision.t_sync, acl_ramp=0.0)
+    s = shifting(P.SYNC, phase_time=cal.supervision.t_sync, acl_ramp=0.0, pedal_prev=1.0)
     out, s = step(driving(cal, 1, 3600, 1.0), s, cal)
     assert out.phase == P.ABORT and s.time_since_shift == 0.0
     s = replace(s, prev_tq_type=Q.NONE)
