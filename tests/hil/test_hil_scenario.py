@@ -9,7 +9,7 @@ from hypothesis import given, strategies as st
 from plant import scenario as scn
 
 REQUIRED = {"full_acceleration", "full_acceleration_amt", "full_acceleration_mt", "kickdown",
-            "tip_out", "brake_to_stop", "grade_launch", "cruise", "one_upshift"}
+            "tip_out", "brake_to_stop", "grade_launch", "cruise", "one_upshift", "part_load"}
 
 
 def test_shipped_scenarios_load():

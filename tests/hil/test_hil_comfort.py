@@ -1,0 +1,58 @@
+"""Shift comfort (issue 16, points 1, 5, 6) through `hil run --transport virtual`: the
+report's per-shift jerk and its targets, the kick-down's speed gain against the same run
+with kick-down off, power-up in 5th without a pseudo-shift, tip-out assist only where it
+pays. In-process runs: a few seconds each."""
+from __future__ import annotations
+
+import pytest
+
+from hil import kickdown, runner
+from plant import scenario as scn
+
+
+def _run(name, tmp_path):
+    res = runner.run(runner.RunOptions(scenario=name, transport="virtual", out=str(tmp_path / name),
+                                       quiet=True))
+    assert res.code == 0, res.message
+    return res.report
+
+
+def test_kickdown_gains_speed_against_the_run_without_it(tmp_path):
+    r = _run("kickdown", tmp_path)
+    kd = r["kickdown_reference"]
+    assert kd["t_pedal_s"] == pytest.approx(3.15, abs=0.02)
+    assert r["kickdown_gain_kph"] > 0.0
+    assert [c for c in r["targets"] if c["shift"] == "kick-down" and c["pass"]]
+    # the kick-down downshift, then no upshift back within the 3 s it is judged over
+    downs = [s for s in r["shifts"] if s["kind"] == "downshift"]
+    ups = [s for s in r["shifts"] if s["kind"] == "upshift"]
+    assert downs and (downs[0]["from_gear"], downs[0]["to_gear"]) == (4, 3)
+    assert all(s["t_start_s"] > kd["t_judge_s"] for s in ups)
+
+
+def test_no_kickdown_reference_without_a_kickdown():
+    assert kickdown.pedal_time(scn.load("full_acceleration")) is None     # starts at standstill
+    assert kickdown.pedal_time(scn.load("cruise")) is None                # pedal never floored
+
+
+def test_cruise_powers_up_in_5th_without_a_pseudo_shift(tmp_path):
+    r = _run("cruise", tmp_path)
+    assert r["shifts"] == []
+    assert r["final_gear"] == 5 and abs(r["final_speed_kph"] - 90.0) < 1.0
+
+
+def test_tip_out_in_4th_at_60_kph_makes_no_assist(tmp_path):
+    r = _run("tip_out", tmp_path)
+    assert "MOTORING_ASSIST" not in r["phase_time_s"]
+
+
+def test_part_load_upshifts_report_jerk_and_duration(tmp_path):
+    r = _run("part_load", tmp_path)
+    ups = [s for s in r["shifts"] if s["kind"] == "upshift" and s["complete"]]
+    assert [(s["from_gear"], s["to_gear"]) for s in ups][:2] == [(1, 2), (2, 3)]
+    for s in ups:
+        assert s["pedal"] == pytest.approx(0.4) and s["peak_jerk_mps3"] is not None
+    names = {c["target"] for c in r["targets"]}
+    assert "peak jerk <= 10 m/s^3 (part load)" in names
+    assert "gearless accel min >= 0.7 m/s^2" not in names          # a full-throttle target only
+    assert all(c["pass"] for c in r["targets"] if c["target"].startswith("handover to end"))
