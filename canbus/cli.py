@@ -13,6 +13,8 @@ range, a missing value or verb) prints
 
 on stderr and exits with ``EXIT_USAGE`` = 2 (argparse's convention), never a usage
 block. Subparsers inherit the class (``add_subparsers`` passes ``parser_class``).
+Every parser made with it has ``--version`` (``hil run --version`` prints
+``hil run 0.2.0.dev0``; :func:`version` says where the number comes from).
 Standard library only: the entry points import it before anything heavy.
 """
 from __future__ import annotations
@@ -20,10 +22,32 @@ from __future__ import annotations
 import argparse
 import re
 import sys
+import tomllib
 from pathlib import Path
 from typing import NoReturn, Sequence
 
 EXIT_USAGE = 2
+DIST_NAME = "aclamt"
+_CHECKOUT_PYPROJECT = Path(__file__).resolve().parent.parent / "pyproject.toml"
+
+
+def version() -> str:
+    """The package version. From a checkout (a pyproject.toml of ``aclamt`` next to the
+    packages) the checkout's own ``[project] version``: an editable install's metadata
+    can be older than the code it runs. Otherwise the installed distribution's
+    (``importlib.metadata``); ``unknown`` if neither says."""
+    try:
+        with open(_CHECKOUT_PYPROJECT, "rb") as f:
+            project = tomllib.load(f).get("project", {})
+        if project.get("name") == DIST_NAME and isinstance(project.get("version"), str):
+            return project["version"]
+    except (OSError, tomllib.TOMLDecodeError, UnicodeDecodeError):
+        pass
+    from importlib import metadata
+    try:
+        return metadata.version(DIST_NAME)
+    except metadata.PackageNotFoundError:
+        return "unknown"
 
 
 def one_line(text: str, limit: int = 400) -> str:
@@ -33,15 +57,40 @@ def one_line(text: str, limit: int = 400) -> str:
     return flat if len(flat) <= limit else flat[:limit - 3] + "..."
 
 
+def nearest(word: object, names) -> str | None:
+    """The name of ``names`` closest to a mistyped ``word`` (difflib), or None."""
+    import difflib
+    close = difflib.get_close_matches(str(word), [str(n) for n in names], n=1, cutoff=0.6)
+    return close[0] if close else None
+
+
+def did_you_mean(word: object, names, what: str = "allowed") -> str:
+    """``did you mean 'kickdown'? allowed: a, b, c`` (or only the list when nothing is
+    close): the tail of a refusal of a mistyped name."""
+    names = [str(n) for n in names]
+    near = nearest(word, names)
+    return (f"did you mean {near!r}? " if near else "") + f"{what}: " + ", ".join(names)
+
+
 def _unquote_choices(message: str) -> str:
-    # argparse 3.11 writes "(choose from 'a', 'b')"; the names read better bare
-    return re.sub(r"\(choose from ([^)]*)\)",
-                  lambda m: "(choose from " + m.group(1).replace("'", "") + ")", message)
+    # argparse 3.11 writes "(choose from 'a', 'b')"; the names read better bare, and a
+    # near one is named first
+    def repl(m):
+        names = [n.strip().strip("'") for n in m.group(2).split(",")]
+        near = nearest(m.group(1), names)
+        hint = f": did you mean {near!r}?" if near else ""
+        return f"invalid choice: {m.group(1)!r}{hint} (choose from " + ", ".join(names) + ")"
+    return re.sub(r"invalid choice: '([^']*)' \(choose from ([^)]*)\)", repl, message)
 
 
 class ArgumentParser(argparse.ArgumentParser):
     """argparse.ArgumentParser whose errors are one line naming the problem and the
-    --help to read, on stderr, exit status 2."""
+    --help to read, on stderr, exit status 2; and a ``--version``."""
+
+    def __init__(self, *args, **kwargs):
+        super().__init__(*args, **kwargs)
+        self.add_argument("--version", action="version", version=f"%(prog)s {version()}",
+                          help="print the program's name and the package version, and exit")
 
     def error(self, message: str) -> NoReturn:
         text = one_line(_unquote_choices(message))
@@ -144,6 +193,17 @@ def out_dir(text: str) -> str:
             if not parent.is_dir():
                 raise argparse.ArgumentTypeError(f"{text}: {parent} is a file, not a directory")
             break
+    return text
+
+
+def out_file(text: str) -> str:
+    """A file to write: not a directory, and its folder (made if missing) not under a file."""
+    if not text:
+        raise argparse.ArgumentTypeError("empty path")
+    p = Path(text)
+    if p.is_dir():
+        raise argparse.ArgumentTypeError(f"{text} is a directory, not a file")
+    out_dir(str(p.parent) if str(p.parent) else ".")
     return text
 
 

@@ -1,6 +1,6 @@
 """Is a kick-down worth it? The same scenario once more, in process, with kick-down off.
 
-Rule (issue 16, point 5): a scenario has a kick-down when it starts rolling (initial
+Rule: a scenario has a kick-down when it starts rolling (initial
 speed over KICKDOWN_MIN_SPEED_MPS) and its pedal schedule crosses KICKDOWN_PEDAL upward
 at some t_k. The reference is the same run (same vehicle, calibration, strategy, DBC)
 with the TCU's kick-down disabled (``schedule.kickdown_pedal = 1`` and

@@ -9,7 +9,7 @@ What comes from where:
     without plant.csv the report falls back to the bus values;
   - clash and stall events: events.json (the plant model's own events).
 
-Definitions (the issue leaves them open; they are stated here once):
+Definitions (stated here once):
   - a shift is a maximal run of TCU cycles whose ShiftPhase is a shift phase
     (HANDOVER .. NEUTRAL, ABORT); it starts at its first such cycle and ends at the
     first cycle back in DRIVE (or any non-shift phase);
@@ -36,6 +36,7 @@ from typing import Any
 import numpy as np
 
 from hil.trace import CYCLE_S, DecodedTrace, decode_trace
+from plant.scenario import Expect, Scenario
 
 PHASE_NAMES = {0: "DRIVE", 1: "HANDOVER", 2: "DISENGAGE", 3: "SYNC", 4: "ENGAGE", 5: "RELEASE",
                6: "TORQUE_CUT", 7: "CLUTCH_OPEN", 8: "SYNCHRONISER", 9: "CLUTCH_CLOSE",
@@ -54,8 +55,8 @@ JERK_SMOOTH_SAMPLES = 5              # 50 ms moving average before differentiati
 REFERENCE_TAU = (3.80, 2.06, 1.36, 1.03, 0.79)
 REFERENCE_X_BLOCKER_MM = 3.0
 
-# targets of the full-acceleration test (issue 5, point 6; duration 0.6 -> 0.8 s and the
-# jerk by issue 16, point 7: a jerk-limited step each way costs time)
+# targets of the upshifts (docs/hil.md, Targets; the duration was 0.6 s before the
+# jerk targets: a jerk-limited step each way costs time)
 TARGET_ACL_MIN_ACCEL_MPS2 = 0.7
 TARGET_UPSHIFT_MAX_S = 0.8
 TARGET_JERK_FULL_MPS3 = 15.0         # full-throttle upshifts (pedal >= FULL_THROTTLE at the start)
@@ -292,10 +293,10 @@ def _measure(shift: dict[str, Any], truth: dict[str, np.ndarray] | None, trace: 
     shift["clash"] = clash
 
 
-def _faults(scenario: dict | None, trace: DecodedTrace, events: dict) -> list[dict[str, Any]]:
+def _faults(scenario: Scenario | None, trace: DecodedTrace, events: dict) -> list[dict[str, Any]]:
     out = []
-    for f in (scenario or {}).get("faults", []):
-        out.append({"source": "scenario", **f})
+    for f in (scenario.faults if scenario is not None else ()):
+        out.append({"source": "scenario", **f.to_dict()})
     for f in events.get("faults", []) or []:
         out.append({"source": "plant", **f})
     st = trace.get("TCU_Status")
@@ -320,7 +321,7 @@ def _faults(scenario: dict | None, trace: DecodedTrace, events: dict) -> list[di
 
 
 def check_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
-    """Issue 5, point 6, on the complete upshifts into gears 1..4 of this run (Fig. 8:
+    """The full-acceleration targets (docs/hil.md) on the complete upshifts into gears 1..4 of this run (Fig. 8:
     upshifts 1 to 4; a shift cut by the end of the run, or one into 5th = the ACL
     locked, is listed but not checked)."""
     checks = []
@@ -354,13 +355,63 @@ def check_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
     return checks
 
 
+def aborts_expected(expect: Expect | None) -> bool:
+    """A scenario expects aborted shifts when its [expect] asks for a fault reaction: a
+    FaultCode the TCU must raise (not "NONE"), or the safe phase ABORT or LIMP (a fault
+    in the middle of a shift ends it there)."""
+    if expect is None:
+        return False
+    return expect.fault not in (None, "NONE") or "ABORT" in expect.phase or "LIMP" in expect.phase
+
+
+def check_run(report: dict[str, Any], scenario: Scenario, strategies: list[str]) -> list[dict[str, Any]]:
+    """What ``--check`` asks of every run, whatever its scenario: no shift aborted, unless
+    the scenario expects a fault reaction (:func:`aborts_expected`); the TCU kept its
+    strategy (``strategies``: every Strategy TCU_Status showed, in order), unless
+    [expect] names the one it falls back to; and a scenario with ``targets = true``
+    (which expects upshifts) has at least one upshift the targets were checked on."""
+    expect = scenario.expect
+    checks = []
+    if not aborts_expected(expect):
+        aborted = [f"{s['from_gear']}->{s['to_gear']} at {s['t_start_s']:.2f} s" for s in report["shifts"]
+                   if s["kind"] == "abort"]
+        checks.append(_check("run", "no shift aborted", ", ".join(aborted) or "none", not aborted))
+    own = report.get("strategy")
+    if own is not None:
+        allowed = [own] + ([expect.strategy] if expect is not None and expect.strategy else [])
+        what = f"strategy {own} throughout" if len(allowed) == 1 else \
+            f"strategy {own}, or {allowed[1]} after the fallback [expect] names"
+        checks.append(_check("run", what, "/".join(strategies) or "-",
+                             all(x in allowed for x in strategies)))
+    if scenario.targets:
+        n = sum(1 for s in report["shifts"] if s["kind"] == "upshift" and s.get("complete")
+                and s["to_gear"] <= 4)
+        checks.append(_check("run", "the scenario expects upshifts: at least one complete upshift into "
+                             "gears 2..4 checked", n, n >= 1))
+    return checks
+
+
+def _strategies(trace: DecodedTrace) -> list[str]:
+    """Every Strategy TCU_Status showed in the run, in the order they came."""
+    st = trace.get("TCU_Status")
+    out: list[str] = []
+    if st is not None:
+        for v in st["Strategy"].astype(int):
+            name = STRATEGY_NAMES.get(int(v), str(int(v)))
+            if name not in out:
+                out.append(name)
+    return out
+
+
 def _check(shift: str, target: str, value: Any, ok: bool) -> dict[str, Any]:
     return {"shift": shift, "target": target, "value": value, "pass": bool(ok)}
 
 
 def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
-                 trace: DecodedTrace | None = None) -> dict[str, Any]:
-    """report dict from DIR/trace.log, DIR/plant.csv and DIR/events.json."""
+                 trace: DecodedTrace | None = None, scenario: Scenario | None = None) -> dict[str, Any]:
+    """report dict from DIR/trace.log, DIR/plant.csv and DIR/events.json; ``scenario``:
+    the run's (its faults, targets and [expect]; None: a run of unknown scenario, checked
+    only against the full-acceleration targets if ``meta["targets"]``)."""
     out_dir = Path(out_dir)
     meta = dict(meta or {})
     if trace is None:
@@ -384,10 +435,10 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
     strategy = meta.get("strategy")
     if strategy is None and st is not None and len(st):
         strategy = STRATEGY_NAMES.get(int(st["Strategy"][0]))
-    scen = meta.get("scenario_def")
+    scen = scenario
     report = {
         "scenario": meta.get("scenario") or events.get("scenario"),
-        "description": (scen or {}).get("description", ""),
+        "description": scen.description if scen is not None else "",
         "strategy": strategy,
         "transport": meta.get("transport"),
         "mode": meta.get("mode", "lockstep"),
@@ -396,6 +447,7 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         "frames": trace.frames,
         "faults": _faults(scen, trace, events),
         "shifts": shifts,
+        "set": dict(scen.settings if scen is not None else {}),   # the plant's tolerances (plant.tolerances)
     }
     if meta.get("loop_wall_time_s"):
         report["loop_wall_time_s"] = round(float(meta["loop_wall_time_s"]), 3)
@@ -416,14 +468,20 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         ph, counts = np.unique(st["ShiftPhase"].astype(int), return_counts=True)
         report["phase_time_s"] = {PHASE_NAMES.get(int(p), str(int(p))): round(float(c) * CYCLE_S, 2)
                                   for p, c in zip(ph, counts)}
-    checked = bool((scen or {}).get("targets", meta.get("targets", False)))
+    checked = bool(scen.targets if scen is not None else meta.get("targets", False))
+    report["scenario_targets"] = checked     # the full-acceleration targets (hil report reads it)
     report["targets_checked"] = checked
     report["targets"] = check_targets(report) if checked else []
+    if scen is not None:
+        # what every run must show (no abort, no fallback, the upshifts it expects)
+        report["strategies"] = _strategies(trace)
+        report["targets"] += check_run(report, scen, report["strategies"])
+        report["targets_checked"] = True
     if meta.get("killed") is not None:
         report["killed"] = meta["killed"]
     kd = meta.get("kickdown_reference")
     if kd and truth is not None:
-        # issue 16, point 5: speed 3 s after the kick-down pedal against the run without it
+        # kick-down: speed 3 s after the kick-down pedal against the run without it
         i = min(int(np.searchsorted(truth["t_s"], kd["t_judge_s"] - 1e-9)), len(truth["t_s"]) - 1)
         gain = round(float(truth["v_kph"][i]) - kd["v_ref_kph"], 2)
         report["kickdown_gain_kph"] = gain
@@ -431,14 +489,49 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         report["targets_checked"] = True
         report["targets"].append(_check("kick-down", "kickdown_gain_kph > 0 (3 s after the pedal)",
                                         gain, gain > 0.0))
+    prov = meta.get("provenance")
+    if prov is not None:
+        # every input with its hash, the version and the commit (hil.provenance)
+        report["provenance"] = prov.to_dict() if hasattr(prov, "to_dict") else prov
     from hil import expect
-    fault_checks, measured = expect.evaluate(scen or {}, trace, truth, events, shifts, meta)
+    fault_checks, measured = expect.evaluate(scen, trace, truth, events, shifts, meta) \
+        if scen is not None else ([], None)
     if fault_checks:
         # the expected reaction to the scenario's faults: checked like the targets
-        report["fault_reaction"] = measured
+        report["fault_reaction"] = measured.to_dict()
         report["targets_checked"] = True
-        report["targets"] += fault_checks
-    return report
+        report["targets"] += [c.to_dict() for c in fault_checks]
+    from hil.report_schema import stabilise
+    return stabilise(report)        # the same keys whatever the transport (null where none)
+
+
+def recorded_input(meta: dict[str, Any], kind: str) -> Path | None:
+    """The file a report's provenance names for ``kind`` (scenario, calibration ...), if
+    it is still there with the same content (sha256); None otherwise."""
+    from hil.provenance import ROOT, sha256_short
+    f = ((meta.get("provenance") or {}).get("inputs") or {}).get(kind)
+    if not f:
+        return None
+    for path in (Path(f["path"]), ROOT / f["path"]):
+        try:
+            if path.is_file() and sha256_short(path) == f["sha256"]:
+                return path
+        except OSError:
+            pass
+    return None
+
+
+def recorded_scenario(meta: dict[str, Any]) -> Scenario | None:
+    """The run's scenario, from its provenance, for a rebuilt report (``hil report``): its
+    run and fault checks come back when the file is the one the run read."""
+    path = recorded_input(meta, "scenario")
+    if path is None:
+        return None
+    from plant import scenario as scn
+    try:
+        return scn.load(path)
+    except scn.ScenarioError:
+        return None
 
 
 # ------------------------------------------------------------------------- writing
@@ -457,26 +550,29 @@ def to_markdown(r: dict[str, Any]) -> str:
     if r.get("description"):
         L += [r["description"], ""]
     L += ["| run | |", "|---|---|",
-          f"| strategy | {r.get('strategy')} |", f"| transport | {r.get('transport')} |",
-          f"| mode | {r.get('mode')} |", f"| simulated time | {_fmt(r.get('sim_time_s'))} s |",
-          f"| wall time | {_fmt(r.get('wall_time_s'))} s |", f"| frames on the bus | {r.get('frames')} |"]
-    if "final_speed_kph" in r:
+          f"| strategy | {_fmt(r.get('strategy'))} |", f"| transport | {_fmt(r.get('transport'))} |",
+          f"| mode | {_fmt(r.get('mode'))} |", f"| simulated time | {_fmt(r.get('sim_time_s'))} s |",
+          f"| wall time | {_fmt(r.get('wall_time_s'))}{'' if r.get('wall_time_s') is None else ' s'} |",
+          f"| frames on the bus | {r.get('frames')} |"]
+    if r.get("final_speed_kph") is not None:
         L.append(f"| final speed / gear | {_fmt(r['final_speed_kph'], 1)} km/h / {r['final_gear']} |")
     if r.get("result"):
         L.append(f"| result | {r['result']} |")
     for who, st in (r.get("realtime") or {}).items():
         L.append(f"| {who} cycles late > 10 ms | {st['overruns']} (max {st['max_late_ms']:.1f} ms) |")
+    L += _inputs_markdown(r.get("provenance"))
     L += ["", "## Shifts", ""]
     if not r["shifts"]:
         L.append("No shift in this run.")
     else:
-        L += ["| # | shift | kind | start s | duration s | gearless s | accel min / mean gearless m/s^2 "
+        L += ["| # | shift | kind | start s | engine speed at start rpm | duration s | gearless s "
+              "| accel min / mean gearless m/s^2 "
               "| peak jerk m/s^3 | ACL energy J | clutch energy J | engage slip rpm | clash |",
-              "|---|---|---|---|---|---|---|---|---|---|---|---|"]
+              "|---|---|---|---|---|---|---|---|---|---|---|---|---|"]
         for i, s in enumerate(r["shifts"], 1):
             L.append(
                 f"| {i} | {s['from_gear']}->{s['to_gear']} | {s['kind']}{'' if s['complete'] else ' (cut by the end)'} | "
-                f"{_fmt(s['t_start_s'])} | "
+                f"{_fmt(s['t_start_s'])} | {_fmt(s.get('n_e_start_rpm'), 0)} | "
                 f"{_fmt(s['duration_s'])} | {_fmt(s.get('gearless_s'))} | "
                 f"{_fmt(s.get('min_accel_gearless_mps2'))} / {_fmt(s.get('mean_accel_gearless_mps2'))} | "
                 f"{_fmt(s.get('peak_jerk_mps3'), 1)} | {_fmt(s.get('acl_energy_J'), 0)} | "
@@ -502,10 +598,26 @@ def to_markdown(r: dict[str, Any]) -> str:
     return "\n".join(L)
 
 
+def _inputs_markdown(prov: dict[str, Any] | None) -> list[str]:
+    """The inputs of the run (report.json ``provenance``) as a table."""
+    if not prov:
+        return []
+    L = ["", "## Inputs", "", "| input | file | sha256 |", "|---|---|---|"]
+    for kind, f in (prov.get("inputs") or {}).items():
+        L.append(f"| {kind} | {f['path']}{' (shipped)' if f.get('shipped') else ''} | {f['sha256']} |")
+    for k, v in (prov.get("set") or {}).items():
+        L.append(f"| --set | {k} = {v} | |")
+    code = f"{prov.get('package')} {prov.get('version')}"
+    if prov.get("commit"):
+        code += f", commit {prov['commit']}" + (" (modified)" if prov.get("modified") else "")
+    L += ["", f"Code: {code}."]
+    return L
+
+
 def write_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
-                 trace: DecodedTrace | None = None) -> dict[str, Any]:
+                 trace: DecodedTrace | None = None, scenario: Scenario | None = None) -> dict[str, Any]:
     out_dir = Path(out_dir)
-    r = build_report(out_dir, meta, trace)
+    r = build_report(out_dir, meta, trace, scenario)
     (out_dir / "report.json").write_text(json.dumps(r, indent=1, default=_json_default) + "\n")
     (out_dir / "report.md").write_text(to_markdown(r))
     return r
@@ -522,20 +634,29 @@ def _json_default(x):
 
 def summary_lines(r: dict[str, Any]) -> list[str]:
     """The one-screen summary the runner prints at the end."""
-    L = [f"scenario {r.get('scenario')} | strategy {r.get('strategy')} | {r.get('transport')} | "
-         f"{r.get('mode')} | {_fmt(r.get('sim_time_s'))} s simulated in {_fmt(r.get('wall_time_s'))} s wall"]
-    if "final_speed_kph" in r:
+    # a report rebuilt from a run by hand knows no transport or wall time: leave them out
+    head = [f"scenario {r.get('scenario') or 'unknown'}", f"strategy {r.get('strategy') or 'unknown'}"]
+    head += [str(r[k]) for k in ("transport", "mode") if r.get(k)]
+    sim = f"{_fmt(r.get('sim_time_s'))} s simulated"
+    if r.get("wall_time_s") is not None:
+        sim += f" in {_fmt(r.get('wall_time_s'))} s wall"
+    L = [" | ".join(head + [sim])]
+    if r.get("final_speed_kph") is not None:
         L.append(f"end: {r['final_speed_kph']:.1f} km/h in gear {r['final_gear']}, "
                  f"max {r['max_speed_kph']:.1f} km/h, {r['frames']} frames")
-    L.append(f"{'shift':7} {'kind':10} {'start':>6} {'dur':>5} {'a_min':>6} {'a_mean':>6} "
+    L.append(f"{'shift':7} {'kind':10} {'start':>6} {'n_e':>5} {'dur':>5} {'a_min':>6} {'a_mean':>6} "
              f"{'jerk':>6} {'E_ACL':>6} {'E_CL':>6} {'slip':>5} clash")
     for s in r["shifts"]:
         kind = s["kind"] if s["complete"] else s["kind"] + "*"
         L.append(f"{s['from_gear']}->{s['to_gear']:<4} {kind:10} {_fmt(s['t_start_s']):>6} "
-                 f"{_fmt(s['duration_s']):>5} {_fmt(s.get('min_accel_gearless_mps2')):>6} "
+                 f"{_fmt(s.get('n_e_start_rpm'), 0):>5} {_fmt(s['duration_s']):>5} {_fmt(s.get('min_accel_gearless_mps2')):>6} "
                  f"{_fmt(s.get('mean_accel_gearless_mps2')):>6} {_fmt(s.get('peak_jerk_mps3'), 1):>6} "
                  f"{_fmt(s.get('acl_energy_J'), 0):>6} {_fmt(s.get('clutch_energy_J'), 0):>6} "
                  f"{_fmt(s.get('engage_slip_rpm'), 1):>5} {_fmt(s.get('clash'))}")
+    L.append("units: start s, n_e = engine speed at the start rpm, dur s, a_min/a_mean gearless m/s^2, "
+             "jerk m/s^3, E_ACL/E_CL J, slip rpm"
+             + ("; * = cut by the end of the run (not judged)" if any(not s["complete"] for s in r["shifts"])
+                else ""))
     if r.get("targets"):
         bad = [c for c in r["targets"] if not c["pass"]]
         L.append(f"targets: {len(r['targets']) - len(bad)}/{len(r['targets'])} pass"

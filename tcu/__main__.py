@@ -4,8 +4,11 @@
     CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ python -m tcu --strategy amt
 
 It follows the plant's HIL_Sync (lockstep, default) or runs its own 10 ms clock
-(--realtime), and ends when the plant sends HIL_Sync RunState=STOP. ``--xcp`` adds the
-XCP on CAN measurement and calibration slave (docs/xcp.md).
+(--realtime), and ends when the plant sends HIL_Sync RunState=STOP. It answers a UDS
+tester on 0x7E1/0x7DF (tcu.uds, docs/diag.md) and keeps its fault memory in the NVM file
+of ``--nvm PATH`` (a corrupt or foreign file: the defaults, DTC P0603-46 and one line on
+stderr; the run goes on). ``--xcp`` adds the XCP on CAN measurement and calibration
+slave (docs/xcp.md).
 
 Exit codes: 0 the plant ended the run, 1 a bad calibration / DBC file (one line naming
 the file, the key and the reason), 2 a wrong argument (one line on stderr, ``canbus.cli``)
@@ -44,6 +47,9 @@ def build_parser() -> cli.ArgumentParser:
                    help="real time: write each cycle's wake-up time (monotonic s) to FILE, one a line")
     p.add_argument("--first-timeout", type=cli.positive_float, default=None,
                    help="seconds to wait for the plant at the start (default 120)")
+    p.add_argument("--nvm", default=None, metavar="PATH",
+                   help="NVM file (fault memory, tester-written identification; docs/diag.md); "
+                   "default none: kept in RAM for this run only")
     p.add_argument("--xcp", action="store_true",
                    help="XCP on CAN slave for measurement and calibration (ids in dbc/xcp.py, docs/xcp.md)")
     p.add_argument("--xcp-save", default=None, metavar="FILE",
@@ -73,8 +79,10 @@ def main(argv: list[str] | None = None) -> int:
         _say(f"refused DBC: {e}")   # e names the file
         return EXIT_CONFIG
     from tcu import node as tnode
+    from tcu.uds.ecu import DiagEcu
     try:
-        node = tnode.TcuNode(cal, strategy=args.strategy, codec=codec)
+        diag = DiagEcu(args.nvm, cal)      # a bad NVM file: the defaults and one line on stderr
+        node = tnode.TcuNode(cal, strategy=args.strategy, codec=codec, diag=diag)
     except Exception as e:
         _say(f"cannot build the TCU: {type(e).__name__}: {e}")
         return EXIT_CONFIG
@@ -134,6 +142,9 @@ def main(argv: list[str] | None = None) -> int:
             raise
     finally:
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
+        diag.close()                       # the operation cycle ends: fault memory to the NVM
+        if node.diag.memory.nvm is not None and diag.nvm.write_error:
+            _say(f"NVM {diag.nvm.write_error}")
         if timing is not None:
             timing.close()
         if xcp is not None:

@@ -147,7 +147,7 @@ def torque_limits(inp: TcuInputs, cal) -> tuple[float, float]:
 
 
 # ------------------------------------------------ jerk-limited torque trajectories
-# (issue 16, point 1). Every torque ramp of a shift is planned from the longitudinal
+# Every torque ramp of a shift is planned from the longitudinal
 # jerk it gives: a wheel torque W changing at dW/dt moves the car at
 # jerk = dW/dt * tau_f / (R m_eq), with m_eq = m + J* (tau tau_f / R)^2 the mass the
 # wheels drive while the engine is coupled through gear tau (J* = J_e + J_p, sec. 5.1).
@@ -269,7 +269,7 @@ def _start_shift(c: Ctx) -> None:
     tgt, kind = _schedule(c)
     s.from_gear, s.target_gear, s.kind = s.current_gear, tgt, kind
     s.shift_time = 0.0
-    # kick-down stays armed through its downshift and any upshift (issue 16, point 5): the
+    # kick-down stays armed through its downshift and any upshift: the
     # upshift line stays near the power peak until the pedal comes back under kickdown_release
     lo, hi = c.sig.T_lo, c.sig.T_hi
     s.prev_tq_limit = clamp(min(c.inp.T_driver, c.inp.T_e), lo, hi)   # ramps start at the engine
@@ -333,7 +333,7 @@ def g_tip_out(c: Ctx) -> bool:
 
 
 def assist_pays(c: Ctx) -> bool:
-    """Tip-out assist only where it pays for its heat (issue 16, point 6). The ACL at
+    """Tip-out assist only where it pays for its heat (docs/comfort.md). The ACL at
     T_acl between the primary (gear i) and 5th adds the deceleration
     a = T_acl (tau_i - tau_V) tau_f / (R m_eq) and dissipates P = T_acl omega_s (tau_i - tau_V)
     (eq. 8), so a / P = tau_f / (R m_eq omega_s): assist when a >= motoring.decel_min and
@@ -472,7 +472,7 @@ def g_rolling_in_gear_locked(c: Ctx) -> bool:
 
 def g_rolling_in_5th(c: Ctx) -> bool:
     """Power-up rolling in 5th: both sleeves neutral, the ACL locked (the gear), the main
-    clutch closed: adopt it as it is (issue 16, point 6: no pseudo-shift, the engine keeps
+    clutch closed: adopt it as it is (no pseudo-shift: the engine keeps
     the driver's torque)."""
     return (_rolling(c) and c.sig.gear_meas == 5 and not c.sig.clutch_open
             and abs(c.sig.slip_cl) <= c.cal.clutch.lock_slip_rpm * RPM)
@@ -1152,7 +1152,7 @@ def initial_state(cal) -> TcuState:
 
 
 def kickdown_may_arm(s: TcuState) -> bool:
-    """Kick-down arms in DRIVE and during an upshift (ACL or conventional, issue 16 point 5):
+    """Kick-down arms in DRIVE and during an upshift (ACL or conventional):
     the downshift itself waits for DRIVE and schedule.min_interval."""
     return s.phase == P.DRIVE or (s.phase in SHIFT_PHASES and s.phase != P.MOTORING_ASSIST
                                   and s.kind in (K.ACL_UP, K.CONV_UP))

@@ -1,4 +1,4 @@
-"""Shift comfort (issue 16, points 1, 5, 6) through `hil run --transport virtual`: the
+"""Shift comfort (docs/comfort.md) through `hil run --transport virtual`: the
 report's per-shift jerk and its targets, the kick-down's speed gain against the same run
 with kick-down off, power-up in 5th without a pseudo-shift, tip-out assist only where it
 pays. In-process runs: a few seconds each."""

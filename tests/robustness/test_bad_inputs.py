@@ -1,4 +1,4 @@
-"""Bad files and arguments (issue 8, robustness): a malformed scenario, vehicle or
+"""Bad files and arguments: a malformed scenario, vehicle or
 calibration file, a DBC that does not match, a wrong command-line argument: each gives
 ONE line naming the problem, the documented exit code and no traceback, before any bus
 or child process starts.
@@ -81,7 +81,7 @@ FILES: dict[str, dict[str, tuple]] = {
         "toml_syntax": ("[vehicle\n", ["not valid TOML", "line 1"]),
         "binary": (BINARY, ["not UTF-8 text"]),
         "unknown_key": (_sub(VEHICLE, "mass_kg = 1400.0", "mass_kg = 1400.0\nmas_kg = 3.0"),
-                        ["vehicle.mas_kg", "unknown key"]),
+                        ["vehicle.mas_kg", "unknown key", "did you mean 'mass_kg'?"]),
         "wrong_type": (_sub(VEHICLE, "mass_kg = 1400.0", 'mass_kg = "heavy"'),
                        ["vehicle.mass_kg", "must be a number"]),
         "out_of_range": (_sub(VEHICLE, "mass_kg = 1400.0", "mass_kg = -3.0"),
@@ -94,7 +94,7 @@ FILES: dict[str, dict[str, tuple]] = {
         "toml_syntax": ("strategy = \n", ["not valid TOML", "line 1"]),
         "binary": (BINARY, ["not UTF-8 text"]),
         "unknown_key": (_sub(CALIBRATION, "\nkp = 4.0 ", "\nkp = 4.0\nkpp = 1.0\n#"),
-                        ["'sync.kpp'", "unknown key"]),
+                        ["'sync.kpp'", "unknown key", "did you mean 'kp'?"]),
         "wrong_type": (_sub(CALIBRATION, "\nkp = 4.0 ", '\nkp = "four" '), ["'sync.kp'", "must be a number"]),
         "out_of_range": (_sub(CALIBRATION, "\nkp = 4.0 ", "\nkp = 500.0 "),
                          ["'sync.kp'", "above the maximum 100.0"]),
@@ -265,8 +265,8 @@ def test_bad_file_is_one_line_through_the_interpreter(cli, kind, case, files, tm
 # ---------------------------------------------------------------------- arguments
 # (module, argv, words the one line names). The prog in the line is the verb's.
 ARG_CASES = [
-    ("hil", [], "hil", ["a verb is required", "run, compare, report, scenarios, hub, vm-run"]),
-    ("hil", ["rn"], "hil", ["invalid choice: 'rn'", "(choose from run, compare"]),
+    ("hil", [], "hil", ["a verb is required", "run, compare, diff, report, calibrate, scenarios, hub, vm-run"]),
+    ("hil", ["rn"], "hil", ["invalid choice: 'rn': did you mean 'run'?", "(choose from run, compare"]),
     ("hil", ["--bogus", "run"], "hil", ["unrecognized arguments: --bogus"]),
     ("hil", ["run", "--transport", "cann"], "hil run",
      ["argument --transport: invalid choice: 'cann' (choose from auto, socketcan, hub, virtual)"]),
@@ -309,6 +309,7 @@ ARG_CASES = [
     ("tools.vm_smoke", [], "python -m tools.vm_smoke", ["a verb is required (run, verify)"]),
     ("tools.vm_smoke", ["run", "--frames", "0"], "python -m tools.vm_smoke run", ["argument --frames", ">= 1"]),
     ("tools.vm_smoke", ["verify"], "python -m tools.vm_smoke verify", ["required: out"]),
+    ("tools.soak_suite", ["--repeat", "0"], "python -m tools.soak_suite", ["argument --repeat", ">= 1"]),
 ]
 
 
@@ -432,13 +433,17 @@ def test_a_matching_dbc_copy_is_taken(tmp_path, files, capsys, keep_signals, mon
         assert "refused" not in cap.out + cap.err and "no_such_can0" in cap.out + cap.err
 
 
-def test_an_absurd_start_bit_is_refused_at_once(tmp_path):
+def test_an_absurd_start_bit_is_refused_at_once(tmp_path, monkeypatch):
     """cantools' strict check takes time in proportion to a signal's start bit (10 s at
-    1e6 here, never ending at 4294967295): the contract's scan refuses it first."""
-    import time
+    1e6 here, never ending at 4294967295): the contract's scan refuses it first, before
+    the file reaches cantools (asserted by what is called, not by a wall-clock limit)."""
+    import cantools
+
+    def never(*args, **kwargs):
+        raise AssertionError("the file reached cantools")
+    monkeypatch.setattr(cantools.database, "load_file", never)
+    monkeypatch.setattr(cantools.database, "load_string", never)
     path = tmp_path / "far.dbc"
     path.write_text(_sub(DBC, "SG_ PedalPosition : 16|8@1+", "SG_ PedalPosition : 1000000|8@1+"))
-    t0 = time.perf_counter()
     with pytest.raises(CodecError, match="outside any CAN frame"):
         Codec(path)
-    assert time.perf_counter() - t0 < 1.0

@@ -1,5 +1,5 @@
 """The TCU core in closed loop with the plant model, in-process (no bus): the targets
-of issue 4 measured on the reference sedan. The TCU package never imports plant/;
+measured on the reference sedan. The TCU package never imports plant/;
 only this test couples the two (plant outputs -> TcuInputs, TcuOutputs -> commands).
 Skipped when the plant package is not there."""
 from __future__ import annotations
@@ -147,7 +147,7 @@ def test_kickdown_power_downshift_with_acl():
 
 
 def test_tip_out_motoring_assist():
-    # 3rd at 35 km/h: the assist adds about 0.2 m/s^2 at 0.07 m/s^2 per kW: it pays (issue 16)
+    # 3rd at 35 km/h: the assist adds about 0.2 m/s^2 at 0.07 m/s^2 per kW: it pays
     pedal = lambda t: 0.15 if t < 3.0 else max(0.0, 0.15 - (t - 3.0) / 0.2 * 0.15)
     log, s, p = run("acl", T=6.0, pedal=pedal, gear=3, v0=35 / 3.6)
     ma = [(o, inp) for t, o, inp in log if o.phase == P.MOTORING_ASSIST]

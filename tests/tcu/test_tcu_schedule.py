@@ -99,7 +99,7 @@ def test_gear_for_speed(cal):
 
 
 def test_kickdown_gear_from_the_predicted_speed_gain(cal):
-    # issue 16, point 5: 4th at 70 km/h (2490 rpm): 3rd pulls harder for longer than the
+    # 4th at 70 km/h (2490 rpm): 3rd pulls harder for longer than the
     # gap costs -> kick-down; 4th at 3300 rpm: 3rd (4360 rpm) would be back at its upshift
     # line within the horizon, a second gap: it would not gain speed -> no kick-down
     low = driving(cal, 4, 2490, 1.0)

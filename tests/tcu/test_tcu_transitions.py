@@ -520,7 +520,7 @@ def test_neutral_adopts_gear_when_rolling(cal):
 
 @covers("NEUTRAL->DRIVE:rolling in 5th, ACL and clutch locked")
 def test_neutral_adopts_5th_at_power_up(cal):
-    # issue 16, point 6: 5th (ACL locked, both sleeves neutral) is a gear at power-up too:
+    # 5th (ACL locked, both sleeves neutral) is a gear at power-up too:
     # no pseudo-shift, the ACL stays locked, the main clutch closed, no torque request
     out, s = go(driving(cal, 5, 2540, 0.27), core.initial_state(cal), cal,
                 "NEUTRAL->DRIVE:rolling in 5th, ACL and clutch locked")
