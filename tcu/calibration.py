@@ -135,8 +135,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
     },
     "comfort": {
         "pedal_points": ("floats:*", 0.0, 1.0, "pedal breakpoints of jerk_max"),
-        "jerk_max": ("floats:*", 1.0, 200.0, "m/s^3, longitudinal jerk every torque trajectory of a shift "
-                     "(handover, release, torque recovery, abort, clutch closing) is planned for, per pedal point"),
+        "jerk_max": ("floats:*", 1.0, 200.0, "m/s^3, longitudinal jerk the torque trajectories of an ACL shift "
+                     "(handover, release and torque recovery, abort) are planned for, per pedal point"),
         "gear_factor": ("floats:5", 0.1, 10.0, "jerk_max factor per gear the torque moves in (the handover: the "
                         "gear shifted from; the release: the gear shifted into)"),
         "release_shaper_delay": ("floats:5", 0.0, 0.5, "s per gear shifted into: zero-vibration shaping of "
@@ -167,7 +167,7 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "speed_min": ("float", 0.0, 100.0, "m/s, no assist under this"),
         "gear_min": ("int", 1, 4, "lowest gear with assist"),
         "decel_min": ("float", 0.0, 5.0, "m/s^2, assist only if it adds at least this deceleration (pays for its heat)"),
-        "decel_per_kw_min": ("float", 0.0, 10.0, "m/s^2 per kW of ACL heat under which the assist does not pay"),
+        "decel_per_kw_min": ("float", 0.0, 10.0, "m/s^2/kW, added deceleration per kW of ACL heat under which the assist does not pay"),
     },
     "amt": {
         "cut_torque": ("float", -500.0, 100.0, "Nm, engine torque limit in the gap (MT: lift-off, clamped to motoring)"),
