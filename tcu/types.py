@@ -69,11 +69,14 @@ class TcuInputs:
     engine_state: int = 1           # EngineState
     interv_state: int = 0           # TqReqType the ECU applies now
     idle_speed_target: float = 0.0  # rad/s (ECU_Engine2 IdleSpeedTarget; 0 = unknown)
+    T_oil: float = 90.0             # degC gearbox oil (GBX_Speeds GbxOilTemp)
     st_ecu_engine1: int = 0         # MsgStatus
     st_ecu_engine2: int = 0
     st_gbx_speeds: int = 0
     st_gbx_actuators: int = 0
     st_veh_dynamics: int = 0
+    st_esp_wheel_speeds: int = 0    # received and checked; not used by the strategy yet
+    v_wheels: tuple = (0.0, 0.0, 0.0, 0.0)   # m/s FL, FR, RL, RR (ESP_WheelSpeeds)
 
 
 @dataclass(frozen=True)
@@ -137,6 +140,21 @@ class TcuState:
     T_acl_ho: float = 0.0           # Nm ACL target of the handover
     dw0: float = 0.0                # rad/s omega_p - (omega_p)_next at sync start
     sync_time: float = 0.0          # s since sync start
+    T_sync_plan: float = 0.15       # s planned synchronisation time (tcu.planning, eq. 24)
+    # adaptation (tcu.adaptation): learned ACL gain correction per oil point, the SYNC record
+    ad_c0: float = 1.0              # at adaptation.oil_points_C[0] (cold)
+    ad_c1: float = 1.0              # ... [1] (warm)
+    ad_c2: float = 1.0              # ... [2] (hot)
+    ad_n: int = 0
+    ad_t: float = 0.0
+    ad_Te: float = 0.0
+    ad_Tact: float = 0.0
+    ad_wp0: float = 0.0
+    ad_wp1: float = 0.0
+    ad_shifts: int = 0              # shifts that moved the correction
+    ad_rejects: int = 0             # implausible measurements ignored
+    ad_fault: bool = False          # a learned value was outside its bounds: back to the map
+    acl_gain: float = 1.0           # ACL gain in effect this cycle (map x correction)
     sync_count: int = 0             # consecutive cycles with |dw| under the threshold
     lock_count: int = 0             # consecutive cycles with clutch slip under threshold
     pid_i: float = 0.0              # Nm PID integrator
@@ -155,6 +173,15 @@ class TcuState:
     prev_tq_value: float = 0.0
     prev_tq_limit: float = 0.0      # Nm the value of the last ramp (for ramps across NONE)
     guard_count: int = 0            # outputs the invariant guard had to correct (should stay 0)
+
+    @property
+    def ad_corr(self) -> tuple[float, float, float]:
+        """The learned ACL gain corrections at the three oil points."""
+        return (self.ad_c0, self.ad_c1, self.ad_c2)
+
+    @ad_corr.setter
+    def ad_corr(self, v) -> None:
+        self.ad_c0, self.ad_c1, self.ad_c2 = (float(x) for x in v)
 
     def copy(self) -> "TcuState":
         # a shallow copy of scalars; dataclasses.replace costs 8 us a cycle, this 0.7 us
