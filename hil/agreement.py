@@ -56,8 +56,9 @@ COUPLED: tuple[Coupling, ...] = (
              "ceiling of every torque request: a lower one cuts the engine in every handover"),
     Coupling("vehicle.mass", "vehicle.mass_kg + vehicle.J_wheels / vehicle.wheel_radius_m^2",
              lambda v: v.vehicle.mass_kg + v.vehicle.J_wheels / v.vehicle.wheel_radius_m ** 2, "eq", "kg",
-             "the ACL's push on the car in the gap (eq. 22), which the sync plan must follow; a loaded "
-             "car weighs more than its nominal mass, so within 40 % it agrees", rel_tol=0.4),
+             "the ACL's push on the car in the gap (eq. 22), which the sync plan must follow; the jerk-"
+             "limited shift trajectories and the kick-down's predicted acceleration; a loaded car "
+             "weighs more than its nominal mass, so within 40 % it agrees", rel_tol=0.4),
     Coupling("engine.idle_rpm", "engine.idle_rpm", _v("engine", "idle_rpm"), "eq", "rpm",
              "idle speed assumed when the ECU sends none"),
     Coupling("engine.response_time", "engine.tau_air_s", _v("engine", "tau_air_s"), "eq", "s",

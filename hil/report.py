@@ -14,8 +14,9 @@ Definitions (stated here once):
     (HANDOVER .. NEUTRAL, ABORT); it starts at its first such cycle and ends at the
     first cycle back in DRIVE (or any non-shift phase);
   - gearless: plant gear_engaged == 0 (no dog clutch engaged) within the shift;
-  - peak jerk: the largest |da/dt| within the shift, da/dt by central differences of the
-    10 ms acceleration after a 50 ms moving average;
+  - peak jerk: the largest |da/dt| within the shift of the vehicle's longitudinal
+    acceleration (plant.csv a_mps2, the truth; the bus LongAccel without it), da/dt by
+    central differences of the 10 ms samples after a 50 ms centred moving average;
   - engage slip: the speed difference across the synchroniser of the target gear,
     |n_p / tau_to - n_s| [rpm, secondary-shaft side, where the sleeve turns], when the
     sleeve reaches blocker-ring contact: the value of the plant's ``blocker`` (or
@@ -54,9 +55,13 @@ JERK_SMOOTH_SAMPLES = 5              # 50 ms moving average before differentiati
 REFERENCE_TAU = (3.80, 2.06, 1.36, 1.03, 0.79)
 REFERENCE_X_BLOCKER_MM = 3.0
 
-# targets of the full-acceleration test (docs/hil.md, Targets)
+# targets of the upshifts (docs/hil.md, Targets; the duration was 0.6 s before the
+# jerk targets: a jerk-limited step each way costs time)
 TARGET_ACL_MIN_ACCEL_MPS2 = 0.7
-TARGET_UPSHIFT_MAX_S = 0.6
+TARGET_UPSHIFT_MAX_S = 0.8
+TARGET_JERK_FULL_MPS3 = 15.0         # full-throttle upshifts (pedal >= FULL_THROTTLE at the start)
+TARGET_JERK_PART_MPS3 = 10.0         # part-load upshifts
+FULL_THROTTLE = 0.9
 TARGET_ENGAGE_SLIP_MAX_RPM = 30.0
 TARGET_CONVENTIONAL_MAX_ACCEL_MPS2 = 0.0
 
@@ -221,6 +226,7 @@ def _measure(shift: dict[str, Any], truth: dict[str, np.ndarray] | None, trace: 
     if truth is not None:
         shift["n_e_start_rpm"] = round(float(truth["n_e_rpm"][i_start]), 0)
         pedal, brake = float(truth["pedal"][i_start]), float(truth["brake_bar"][i_start])
+        shift["pedal"] = round(pedal, 3)
         shift["load"] = "braking" if brake > 0.5 else ("power_on" if pedal > 0.05 else "coast")
     gearless = w & (gear == 0)
     if gearless.any():
@@ -373,11 +379,16 @@ def check_targets(report: dict[str, Any]) -> list[dict[str, Any]]:
         strat = s.get("strategy", "acl")
         a_min = s.get("min_accel_gearless_mps2")
         if strat == "acl":
-            checks.append(_check(name, "gearless accel min >= 0.7 m/s^2", a_min,
-                                 a_min is not None and a_min >= TARGET_ACL_MIN_ACCEL_MPS2))
+            full = s.get("pedal") is None or s["pedal"] >= FULL_THROTTLE
+            if full:
+                checks.append(_check(name, "gearless accel min >= 0.7 m/s^2", a_min,
+                                     a_min is not None and a_min >= TARGET_ACL_MIN_ACCEL_MPS2))
             d = s["duration_s"]
-            checks.append(_check(name, "handover to end of release <= 0.6 s", d,
+            checks.append(_check(name, "handover to end of release <= 0.8 s", d,
                                  s["complete"] and d <= TARGET_UPSHIFT_MAX_S))
+            j, j_max = s.get("peak_jerk_mps3"), (TARGET_JERK_FULL_MPS3 if full else TARGET_JERK_PART_MPS3)
+            checks.append(_check(name, f"peak jerk <= {j_max:g} m/s^3 ({'full throttle' if full else 'part load'})",
+                                 j, j is not None and j <= j_max))
         else:
             checks.append(_check(name, f"{strat}: gearless accel falls to <= 0 m/s^2", a_min,
                                  a_min is not None and a_min <= TARGET_CONVENTIONAL_MAX_ACCEL_MPS2))
@@ -516,6 +527,16 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         report["targets_checked"] = True
     if meta.get("killed") is not None:
         report["killed"] = meta["killed"]
+    kd = meta.get("kickdown_reference")
+    if kd and truth is not None:
+        # kick-down: speed 3 s after the kick-down pedal against the run without it
+        i = min(int(np.searchsorted(truth["t_s"], kd["t_judge_s"] - 1e-9)), len(truth["t_s"]) - 1)
+        gain = round(float(truth["v_kph"][i]) - kd["v_ref_kph"], 2)
+        report["kickdown_gain_kph"] = gain
+        report["kickdown_reference"] = kd
+        report["targets_checked"] = True
+        report["targets"].append(_check("kick-down", "kickdown_gain_kph > 0 (3 s after the pedal)",
+                                        gain, gain > 0.0))
     prov = meta.get("provenance")
     if prov is not None:
         # every input with its hash, the version and the commit (hil.provenance)

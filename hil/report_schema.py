@@ -55,6 +55,10 @@ REPORT_KEYS: dict[str, tuple[str, str]] = {
     "targets": ("array", "the judged targets (keys: TARGET_KEYS); empty when none are checked"),
     "killed": ("object|null", "a kind = \"kill\" fault: node, pid, cycle k, t_s, wall, phase at the kill; "
                "null without one"),
+    "kickdown_gain_kph": ("number|null", "speed 3 s after a kick-down pedal minus the same run's with "
+                          "kick-down off [km/h] (hil/kickdown.py; null without a kick-down)"),
+    "kickdown_reference": ("object|null", "that reference: t_pedal_s, t_judge_s, v_ref_kph; null without "
+                           "a kick-down"),
     "fault_reaction": ("object|null", "what the fault checks measured (detection and safe-state times, "
                        "docs/faults.md); null without faults"),
     "peak_accel_mps2": ("number|null", "largest longitudinal acceleration of the run [m/s^2] (plant.csv, "
@@ -77,12 +81,15 @@ SHIFT_KEYS: dict[str, tuple[str, str]] = {
     "phase_durations_s": ("object", "time in each phase of the shift [s]"),
     "signal_source": ("string|null", "plant (plant.csv, true values) | bus (decoded, quantised values)"),
     "n_e_start_rpm": ("number|null", "engine speed when the shift starts: the shift speed [rpm] (plant.csv)"),
+    "pedal": ("number|null", "pedal 0..1 at the start (plant.csv): full throttle at >= 0.9 picks the "
+              "full-load targets"),
     "load": ("string|null", "power_on | coast | braking, from pedal and brake at the start (plant.csv)"),
     "gearless_s": ("number|null", "time with no dog clutch engaged and the ACL not locked [s]"),
     "min_accel_gearless_mps2": ("number|null", "lowest vehicle acceleration while gearless [m/s^2]"),
     "mean_accel_gearless_mps2": ("number|null", "mean vehicle acceleration while gearless [m/s^2]"),
     "min_accel_mps2": ("number|null", "lowest vehicle acceleration in the shift [m/s^2]"),
-    "peak_jerk_mps3": ("number|null", "largest |da/dt| in the shift, after a 50 ms moving average [m/s^3]"),
+    "peak_jerk_mps3": ("number|null", "largest |da/dt| in the shift of the vehicle's longitudinal "
+                       "acceleration (plant.csv a_mps2), central differences after a 50 ms moving average [m/s^3]"),
     "acl_energy_J": ("number|null", "energy dissipated in the ACL during the shift (eq. 8, 12) [J]"),
     "clutch_energy_J": ("number|null", "energy dissipated in the main clutch during the shift [J]"),
     "t_engage_s": ("number|null", "when the target gear's sleeve reached the blocker ring or engaged [s]"),

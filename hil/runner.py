@@ -792,6 +792,7 @@ def _finish(work: Path, plan: Plan, wall: float, code: int, children: list[Child
         # axis (and to MDF4) as the runner's own recorder writes them on SocketCAN
         from hil.trace import restamp
         restamp(trace, channel="hub0", sim_time=mode == "lockstep", mf4=_mf4_path(work, opts))
+    meta["kickdown_reference"] = _kickdown_reference(sc, opts, strategy)
     try:
         r = report.write_report(work, meta, scenario=sc)
     except Exception as e:  # a report of a broken run must not hide the run's own message
@@ -819,6 +820,23 @@ def _write_mdf(out: Path, opts: RunOptions) -> None:
         mdf.write_decoded(out, dbc=opts.dbc)
     except Exception as e:    # a broken run's trace must not hide the run's own message
         say(f"no decoded.mf4: {type(e).__name__}: {e}")
+
+
+def _kickdown_reference(sc: scn.Scenario, opts: RunOptions, strategy: str | None) -> dict | None:
+    """The same run with kick-down off (hil/kickdown.py), for a scenario with a kick-down."""
+    from hil import kickdown
+    if kickdown.pedal_time(sc) is None:
+        return None
+    vehicle = None
+    try:
+        if opts.vehicle:
+            from plant import params
+            vehicle = params.load_vehicle(opts.vehicle)
+        return kickdown.reference(sc, vehicle=vehicle, calibration=opts.calibration,
+                                  strategy=strategy, dbc=opts.dbc)
+    except Exception as e:   # the reference is a measurement: its failure must not hide the run
+        say(f"no kick-down reference: {type(e).__name__}: {e}")
+        return None
 
 
 def _run_inproc(plan: Plan, opts: RunOptions, work: Path) -> tuple[int, str, dict | None]:
@@ -853,6 +871,7 @@ def _run_inproc(plan: Plan, opts: RunOptions, work: Path) -> tuple[int, str, dic
     meta = {"scenario": sc.name, "transport": "virtual",
             "mode": "lockstep", "wall_time_s": wall, "strategy": strategy, "provenance": plan.provenance,
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
+    meta["kickdown_reference"] = _kickdown_reference(sc, opts, strategy)
     r = report.write_report(work, meta, scenario=sc)
     _write_mdf(work, opts)
     if opts.plot:

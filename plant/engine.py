@@ -123,6 +123,16 @@ class Engine:
         self.T_max, self.T_min, self.T_drv, self.interv = T_max, T_min, T_drv, 0
         self.stalled = self.rev_cut = False
 
+    def start_at_pedal(self, w, pedal):
+        """A run that starts rolling starts in steady state: the air path and the engine
+        torque at the driver's demand of pedal at speed w, not at the motoring torque
+        (docs/comfort.md). Near idle the idle controller's start is kept."""
+        if self.stalled or w <= self.w_idle_warm * 1.05:
+            return
+        T_max, T_min = self.maps(w)
+        T_drv = T_min + self.pedal_fraction(pedal) * (T_max - T_min)
+        self.T_air = self.T_e = self.T_drv = T_drv
+
     def step(self, we, m_e, pf, w_idle, rq_type, rq_fast, rq_val, settle, events, t):
         """Advance the ECU by one step at crank speed we; returns the crank torque T_e.
 

@@ -146,6 +146,53 @@ def torque_limits(inp: TcuInputs, cal) -> tuple[float, float]:
     return lo, hi
 
 
+# ------------------------------------------------ jerk-limited torque trajectories
+# Every torque ramp of a shift is planned from the longitudinal
+# jerk it gives: a wheel torque W changing at dW/dt moves the car at
+# jerk = dW/dt * tau_f / (R m_eq), with m_eq = m + J* (tau tau_f / R)^2 the mass the
+# wheels drive while the engine is coupled through gear tau (J* = J_e + J_p, sec. 5.1).
+# W is referred to the primary side: W = T_g tau_gear + T_ACL tau_V (eq. 5).
+def m_eq(cal, gear: int) -> float:
+    """kg, equivalent translational mass with the engine coupled through gear (0: none)."""
+    v = cal.vehicle
+    k = cal.tau(gear) * v.final_ratio / v.wheel_radius
+    return v.mass + cal.J_star * k * k
+
+
+def jerk_max(c: Ctx, gear: int = 0) -> float:
+    """m/s^3, the calibrated jerk limit at this pedal (load), times the gear's factor."""
+    cf = c.cal.comfort
+    k = cf.gear_factor[gear - 1] if 1 <= gear <= 5 else 1.0
+    return k * schedule.interp(cf.pedal_points, cf.jerk_max, c.inp.pedal)
+
+
+def trajectory_time(c: Ctx, dW: float, gear: int) -> float:
+    """s a change dW [Nm, primary side times ratio] of wheel torque takes at jerk_max."""
+    v = c.cal.vehicle
+    return abs(dW) * v.final_ratio / (v.wheel_radius * jerk_max(c, gear) * m_eq(c.cal, gear))
+
+
+def jerk_rate(c: Ctx, gear: int, d_tau: float) -> float:
+    """Nm/s of a torque acting through the ratio d_tau that keeps the jerk at jerk_max
+    (no limit, 1e9 Nm/s, when the torque does not reach the wheels: d_tau = 0)."""
+    v = c.cal.vehicle
+    if d_tau == 0.0:
+        return 1.0e9
+    return jerk_max(c, gear) * m_eq(c.cal, gear) * v.wheel_radius / (v.final_ratio * abs(d_tau))
+
+
+def shaped_progress(t: float, T: float, delay: float) -> float:
+    """0..1 along a ramp of duration T, zero-vibration shaped: half of it starts at once,
+    half delay later (delay = half a shuffle period cancels that mode; 0 = a plain ramp).
+    Its steepest slope is 1/T, so the shaping never raises the jerk."""
+    a = min(t / T, 1.0) if T > 0.0 else 1.0
+    if delay <= 0.0:
+        return a
+    b = min(max(t - delay, 0.0) / T, 1.0) if T > 0.0 else (1.0 if t >= delay else 0.0)
+    return 0.5 * (a + b)
+
+
+
 def _derive(inp: TcuInputs, s: TcuState, cal) -> Sig:
     sl = cal.sleeve
     x12, x34 = inp.x_12 / MM, inp.x_34 / MM
@@ -222,7 +269,8 @@ def _start_shift(c: Ctx) -> None:
     tgt, kind = _schedule(c)
     s.from_gear, s.target_gear, s.kind = s.current_gear, tgt, kind
     s.shift_time = 0.0
-    s.kickdown = False
+    # kick-down stays armed through its downshift and any upshift: the
+    # upshift line stays near the power peak until the pedal comes back under kickdown_release
     lo, hi = c.sig.T_lo, c.sig.T_hi
     s.prev_tq_limit = clamp(min(c.inp.T_driver, c.inp.T_e), lo, hi)   # ramps start at the engine
     adaptation.start(s)
@@ -271,7 +319,21 @@ def g_tip_out(c: Ctx) -> bool:
     return (m.enable and c.strategy() == Strategy.ACL_AMT and not c.abort_req
             and m.gear_min <= c.s.current_gear <= 4 and inp.pedal <= m.pedal_max
             and inp.T_driver <= 0.0 and inp.v_veh >= m.speed_min and inp.brake_switch == 0
-            and c.s.current_gear == c.sig.gear_meas)
+            and c.s.current_gear == c.sig.gear_meas and assist_pays(c))
+
+
+def assist_pays(c: Ctx) -> bool:
+    """Tip-out assist only where it pays for its heat (docs/comfort.md). The ACL at
+    T_acl between the primary (gear i) and 5th adds the deceleration
+    a = T_acl (tau_i - tau_V) tau_f / (R m_eq) and dissipates P = T_acl omega_s (tau_i - tau_V)
+    (eq. 8), so a / P = tau_f / (R m_eq omega_s): assist when a >= motoring.decel_min and
+    a / P >= motoring.decel_per_kw_min."""
+    m, cal, v = c.cal.motoring, c.cal, c.cal.vehicle
+    g = c.s.current_gear
+    d_tau = cal.tau(g) - cal.tau(5)
+    a = m.T_acl * d_tau * v.final_ratio / (v.wheel_radius * m_eq(cal, g))
+    P_kw = m.T_acl * max(c.inp.omega_s, 0.0) * d_tau * 1.0e-3     # kW
+    return a >= m.decel_min and (P_kw <= 0.0 or a / P_kw >= m.decel_per_kw_min)
 
 
 def _unloaded_torque(c: Ctx) -> float:
@@ -396,6 +458,14 @@ def _rolling(c: Ctx) -> bool:
 def g_rolling_in_gear_locked(c: Ctx) -> bool:
     return (_rolling(c) and 1 <= c.sig.gear_meas <= 4
             and abs(c.sig.slip_cl) <= c.cal.clutch.lock_slip_rpm * RPM and not c.sig.clutch_open)
+
+
+def g_rolling_in_5th(c: Ctx) -> bool:
+    """Power-up rolling in 5th: both sleeves neutral, the ACL locked (the gear), the main
+    clutch closed: adopt it as it is (no pseudo-shift: the engine keeps
+    the driver's torque)."""
+    return (_rolling(c) and c.sig.gear_meas == 5 and not c.sig.clutch_open
+            and abs(c.sig.slip_cl) <= c.cal.clutch.lock_slip_rpm * RPM)
 
 
 def g_rolling_in_gear_open(c: Ctx) -> bool:
@@ -627,6 +697,7 @@ TRANSITIONS: tuple[Transition, ...] = (
       _latcher(F.SLEEVE_NOT_ENGAGED), F.SLEEVE_NOT_ENGAGED),
     T(P.NEUTRAL, P.CREEP, "1st gear engaged at standstill", g_neutral_gear1, a_gear1),
     T(P.NEUTRAL, P.DRIVE, "rolling in gear, clutch locked", g_rolling_in_gear_locked, a_adopt_gear),
+    T(P.NEUTRAL, P.DRIVE, "rolling in 5th, ACL and clutch locked", g_rolling_in_5th, a_adopt_gear),
     T(P.NEUTRAL, P.CLUTCH_CLOSE, "rolling in gear, clutch open", g_rolling_in_gear_open, a_reengage_in_gear),
     T(P.NEUTRAL, P.SYNCHRONISER, "rolling in neutral", g_rolling_no_gear, a_reengage),
     # abort and limp
@@ -671,6 +742,10 @@ def _enter(c: Ctx, phase: int) -> None:
             s.prev_T_CL_req = max(s.prev_T_CL_req, c.conv().cl_close_start)
     elif phase == P.DRIVE:
         s.kind = K.NONE
+    elif phase == P.HANDOVER:
+        _plan_handover(c)
+    elif phase == P.RELEASE:
+        _plan_release(c)
 
 
 # ------------------------------------------------------------------ phase outputs
@@ -744,21 +819,63 @@ def o_handover(c: Ctx, o: Out) -> None:
     if s.from_gear == 5:                      # the locked ACL is the gear: slip it to the plateau
         _acl(c, o, s.T_acl_plateau, sec.acl_ramp_down)
         return
-    # eq. 9: the gear is unloaded when T_ACL = T_e - J* omega_dot
-    T_unload = c.T_drv() - cal.J_star * c.sig.wdot_p
-    s.T_acl_ho = clamp(T_unload, 0.0, s.T_acl_plateau)
-    d = sec.shaper_delay[s.from_gear - 1]
-    if d > 0.0:
-        # zero-vibration shaper: half the ramp now, half delayed by half a shuffle period
-        t = s.phase_time + dt
-        shaped = 0.5 * min(sec.acl_ramp_up * t, s.T_acl_ho) + \
-            0.5 * min(sec.acl_ramp_up * max(t - d, 0.0), s.T_acl_ho)
-        _acl(c, o, shaped, sec.acl_ramp_up)
-    else:
-        _acl(c, o, s.T_acl_ho, sec.acl_ramp_up)
+    # eq. 9: the gear is unloaded when T_ACL = T_e - J* omega_dot. One jerk-limited
+    # trajectory (planned at entry, _plan_handover) moves the ACL 0 -> T_acl_ho and the
+    # engine T_e0 -> T_e1: the gear torque falls linearly to 0. Then eq. 9 on the measured
+    # omega_dot corrects what the plan missed, at the jerk limit.
+    p = shaped_progress(s.phase_time + dt, s.traj_time, sec.shaper_delay[s.from_gear - 1])
+    if p < 1.0:
+        _acl(c, o, p * s.T_acl_ho, sec.acl_ramp_up)
+        _tq(o, Q.EXACT, s.traj_T0 + p * (s.traj_T1 - s.traj_T0))
+        return
+    s.T_acl_ho = clamp(c.T_drv() - cal.J_star * c.sig.wdot_p, 0.0, s.T_acl_plateau)
     T_eng = clamp(s.T_acl_ho + cal.J_star * c.sig.wdot_p, c.sig.T_lo, c.sig.T_hi)
+    i = cal.tau(s.from_gear)
+    _acl(c, o, s.T_acl_ho, min(sec.acl_ramp_up, jerk_rate(c, s.from_gear, i - cal.tau(5))))
     start = s.prev_tq_value if s.prev_tq_type != Q.NONE else s.prev_tq_limit
-    _tq(o, Q.EXACT, ramp(start, T_eng, sec.tq_ramp_down, dt))
+    _tq(o, Q.EXACT, ramp(start, T_eng, min(sec.tq_ramp_down, jerk_rate(c, s.from_gear, i)), dt))
+
+
+def gap_accel(c: Ctx, T_acl: float) -> float:
+    """m/s^2 predicted with no gear engaged and the ACL transmitting T_acl through 5th
+    (the road load is left out: the plan only needs the size of the step)."""
+    v = c.cal.vehicle
+    return T_acl * c.cal.tau(5) * v.final_ratio / v.wheel_radius / m_eq(c.cal, 0)
+
+
+def _plan_handover(c: Ctx) -> None:
+    """Plan the handover: the end state (ACL T_acl_ho, engine T_e1 = T_acl_ho + J* omega_dot
+    at the gap's predicted acceleration: eq. 9 with the gear unloaded) and the duration from
+    the wheel-torque step at jerk_max, W = T_e tau_i - T_ACL (tau_i - tau_V) with the engine's
+    inertia in m_eq."""
+    s, cal = c.s, c.cal
+    s.traj_T0 = s.prev_tq_limit
+    if not 1 <= s.from_gear <= 4:
+        s.traj_time = 0.0
+        return
+    v, i = cal.vehicle, cal.tau(s.from_gear)
+    T_ho = s.T_acl_plateau
+    for _ in range(2):                       # J* omega_dot at the gap acceleration of T_ho
+        Jw1 = cal.J_star * gap_accel(c, T_ho) / v.wheel_radius * v.final_ratio * i
+        T_ho = clamp(c.T_drv() - Jw1, 0.0, s.T_acl_plateau)
+    s.T_acl_ho = T_ho
+    s.traj_T1 = clamp(T_ho + Jw1, c.sig.T_lo, c.sig.T_hi)
+    dW = s.traj_T0 * i - (s.traj_T1 * i - T_ho * (i - cal.tau(5)))
+    s.traj_time = trajectory_time(c, dW, s.from_gear)
+
+
+def _plan_release(c: Ctx) -> None:
+    """Duration of the release and torque recovery: W rises from the ACL's share plus the
+    new gear's to the driver's torque through the new gear alone."""
+    s, cal = c.s, c.cal
+    s.traj_T0 = s.prev_tq_value if s.prev_tq_type != Q.NONE else c.T_drv()
+    s.traj_acl0 = s.acl_ramp
+    g = s.target_gear
+    if g == 5:
+        dW = (c.T_drv() - s.traj_T0) * cal.tau(5)
+    else:
+        dW = (c.T_drv() - s.traj_T0) * cal.tau(g) + s.traj_acl0 * (cal.tau(g) - cal.tau(5))
+    s.traj_time = trajectory_time(c, dW, g)
 
 
 def o_disengage(c: Ctx, o: Out) -> None:
@@ -829,12 +946,23 @@ def o_engage(c: Ctx, o: Out) -> None:
 
 
 def o_release(c: Ctx, o: Out) -> None:
+    """ACL down and engine back to the driver along one jerk-limited trajectory."""
     s, cal = c.s, c.cal
     o.T_CL = cal.clutch.T_full
     _hold_gear(c, o, s.target_gear)
-    if s.target_gear != 5:
-        _acl(c, o, 0.0, cal.upshift.acl_ramp_down)
-    _tq_ramp_to_driver(c, o, cal.upshift.tq_ramp_up)
+    g = s.target_gear
+    d = cal.comfort.release_shaper_delay[g - 1] if 1 <= g <= 5 else 0.0
+    t = s.phase_time + cal.cycle_time
+    p = shaped_progress(t, s.traj_time, d)
+    if g != 5:
+        # the ACL request runs acl.lead_time ahead on the planned trajectory (a pure time
+        # advance cancels the pressure lag of a known trajectory; a derivative lead on a
+        # falling ramp would fall below it)
+        o.T_ACL = (1.0 - shaped_progress(t + cal.acl.lead_time, s.traj_time, d)) * s.traj_acl0
+    if p >= 1.0:
+        _tq(o, Q.NONE, 0.0, TqReqPath.SLOW)
+    else:
+        _tq(o, Q.EXACT, s.traj_T0 + p * (c.T_drv() - s.traj_T0))
 
 
 def _tq_cut(c: Ctx, o: Out) -> None:
@@ -958,7 +1086,8 @@ def o_abort(c: Ctx, o: Out) -> None:
     g = c.sig.gear_meas if 1 <= c.sig.gear_meas <= 4 else 0
     if g == 0 and 1 <= s.from_gear <= 4 and c.dw_rpm(s.from_gear) <= cal.sleeve.engage_dw_max_rpm:
         g = s.from_gear
-    _acl(c, o, 0.0, cal.upshift.acl_ramp_down)
+    gj = g if g else 5
+    _acl(c, o, 0.0, min(cal.upshift.acl_ramp_down, jerk_rate(c, gj, cal.tau(gj) - cal.tau(5))))
     keep = g != 0 and c.sig.engine_running and inp.omega_e >= cal.launch.open_rpm * RPM
     if g != 0:
         o.rails(_rails_select(c, g), cal.sleeve.F_engage)
@@ -966,7 +1095,7 @@ def o_abort(c: Ctx, o: Out) -> None:
         o.rails((S.NEUTRAL, S.NEUTRAL), cal.sleeve.F_disengage)
     if keep and c.engaged(g):
         o.T_CL = ramp(s.prev_T_CL_req, cal.clutch.T_full, cal.launch.cl_ramp, dt)
-        _tq_ramp_to_driver(c, o, cal.upshift.tq_ramp_up, Q.LIMIT_DOWN)
+        _tq_ramp_to_driver(c, o, min(cal.upshift.tq_ramp_up, jerk_rate(c, g, cal.tau(g))), Q.LIMIT_DOWN)
     else:
         o.T_CL = 0.0 if not keep else ramp(s.prev_T_CL_req, 0.0, cal.amt.cl_open_ramp, dt)
         _tq(o, Q.LIMIT_DOWN, clamp(cal.amt.cut_torque, c.sig.T_lo, c.sig.T_hi))
@@ -1015,6 +1144,13 @@ def initial_state(cal) -> TcuState:
     return TcuState(phase=P.NEUTRAL, time_since_shift=0.0)
 
 
+def kickdown_may_arm(s: TcuState) -> bool:
+    """Kick-down arms in DRIVE and during an upshift (ACL or conventional):
+    the downshift itself waits for DRIVE and schedule.min_interval."""
+    return s.phase == P.DRIVE or (s.phase in SHIFT_PHASES and s.phase != P.MOTORING_ASSIST
+                                  and s.kind in (K.ACL_UP, K.CONV_UP))
+
+
 def step(inputs: TcuInputs, state: TcuState, cal) -> tuple[TcuOutputs, TcuState]:
     """One 10 ms cycle: (inputs, state, calibration) -> (outputs, new state). Pure."""
     s = state.copy()
@@ -1032,8 +1168,8 @@ def step(inputs: TcuInputs, state: TcuState, cal) -> tuple[TcuOutputs, TcuState]
     c = Ctx(inputs, s, cal, sig)
     supervision.evaluate(c)
     s.kickdown = schedule.update_kickdown(s.kickdown, inputs.pedal, s.pedal_prev,
-                                          inputs.v_veh >= cal.launch.creep_speed_max
-                                          and s.phase == P.DRIVE, cal)
+                                          inputs.v_veh >= cal.launch.creep_speed_max, cal,
+                                          kickdown_may_arm(s))
     k = dt / (cal.schedule.pedal_rate_filter + dt)
     s.pedal_rate += k * ((inputs.pedal - s.pedal_prev) / dt - s.pedal_rate)
     s.last_transition = -1
