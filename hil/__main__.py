@@ -16,7 +16,8 @@
 
 Exit codes (hil run; docs/hil.md): 0 done, 1 a file refused (one line: the file, the
 key, the reason), 2 a wrong argument (one line on stderr, ``canbus.cli``) or a child died
-or hung, 3 transport, 4 ``--check`` and a target failed, 130 Ctrl-C.
+or hung, 3 transport, 4 ``--check`` and a target failed, 5 ``--check`` and a real-time run
+broke its period (report.json realtime_ok false), 130 Ctrl-C.
 """
 from __future__ import annotations
 
@@ -51,6 +52,9 @@ def _add_run(sub) -> None:
     p.add_argument("--port", type=cli.port_or_free, default=0,
                    help="hub port on 127.0.0.1 (default 0: a free one)")
     p.add_argument("--realtime", action="store_true", help="wall-clock paced instead of lockstep")
+    p.add_argument("--bus-timing", default=None, metavar="KEY=VALUE[,...]",
+                   help="lockstep: the bus's timing (docs/realtime.md): bus.phase_ms, bus.delay_ms, "
+                   "bus.jitter_ms, bus.cmd_delay_ms, bus.seed; e.g. phase_ms=4,jitter_ms=0.5")
     p.add_argument("--out", type=cli.out_dir, default=None, help="output directory (default hil-out/ and the scenario file's name)")
     p.add_argument("--check", action="store_true", help="exit 4 if a target of the report fails")
     _add_set(p)
@@ -72,8 +76,13 @@ def _do_run(args) -> int:
         scenario=args.scenario, vehicle=args.vehicle, calibration=args.calibration,
         strategy=args.strategy, transport=args.transport, realtime=args.realtime,
         out=args.out, port=args.port, quiet=args.quiet, dbc=args.dbc, nvm=args.nvm,
-        allow_mismatch=args.allow_mismatch, log_format=args.log_format, sets=tuple(args.set)))
+        allow_mismatch=args.allow_mismatch, log_format=args.log_format, sets=tuple(args.set),
+        bus_timing=args.bus_timing))
     if res.code == 0 and args.check and res.report is not None:
+        if res.report.get("realtime_ok") is False:
+            runner.say("--check: real time broken, the run says nothing about the TCU: "
+                       + "; ".join(res.report["realtime_broken"]))
+            return runner.EXIT_REALTIME
         if not all(c["pass"] for c in res.report.get("targets", [])):
             return runner.EXIT_TARGETS
     return res.code

@@ -36,19 +36,21 @@ def run(scenario: Scenario, vehicle: Any = None, calibration: Any = None,
         strategy: str | None = None, out: str | Path | None = None,
         progress: Callable[[int, Any], None] | None = None,
         record: bool = True, bus: str = "local", dbc: str | Path | None = None,
-        mf4: bool = False, nvm: str | Path | None = None) -> InprocResult:
+        mf4: bool = False, nvm: str | Path | None = None, bus_timing: Any = None) -> InprocResult:
     """Run ``scenario`` to its end; with ``out``, write trace.log, plant.csv and
     events.json there (the report is made by the caller). ``bus``: "virtual" (python-can)
     or "local" (``canbus.bus.LocalBus``: the same behaviour, a quarter of the cost). ``dbc``:
     a DBC file for both nodes instead of dbc/aclamt.dbc (it must match the contract).
     ``nvm``: the TCU runs its diagnostic server and keeps its fault memory in this file
     (tcu.uds; without it the TCU has no diagnostic server here, as before).
-    The trace is stamped with simulated time; ``mf4``: the bus also as DIR/trace.mf4."""
+    The trace is stamped with simulated time; ``mf4``: the bus also as DIR/trace.mf4.
+    ``bus_timing``: a ``plant.bustiming.BusTiming`` (the age of the frames, the
+    commands' delay) instead of the classic lockstep's zeros."""
     from plant.restbus import PlantNode, LockstepMaster, LockstepTimeout, TCU_FRAMES
     from tcu.node import TcuNode, LockstepFollower
 
     from dbc.codec import Codec
-    plant = PlantNode(scenario, vehicle=vehicle, codec=Codec(dbc))
+    plant = PlantNode(scenario, vehicle=vehicle, codec=Codec(dbc), bus_timing=bus_timing)
     diag = None
     if nvm is not None:
         from tcu.uds.ecu import DiagEcu

@@ -508,9 +508,13 @@ def build_report(out_dir: str | Path, meta: dict[str, Any] | None = None,
         report["max_speed_kph"] = round(float(truth["v_kph"].max()), 2)
     if events.get("rx_failures"):
         report["plant_rx_failures"] = events["rx_failures"]
-    for k in ("exit_codes", "result", "tcu_rx_failures", "realtime"):
+    for k in ("exit_codes", "result", "tcu_rx_failures", "realtime", "bus_timing"):
         if meta.get(k) is not None:
             report[k] = meta[k]
+    if report["mode"] == "realtime":
+        report["realtime_ok"], report["realtime_broken"] = realtime_verdict(report.get("realtime"))
+        # the TCU adopting the gear at power-up is no shift (lockstep lists it as "startup")
+        report["shifts"] = [sh for sh in report["shifts"] if sh["kind"] != "startup"]
     st = trace.get("TCU_Status")
     if st is not None and len(st):
         ph, counts = np.unique(st["ShiftPhase"].astype(int), return_counts=True)
@@ -582,6 +586,24 @@ def recorded_scenario(meta: dict[str, Any]) -> Scenario | None:
         return None
 
 
+def realtime_verdict(rt: dict[str, dict] | None) -> tuple[bool, list[str]]:
+    """(realtime_ok, why not): a real-time run keeps its contract when no process woke
+    more than one cycle late and no periodic frame of the other side was missing for
+    2.5 periods (canbus.rtloop.LATE_FRAME_PERIODS: a sample missed plus half a cycle)."""
+    if not rt:
+        return False, ["no real-time figures from the processes"]
+    why = []
+    for who, st in sorted(rt.items()):
+        if st.get("overruns"):
+            when = ", ".join(f"t={t:.2f} s ({ms:.0f} ms)" for t, ms in st.get("late_cycles", [])[:5])
+            why.append(f"{who} woke more than one cycle late {st['overruns']} times (max "
+                       f"{st.get('max_late_ms', 0):.0f} ms{'; ' + when if when else ''})")
+        if st.get("late_frames"):
+            why.append(f"{who} missed a periodic frame for more than 2.5 periods {st['late_frames']} times "
+                       f"(worst gap {st.get('worst_frame_gap_ms', 0):.0f} ms, {st.get('worst_frame')})")
+    return not why, why
+
+
 # ------------------------------------------------------------------------- writing
 def _fmt(v: Any, nd: int = 2) -> str:
     if v is None:
@@ -608,6 +630,12 @@ def to_markdown(r: dict[str, Any]) -> str:
         L.append(f"| result | {r['result']} |")
     for who, st in (r.get("realtime") or {}).items():
         L.append(f"| {who} cycles late > 10 ms | {st['overruns']} (max {st['max_late_ms']:.1f} ms) |")
+        if "late_frames" in st:
+            L.append(f"| {who} late frames, worst gap | {st['late_frames']}, {st['worst_frame_gap_ms']:.0f} ms |")
+            L.append(f"| {who} longest cycle work / gc pause | {st['max_work_ms']:.1f} / {st['max_gc_ms']:.1f} ms "
+                     f"(SCHED_FIFO {'yes' if st.get('fifo') else 'no'}) |")
+    if r.get("realtime_ok") is not None:
+        L.append(f"| real time kept | {'yes' if r['realtime_ok'] else 'NO: ' + '; '.join(r['realtime_broken'])} |")
     L += _inputs_markdown(r.get("provenance"))
     L += ["", "## Shifts", ""]
     if not r["shifts"]:
@@ -701,6 +729,8 @@ def summary_lines(r: dict[str, Any]) -> list[str]:
                  f"{_fmt(s.get('mean_accel_gearless_mps2')):>6} {_fmt(s.get('peak_jerk_mps3'), 1):>6} "
                  f"{_fmt(s.get('acl_energy_J'), 0):>6} {_fmt(s.get('clutch_energy_J'), 0):>6} "
                  f"{_fmt(s.get('engage_slip_rpm'), 1):>5} {_fmt(s.get('clash'))}")
+    if r.get("realtime_ok") is False:
+        L.append("REAL TIME BROKEN (the results say nothing about the TCU): " + "; ".join(r["realtime_broken"]))
     L.append("units: start s, n_e = engine speed at the start rpm, dur s, a_min/a_mean gearless m/s^2, "
              "jerk m/s^3, E_ACL/E_CL J, slip rpm"
              + ("; * = cut by the end of the run (not judged)" if any(not s["complete"] for s in r["shifts"])

@@ -38,8 +38,18 @@ REPORT_KEYS: dict[str, tuple[str, str]] = {
     "exit_codes": ("object|null", "exit code of each child process, {\"tcu\": 0, \"plant\": 0} (a signal "
                    "as its negative number); null in one process"),
     "result": ("string|null", "ok, or failed (code N) with the runner's exit code"),
-    "realtime": ("object|null", "real time: overruns (cycles more than 10 ms late) and max_late_ms per "
-                 "child; null in lockstep"),
+    "realtime": ("object|null", "real time, per child (canbus.rtloop): cycles, overruns (woken more than "
+                 "one cycle late) and late_cycles ([t_s, late ms]), max_late_ms, max_work_ms, gc_pauses, "
+                 "max_gc_ms, late_frames (a periodic frame missing for 2.5 periods), worst_frame_gap_ms, "
+                 "worst_frame, gc_frozen, fifo, cpu; null in lockstep"),
+    "realtime_ok": ("boolean|null", "real time: no child woke more than one cycle late and no periodic "
+                    "frame went missing for 2.5 periods (false: the run says nothing about the TCU; "
+                    "hil run --check exits 5); null in lockstep"),
+    "realtime_broken": ("array|null", "real time: who broke it and when, one sentence each; null in "
+                        "lockstep"),
+    "bus_timing": ("object|null", "lockstep's bus model in effect (plant.bustiming keys: bus.phase_ms, "
+                   "bus.delay_ms, bus.jitter_ms, bus.cmd_delay_ms, bus.seed); null for the classic "
+                   "lockstep and in real time"),
     "set": ("object", "the plant's tolerance keys in effect ({key: value}; the scenario's [set] table "
             "with --set over it; empty for the nominal car: docs/plant.md, Tolerances)"),
     "strategies": ("array", "every Strategy TCU_Status showed, in order (the run check: the TCU kept its "

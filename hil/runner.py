@@ -36,6 +36,7 @@ from hil.trace import TRACE_LINE as _TRACE_LINE, TraceWriter
 
 EXIT_OK, EXIT_CONFIG, EXIT_CHILD, EXIT_TRANSPORT, EXIT_TARGETS, EXIT_INT = 0, 1, 2, 3, 4, 130
 EXIT_USAGE = 2                # a wrong argument (the CLI's parser says it before the runner)
+EXIT_REALTIME = 5             # --check: a real-time run broke its period (not the TCU's fault)
 READY_TIMEOUT_S = 60.0
 STOP_GRACE_S = 5.0
 END_GRACE_S = 15.0            # after the plant ends: time for the TCU to see STOP and exit
@@ -65,6 +66,8 @@ class RunOptions:
     allow_mismatch: bool = False          # vehicle and calibration disagree: warn instead of refusing
     sets: tuple[str, ...] = ()            # --set KEY=VALUE tolerances (plant.tolerances)
     nvm: str | None = None                # the TCU's NVM file (fault memory), passed to tcu --nvm
+    bus_timing: str | None = None         # lockstep's bus model, plant.bustiming keys (to move
+                                          # into the --set tolerance registry)
     extra_env: dict[str, str] = field(default_factory=dict)
     plot: bool = True                     # plot.png (a campaign's points leave it out: it costs a run)
     log_format: str = "candump"           # "mf4": trace.mf4 (the bus) and decoded.mf4 (hil.mdf) too
@@ -359,6 +362,15 @@ def validate_inputs(opts: RunOptions) -> scn.Scenario:
     except Exception as e:
         raise RunError(f"refused calibration {opts.calibration}: {e}", EXIT_CONFIG) from None
     _check_agreement(vehicle, cal, opts)
+    if opts.bus_timing:
+        from plant import bustiming
+        try:
+            timing = bustiming.parse(opts.bus_timing)
+        except bustiming.BusTimingError as e:
+            raise RunError(f"refused --bus-timing: {e}", EXIT_CONFIG) from None
+        if opts.realtime and timing.active:
+            raise RunError("refused --bus-timing: in real time the bus has its own timing "
+                           "(lockstep only)", EXIT_CONFIG)
     if opts.dbc is not None:
         from dbc.codec import Codec
         try:
@@ -570,6 +582,8 @@ def _child_argv(plan: Plan, opts: RunOptions, cfg: canbus_bus.BusConfig, work: P
         plant_argv += ["--dbc", str(opts.dbc)]
     for item in opts.sets:
         plant_argv += ["--set", str(item)]
+    if opts.bus_timing:
+        plant_argv += ["--bus-timing", opts.bus_timing]
     return tcu_argv, plant_argv
 
 
@@ -603,6 +617,9 @@ def _run_processes(plan: Plan, opts: RunOptions, work: Path) -> tuple[int, str, 
             cfg = hub.bus_config
             if not opts.quiet:
                 say(f"hub on {hub.url}")
+            if opts.realtime and hub.process is not None:
+                from canbus.rtloop import boost
+                boost(hub.process.pid, "hub", lambda m: say(m))   # it relays every frame
             if plan.sc.kills:        # the kill's moment needs the frames as they pass
                 recorder = Recorder(canbus_bus.open_bus(cfg.interface, cfg.channel), None)
             else:
@@ -760,14 +777,26 @@ def _plant_loop_wall(children: list[Child]) -> float | None:
     return None
 
 
-def _realtime_stats(children: list[Child]) -> dict[str, dict[str, float]]:
-    """Overruns and the latest cycle of each child in real time (their last lines)."""
+def _bus_keys(text: str | None) -> dict | None:
+    from plant import bustiming
+    t = bustiming.parse(text)
+    return t.as_keys() if t.active else None
+
+
+def _realtime_stats(children: list[Child]) -> dict[str, dict[str, Any]]:
+    """The real-time figures of each child: its ``NAME: realtime {json}`` line
+    (canbus.rtloop), else the overruns of its last line."""
     import re
+    from canbus.rtloop import parse_line
     out = {}
     for c in children:
         for line in c.lines:
+            d = parse_line(line)
+            if d is not None:
+                out[c.name] = d
+                continue
             m = re.search(r"(\d+) overruns, max late ([\d.]+) ms", line)
-            if m:
+            if m and c.name not in out:
                 out[c.name] = {"overruns": int(m.group(1)), "max_late_ms": float(m.group(2))}
     return out
 
@@ -782,6 +811,7 @@ def _finish(work: Path, plan: Plan, wall: float, code: int, children: list[Child
             "wall_time_s": wall, "strategy": strategy, "loop_wall_time_s": _plant_loop_wall(children),
             "exit_codes": {c.name: c.proc.returncode for c in children},
             "realtime": _realtime_stats(children) if mode == "realtime" else None,
+            "bus_timing": _bus_keys(opts.bus_timing),
             "provenance": plan.provenance,
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
     trace = work / "trace.log"
@@ -852,13 +882,15 @@ def _run_inproc(plan: Plan, opts: RunOptions, work: Path) -> tuple[int, str, dic
     if opts.calibration:
         from tcu import calibration
         cal = calibration.load_calibration(opts.calibration)
+    from plant import bustiming
+    timing = bustiming.parse(opts.bus_timing)
     progress = Progress(opts.quiet, sc.duration_s)
     code, message = EXIT_OK, ""
     t0 = time.monotonic()
     try:
         res = inproc.run(sc, vehicle=vehicle, calibration=cal, strategy=strategy, out=work, dbc=opts.dbc,
                          mf4=opts.log_format == "mf4",
-                         nvm=opts.nvm,
+                         nvm=opts.nvm, bus_timing=timing,
                          progress=lambda k, p: progress.update(p.t, None, None, p.model.v_veh * 3.6, 0))
         wall = res.wall_time_s
     except LockstepTimeout as e:
@@ -870,6 +902,7 @@ def _run_inproc(plan: Plan, opts: RunOptions, work: Path) -> tuple[int, str, dic
         say(message)
     meta = {"scenario": sc.name, "transport": "virtual",
             "mode": "lockstep", "wall_time_s": wall, "strategy": strategy, "provenance": plan.provenance,
+            "bus_timing": timing.as_keys() if timing.active else None,
             "result": "ok" if code == EXIT_OK else f"failed (code {code})"}
     meta["kickdown_reference"] = _kickdown_reference(sc, opts, strategy)
     r = report.write_report(work, meta, scenario=sc)

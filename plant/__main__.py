@@ -45,6 +45,9 @@ def build_parser() -> cli.ArgumentParser:
     p.add_argument("--set", action="append", default=[], metavar="KEY=VALUE",
                    help="a tolerance or condition (repeatable; over the scenario's [set] table); "
                    "the keys are listed below")
+    p.add_argument("--bus-timing", default=None, metavar="KEY=VALUE[,...]",
+                   help="lockstep: the bus's timing (plant.bustiming): bus.phase_ms, bus.delay_ms, "
+                   "bus.jitter_ms, bus.cmd_delay_ms, bus.seed; e.g. phase_ms=4,jitter_ms=0.5")
     p.add_argument("--quiet", action="store_true", help="no progress lines")
     cli.add_bus_arguments(p)
     from plant.tolerances import help_text
@@ -108,10 +111,19 @@ def _build_node(args):
     except CodecError as e:
         _say(f"refused DBC: {e}")   # e names the file
         return EXIT_CONFIG
-    from plant import restbus
+    from plant import bustiming, restbus
+    try:
+        timing = bustiming.parse(args.bus_timing)
+    except bustiming.BusTimingError as e:
+        _say(f"refused --bus-timing: {e}")
+        return EXIT_CONFIG
+    if args.realtime and timing.active:
+        _say("refused --bus-timing: in real time the bus has its own timing (lockstep only)")
+        return EXIT_CONFIG
     try:
         return restbus.PlantNode(sc, vehicle=vehicle, codec=codec,
-                                 runmode=RunMode.REALTIME if args.realtime else RunMode.LOCKSTEP)
+                                 runmode=RunMode.REALTIME if args.realtime else RunMode.LOCKSTEP,
+                                 bus_timing=timing)
     except ValueError as e:
         _say(f"refused: {e}")
         return EXIT_CONFIG
@@ -139,11 +151,13 @@ def _progress(args):
 def _run_loop(args, node, bus) -> int:
     """The run, lockstep (the time master) or real time; its exit code."""
     from plant import restbus
+    loop = None
+    if args.realtime:
+        loop = restbus.RealtimePlant(node, bus, progress=_progress(args))
+        loop.rt.start("plant", lambda line: print(line, flush=True))   # before the clock starts
     t0 = time.monotonic()
     try:
-        if args.realtime:
-            loop = restbus.RealtimePlant(node, bus, progress=_progress(args))
-        else:
+        if not args.realtime:
             kw = {}
             if args.echo_timeout is not None:
                 kw["echo_timeout_s"] = args.echo_timeout
@@ -167,6 +181,9 @@ def _run_loop(args, node, bus) -> int:
     except (OSError, can_error()) as e:
         _say(f"bus failed at t={node.t:.2f} s: {e}")
         return EXIT_BUS
+    finally:
+        if loop is not None and args.realtime:
+            _say(loop.rt.line())         # the real-time figures, whatever ended the loop
     return EXIT_OK
 
 

@@ -34,6 +34,7 @@ import can
 from dbc.codec import MessageStatus
 from dbc.protocol import (CYCLE_S, RPM_PER_RAD_S, SENSOR_MESSAGES as SENSOR_FRAMES, TCU_FRAMES,
                           RunMode, RunState)
+from plant.bustiming import BusClock, BusTiming
 from plant.scenario import Scenario
 
 PLANT_DT_S = 0.001              # model step
@@ -188,7 +189,8 @@ class PlantNode:
     """
 
     def __init__(self, scenario: Scenario, vehicle: Any = None, codec: Any = None,
-                 runmode: int = RunMode.LOCKSTEP, model_factory: Callable | None = None):
+                 runmode: int = RunMode.LOCKSTEP, model_factory: Callable | None = None,
+                 bus_timing: BusTiming | None = None):
         from plant import model as plant_model, params as plant_params
         if codec is None:
             from dbc.codec import Codec
@@ -232,6 +234,14 @@ class PlantNode:
         self.cmd_lost: dict[str, float] = {}      # TCU message -> time its timeout acted
         self.tcu_lost: dict | None = None         # lockstep: when the TCU went silent
         self.T_CL_unpowered = float(getattr(self.model, "_cl_max", 0.0))
+        # the bus's timing (plant.bustiming): lockstep plays the age of the frames and the
+        # commands' delay; in real time the loop says at which step a command arrived
+        self.bus_timing = bus_timing or BusTiming()
+        self._bus_clock = BusClock(self.bus_timing, PLANT_DT_S) if self.bus_timing.active else None
+        self._held: list[can.Message] = []        # sensor frames the TCU reads a cycle late
+        self._cmd_steps: dict[str, int] = {}      # this cycle's command arrival steps (drawn)
+        self._cmd_queue: list[tuple[int, str, dict]] = []   # (step of the next integration, msg, values)
+        self.late_frames = 0                      # sensor frames held back by the bus model
         known = getattr(plant_model, "FAULTS", None)
         for i, f in enumerate(scenario.faults):
             if f.kind == "plant" and known is not None and f.name not in known:
@@ -408,11 +418,28 @@ class PlantNode:
             if name == "ECU_Engine2" and k % ENGINE2_EVERY:
                 continue
             out.extend(self._encode(name, vals[name], t))
+        if self._bus_clock is not None:
+            out = self._bus_model(out)
         runstate = RunState.INIT if k == 0 else RunState.RUN
         sync = self.sync_frame(k, runstate)
         sf = self._bus_fault("HIL_Sync", t)
         if sf is None or sf.kind != "drop":
             out.append(sync)
+        return out
+
+    def _bus_model(self, fresh: list[can.Message]) -> list[can.Message]:
+        """Lockstep's bus (plant.bustiming): last cycle's held frames go first, a fresh
+        frame that arrives after the TCU's tick is held for the next cycle; the steps at
+        which this cycle's answer acts are drawn now (a re-sent cycle draws nothing)."""
+        bc = self._bus_clock
+        out, self._held = self._held, []
+        for m in fresh:
+            if bc.frame_late():
+                self._held.append(m)
+                self.late_frames += 1
+            else:
+                out.append(m)
+        self._cmd_steps = {"TCU_EngineTorqueReq": bc.cmd_step(), "TCU_ActuatorReq": bc.cmd_step()}
         return out
 
     def stop_frame(self) -> can.Message:
@@ -425,7 +452,20 @@ class PlantNode:
         t = self.t
         self._apply_driver(t)
         self._update_plant_faults(t)
-        m.advance(STEPS_PER_CYCLE)
+        done = 0
+        if self._cmd_queue:
+            later = []
+            for step, name, v in sorted(self._cmd_queue, key=lambda e: e[0]):
+                if step >= STEPS_PER_CYCLE:
+                    later.append((step - STEPS_PER_CYCLE, name, v))
+                    continue
+                if step > done:
+                    m.advance(step - done)
+                    done = step
+                self._apply_command(name, v)
+            self._cmd_queue = later
+        if done < STEPS_PER_CYCLE:
+            m.advance(STEPS_PER_CYCLE - done)
         en = getattr(m, "energy", None)
         if en is not None and hasattr(en, "E_d_ACL"):
             # the model's own bookkeeping (eq. 8, 12): dissipation in ACL and main clutch
@@ -457,12 +497,16 @@ class PlantNode:
             self.truth.append(row)
 
     # -- commands from the TCU
-    def receive(self, msg: can.Message, now: float, echo: int | None = None) -> tuple[str, int] | None:
+    def receive(self, msg: can.Message, now: float, echo: int | None = None,
+                at_step: int | None = None) -> tuple[str, int] | None:
         """Decode one frame; a valid TCU frame sets the model's commands and gives
         (name, SyncEcho). ``echo`` (lockstep): only a TCU frame echoing this cycle
         (``SyncEcho == echo``) is taken; any other is refused (Reason.SEQUENCE) without
         moving the codec's counter reference, so a replayed TCU frame never costs the
-        genuine one (the 16-bit echo sees what the 4-bit alive counter cannot)."""
+        genuine one (the 16-bit echo sees what the 4-bit alive counter cannot).
+        The commands act from model step ``at_step`` of the next integration (real
+        time: the step it arrived in), or where the lockstep bus model puts them, else
+        at once."""
         accept = None
         if echo is not None and msg.arbitration_id in self._tcu_ids:
             def accept(values, echo=echo & 0xFFFF):
@@ -476,18 +520,26 @@ class PlantNode:
             r[str(res.reason)] = r.get(str(res.reason), 0) + 1
             return None
         v = res.values
+        if at_step is None:
+            at_step = self._cmd_steps.get(res.name, 0)
+        if at_step > 0:
+            self._cmd_queue.append((at_step, res.name, v))
+        else:
+            self._apply_command(res.name, v)
+        return res.name, int(_num(v.get("SyncEcho", -1)))
+
+    def _apply_command(self, name: str, v: dict) -> None:
         c = self.model.cmd
-        if res.name == "TCU_EngineTorqueReq":
+        if name == "TCU_EngineTorqueReq":
             c.tq_req_type = int(_num(v["TqReqType"]))
             c.tq_req_path = int(_num(v["TqReqPath"]))
             c.tq_req_value = float(_num(v["TqReqValue"]))
-        elif res.name == "TCU_ActuatorReq":
+        elif name == "TCU_ActuatorReq":
             c.sleeve_target_12 = int(_num(v["SleeveTarget12"]))
             c.sleeve_target_34 = int(_num(v["SleeveTarget34"]))
             c.T_ACL_req = float(_num(v["ACL_TqReq"]))
             c.T_CL_req = float(_num(v["CL_TqReq"]))
             c.F_shift = float(_num(v["ShiftForceReq"]))
-        return res.name, int(_num(v.get("SyncEcho", -1)))
 
     def command_watchdog(self, now: float, t_sim: float | None = None) -> None:
         """The other ECUs' own command timeouts (the codec's: 5 cycle times of the
@@ -659,10 +711,30 @@ class RealtimePlant:
         self.clock = clock
         self.overruns = 0
         self.max_late_s = 0.0
+        from canbus.rtloop import RtStats
+        self.rt = RtStats(clock)             # the real-time figures (canbus.rtloop)
+        self._periods = {n: node.codec.cycle_time(n) for n in TCU_FRAMES}
 
-    def run(self) -> None:
+    def _rx(self, msg: can.Message, tick: float) -> None:
+        """A TCU frame that arrived in the cycle that started at ``tick`` acts from the
+        model step it arrived in (the plant integrates that cycle at its end)."""
+        now = self.clock()
+        step = min(max(int((now - tick) / PLANT_DT_S), 0), STEPS_PER_CYCLE - 1)
+        got = self.node.receive(msg, now, at_step=step)
+        if got is not None:
+            self.rt.frame(got[0], now, self._periods.get(got[0]))
+
+    def run(self, say=print) -> None:
+        self.rt.start("plant", say)
+        try:
+            self._run()
+        finally:
+            self.rt.stop()
+
+    def _run(self) -> None:
         n = self.node.n_cycles
         t0 = self.clock()
+        tick = t0
         for k in range(n + 1):
             deadline = t0 + k * CYCLE_S
             while True:
@@ -671,21 +743,26 @@ class RealtimePlant:
                     break
                 msg = self.bus.recv(deadline - now)
                 if msg is not None:
-                    self.node.receive(msg, self.clock())
-            late = self.clock() - deadline
+                    self._rx(msg, tick)
+            woke = self.clock()
+            late = woke - deadline
             if late > CYCLE_S:
                 self.overruns += 1
             self.max_late_s = max(self.max_late_s, late)
+            self.rt.woke(late, k * CYCLE_S)
+            self.rt.check_frames(woke, self._periods)
             self.node.command_watchdog(self.clock(), t_sim=k * CYCLE_S)
             for f in self.node.frames(k):
                 self.bus.send(f)
+            tick = deadline
             # drain what arrived while integrating
             msg = self.bus.recv(0)
             while msg is not None:
-                self.node.receive(msg, self.clock())
+                self._rx(msg, tick)
                 msg = self.bus.recv(0)
             if self.progress is not None:
                 self.progress(k, self.node)
+            self.rt.worked(woke, deadline + CYCLE_S)
         self.bus.send(self.node.stop_frame())
         nd = self.node
         stale = [n for n in TCU_FRAMES if nd.codec.status(n, self.clock()) in _LOST]

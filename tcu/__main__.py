@@ -116,6 +116,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{READY_LINE} ({mode}, strategy {args.strategy or 'from calibration'}) on "
           f"{getattr(bus, 'channel_info', bus)}", flush=True)
     code = EXIT_OK
+    if args.realtime:
+        loop.rt.start("tcu", lambda line: print(line, flush=True))   # before the clock starts
     t0 = time.monotonic()
     try:
         loop.run()
@@ -142,6 +144,8 @@ def main(argv: list[str] | None = None) -> int:
         else:
             raise
     finally:
+        if args.realtime and getattr(loop, "rt", None) is not None:
+            _say(loop.rt.line())         # the real-time figures, whatever ended the loop
         signal.signal(signal.SIGTERM, signal.SIG_DFL)
         diag.close()                       # the operation cycle ends: fault memory to the NVM
         if node.diag.memory.nvm is not None and diag.nvm.write_error:

@@ -130,6 +130,8 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "tq_ramp_down": ("float", 10.0, 50000.0, "Nm/s, engine torque limit during handover"),
         "tq_ramp_up": ("float", 10.0, 50000.0, "Nm/s, engine torque back to the driver in release"),
         "handover_tol": ("float", 0.0, 200.0, "Nm, |gear torque| (eq. 9) counted as unloaded"),
+        "ax_filter": ("float", 0.0, 0.5, "s, low-pass of the measured acceleration in the handover's "
+                      "eq. 9 (0 = raw; docs/realtime.md: the sample is up to a cycle old)"),
         "shaper_delay": ("floats:5", 0.0, 0.5, "s per gear shifted from: zero-vibration shaping of the ACL rise "
                          "(half of the driveline shuffle period; 0 = off)"),
     },

@@ -84,6 +84,7 @@ class Sig:
     neutral34: bool
     tau_cur: float
     wdot_p: float         # rad/s^2 primary acceleration in the current gear (from a_x)
+    wdot_p_f: float       # rad/s^2 the same from the low-passed a_x (the handover's eq. 9)
     clutch_open: bool
     slip_cl: float        # rad/s omega_e - omega_p
     T_lo: float           # Nm torque request floor
@@ -210,10 +211,13 @@ def _derive(inp: TcuInputs, s: TcuState, cal) -> Sig:
         g = 0
     tau_cur = cal.tau(s.current_gear)
     v = cal.vehicle
+    tf = cal.upshift.ax_filter
+    s.a_x_f += (cal.cycle_time / (tf + cal.cycle_time)) * (inp.a_x - s.a_x_f)
     wdot = inp.a_x / v.wheel_radius * v.final_ratio * tau_cur
     lo, hi = torque_limits(inp, cal)
     return Sig(
         gear_meas=int(g), neutral12=n12, neutral34=n34, tau_cur=tau_cur, wdot_p=wdot,
+        wdot_p_f=s.a_x_f / v.wheel_radius * v.final_ratio * tau_cur,
         clutch_open=inp.T_CL_cap <= cal.clutch.open_threshold,
         slip_cl=inp.omega_e - inp.omega_p, T_lo=lo, T_hi=hi,
         engine_running=inp.engine_state in (EngineState.RUNNING, EngineState.IDLE_CONTROL,
@@ -338,7 +342,7 @@ def assist_pays(c: Ctx) -> bool:
 
 def _unloaded_torque(c: Ctx) -> float:
     """Torque left on the engaged gear, eq. 5 / 9: T_g = T_e - T_ACL - J* omega_dot_p."""
-    return c.inp.T_e - c.inp.T_ACL_act - c.cal.J_star * c.sig.wdot_p
+    return c.inp.T_e - c.inp.T_ACL_act - c.cal.J_star * c.sig.wdot_p_f
 
 
 def g_handover_done(c: Ctx) -> bool:
@@ -828,8 +832,8 @@ def o_handover(c: Ctx, o: Out) -> None:
         _acl(c, o, p * s.T_acl_ho, sec.acl_ramp_up)
         _tq(o, Q.EXACT, s.traj_T0 + p * (s.traj_T1 - s.traj_T0))
         return
-    s.T_acl_ho = clamp(c.T_drv() - cal.J_star * c.sig.wdot_p, 0.0, s.T_acl_plateau)
-    T_eng = clamp(s.T_acl_ho + cal.J_star * c.sig.wdot_p, c.sig.T_lo, c.sig.T_hi)
+    s.T_acl_ho = clamp(c.T_drv() - cal.J_star * c.sig.wdot_p_f, 0.0, s.T_acl_plateau)
+    T_eng = clamp(s.T_acl_ho + cal.J_star * c.sig.wdot_p_f, c.sig.T_lo, c.sig.T_hi)
     i = cal.tau(s.from_gear)
     _acl(c, o, s.T_acl_ho, min(sec.acl_ramp_up, jerk_rate(c, s.from_gear, i - cal.tau(5))))
     start = s.prev_tq_value if s.prev_tq_type != Q.NONE else s.prev_tq_limit
@@ -884,7 +888,7 @@ def o_disengage(c: Ctx, o: Out) -> None:
     if s.kind in (K.ACL_UP, K.ACL_DOWN):
         o.T_CL = cal.clutch.T_full
         _acl(c, o, s.acl_ramp, cal.upshift.acl_ramp_up)   # hold: keeps the gear unloaded
-        _tq(o, Q.EXACT, c.inp.T_ACL_act + cal.J_star * c.sig.wdot_p)
+        _tq(o, Q.EXACT, c.inp.T_ACL_act + cal.J_star * c.sig.wdot_p_f)
     else:
         o.T_CL = 0.0
         if s.from_gear == 5:

@@ -382,18 +382,30 @@ class RealtimeTcu:
         self.stopped = False
         self.overruns = 0
         self.max_late_s = 0.0
+        from canbus.rtloop import RtStats
+        self.rt = RtStats(clock)             # the real-time figures (canbus.rtloop)
+        from dbc.protocol import SENSOR_MESSAGES
+        self._periods = {n: node.codec.cycle_time(n) for n in SENSOR_MESSAGES}
 
     def _handle(self, msg: can.Message) -> None:
         now = self.clock()
         res = self.node.receive(msg, now)
         if res.ok:
             self.last_rx = now
+            self.rt.frame(res.name, now, self._periods.get(res.name))
             if res.name == "HIL_Sync":
                 self.last_k = int(_num(res.values["StepCounter"]))
                 if int(_num(res.values["RunState"])) == RunState.STOP:
                     self.stopped = True
 
-    def run(self) -> None:
+    def run(self, say=print) -> None:
+        self.rt.start("tcu", say)
+        try:
+            self._run()
+        finally:
+            self.rt.stop()
+
+    def _run(self) -> None:
         start = self.clock()
         while self.last_rx is None:          # wait for the plant
             msg = self.bus.recv(0.1)
@@ -421,6 +433,8 @@ class RealtimeTcu:
             self.max_late_s = max(self.max_late_s, late)
             if late > CYCLE_S:
                 self.overruns += 1
+            self.rt.woke(late, self.last_k * CYCLE_S)
+            self.rt.check_frames(now, self._periods)
             for f in self.node.step(now, self.last_k):
                 self.bus.send(f)
             for f in self.node.diag_frames(now):
@@ -431,3 +445,4 @@ class RealtimeTcu:
                                f"{_enum_name('ShiftPhase', out.phase)}, fault "
                                f"{_enum_name('FaultCode', out.fault_code)}")
             i += 1
+            self.rt.worked(now, t0 + i * CYCLE_S)

@@ -164,6 +164,7 @@ class TcuState:
     traj_acl0: float = 0.0          # Nm ACL torque at the start of the release
     traj_T1: float = 0.0            # Nm engine torque planned for the end of the handover
     traj_time: float = 0.0          # s duration of the jerk-limited trajectory of the phase
+    a_x_f: float = 0.0              # m/s^2 low-passed vehicle acceleration (upshift.ax_filter)
     exiting: bool = False           # MOTORING_ASSIST: ramping the ACL back down
     # memory of the previous outputs (ramps start from them)
     prev_T_ACL_req: float = 0.0

@@ -38,6 +38,9 @@ re-implements a node or a loop):
                        points per hour, the pool's parallel efficiency, dask's overhead
                        per point, and the wall time of a 1,000-point campaign from those
 
+``--shifts N``         instead of all the above: tools.bench_shifts, N real-time runs of
+                       full_acceleration against lockstep over the loop phases, per shift
+
 ``--quick`` shortens the real-time and RSS runs and repeats less (about a minute);
 the full run takes about 8 minutes (11 with the experiments). Medians over repeats
 everywhere: the machine is shared and noisy. Not a test: the numbers are reported,
@@ -1339,6 +1342,9 @@ def main(argv: list[str] | None = None) -> int:
                     help="also the experiments: the hub A/B (python-can-remote's server "
                     "against canbus.hubserver, recording client / tap / none); the real-time "
                     "run with the TCU at SCHED_FIFO priority")
+    ap.add_argument("--shifts", type=int, default=None, metavar="N",
+                    help="the shift experiment instead (tools.bench_shifts): N real-time runs of "
+                    "full_acceleration against lockstep over the loop phases")
     ap.add_argument("--fifo", action="store_true", help=argparse.SUPPRESS)
     ap.add_argument("--seconds", type=cli.positive_float, default=10.0, help=argparse.SUPPRESS)
     ap.add_argument("rest", nargs=argparse.REMAINDER, help=argparse.SUPPRESS)
@@ -1355,6 +1361,9 @@ def main(argv: list[str] | None = None) -> int:
         return _child_rt_tcu(args.channel, args.timing_out, args.fifo)
     if args.child == "rt-plant":
         return _child_rt_plant(args.channel, args.scenario, args.timing_out, args.fifo)
+    if args.shifts is not None:
+        from tools import bench_shifts
+        return bench_shifts.main(["--realtime", str(args.shifts), "--out", str(args.out)])
     budget = TINY if args.tiny else QUICK if args.quick else FULL
     only = set(args.only.split(",")) if args.only else None
     res = run_bench(budget, Path(args.out), only, experiments=args.experiments)
