@@ -15,7 +15,12 @@ the engine, read backwards, gives the true ACL torque:
 
 and the measured gain is T_ACL_mean / mean(ACL_TqActual). The window leaves out the
 first ``skip_time``; a window shorter than ``min_time`` or with less mean torque than
-``min_torque`` gives no measurement. A measurement differing from the map's gain by more
+``min_torque`` gives no measurement, and so does a shift in which, from its SYNC on, any
+cycle had a message the record reads (ECU_Engine1, GBX_Speeds, GBX_Actuators) not OK, a
+fault detected or LIMP (``spoil``; tcu.core): only a synchronisation with valid inputs
+throughout teaches. A shift aborted by its own sync timeout with good inputs does teach
+(the record is learned when the re-engagement completes): a wrong correction is what
+makes the sync too slow, and it must be able to correct itself. A measurement differing from the map's gain by more
 than ``plausible`` (relative) is ignored (counted in ``ad_rejects``), one within
 ``deadband`` moves nothing. Each accepted
 measurement moves the correction of the two neighbouring oil points by their
@@ -84,9 +89,15 @@ def start(s) -> None:
     s.ad_n, s.ad_t, s.ad_Te, s.ad_Tact, s.ad_wp0, s.ad_wp1 = 0, 0.0, 0.0, 0.0, 0.0, 0.0
 
 
+def spoil(s) -> None:
+    """A message the record reads was not OK, a fault was detected or LIMP came during the
+    shift: this shift's record gives no measurement (ad_n -1 until the next start)."""
+    s.ad_n = -1
+
+
 def record(s, cal, sync_time: float, T_e: float, T_ACL_act: float, omega_p: float) -> None:
     """One SYNC cycle (T_ACL_act as on the bus: the nominal torque of the pressure)."""
-    if sync_time < cal.adaptation.skip_time:
+    if s.ad_n < 0 or sync_time < cal.adaptation.skip_time:
         return
     if s.ad_n == 0:
         s.ad_wp0 = omega_p

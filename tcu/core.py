@@ -473,7 +473,10 @@ def a_shift_done(c: Ctx) -> None:
     s.consecutive_aborts = 0
     s.faults_latched &= ~supervision.SHIFT_EVENT_MASK
     if c.strategy() == Strategy.ACL_AMT:
-        adaptation.learn(s, c.cal, c.inp.T_oil)        # what the synchronisation showed
+        # what the synchronisation showed; the re-engagement after an abort ends here too,
+        # with the aborted shift's record (a sync timeout with good inputs teaches, a
+        # message fault in the shift spoilt it: step)
+        adaptation.learn(s, c.cal, c.inp.T_oil)
 
 
 def a_adopt_gear(c: Ctx) -> None:
@@ -659,6 +662,7 @@ def _enter(c: Ctx, phase: int) -> None:
         s.consecutive_aborts += 1
         s.time_since_shift = 0.0                 # a retry waits schedule.min_interval
     elif phase == P.LIMP:
+        adaptation.spoil(s)                      # a shift LIMP interrupted teaches nothing
         s.limp_soft = (bool(s.faults_active & supervision.LIMP_MASK)
                        and not s.faults_latched & supervision.LIMP_MASK
                        and s.consecutive_aborts <= c.cal.supervision.max_aborts)
@@ -1015,6 +1019,13 @@ def initial_state(cal) -> TcuState:
     return TcuState(phase=P.NEUTRAL, time_since_shift=0.0)
 
 
+def _adaptation_inputs_ok(raw: TcuInputs, s: TcuState) -> bool:
+    """What the adaptation's record reads (T_e: ECU_Engine1, omega_p: GBX_Speeds,
+    ACL_TqActual: GBX_Actuators) is valid and no fault is detected this cycle."""
+    return (raw.st_ecu_engine1 == MsgStatus.OK and raw.st_gbx_speeds == MsgStatus.OK
+            and raw.st_gbx_actuators == MsgStatus.OK and not s.faults_active)
+
+
 def step(inputs: TcuInputs, state: TcuState, cal) -> tuple[TcuOutputs, TcuState]:
     """One 10 ms cycle: (inputs, state, calibration) -> (outputs, new state). Pure."""
     s = state.copy()
@@ -1031,6 +1042,8 @@ def step(inputs: TcuInputs, state: TcuState, cal) -> tuple[TcuOutputs, TcuState]
     sig = _derive(inputs, s, cal)
     c = Ctx(inputs, s, cal, sig)
     supervision.evaluate(c)
+    if s.kind != K.NONE and not _adaptation_inputs_ok(raw, s):
+        adaptation.spoil(s)     # before the transitions: the cycle a fault ends SYNC counts
     s.kickdown = schedule.update_kickdown(s.kickdown, inputs.pedal, s.pedal_prev,
                                           inputs.v_veh >= cal.launch.creep_speed_max
                                           and s.phase == P.DRIVE, cal)

@@ -10,6 +10,7 @@ import signal
 
 import pytest
 
+from dbc.protocol import SENSOR_MESSAGES
 from hil import runner
 
 from plant import scenario as scn
@@ -27,8 +28,8 @@ def test_every_fault_kind_has_a_scenario():
     assert kinds["kill"] == {"tcu", "plant"}
     assert {"sleeve_stuck_12", "synchro_glazed_12", "acl_no_pressure",
             "engine_ignores_intervention"} <= kinds["plant"]
-    # a burst of every sensor message at once
-    assert any(len(scn.load(n).faults[0].messages) == 5 for n in FAULT_SCENARIOS)
+    # a burst of every sensor message at once (as many as the contract has)
+    assert any(set(scn.load(n).faults[0].messages) == set(SENSOR_MESSAGES) for n in FAULT_SCENARIOS)
 
 
 def _doc_rows() -> dict[str, str]:

@@ -8,13 +8,14 @@ of the pressure), the pack transmits mu_scale times that."""
 from __future__ import annotations
 
 import math
+from dataclasses import replace
 from pathlib import Path
 
 import pytest
 
 from tcu import adaptation, core, planning
 from tcu.calibration import load_calibration
-from tcu.types import ShiftKind as K, ShiftPhase as P, TcuInputs
+from tcu.types import MsgStatus, ShiftKind as K, ShiftPhase as P, TcuInputs
 
 from plant import model, params  # noqa: E402
 from plant.tolerances import Tolerances  # noqa: E402
@@ -86,10 +87,11 @@ def _inputs(p) -> TcuInputs:
         interv_state=p.interv_state, T_oil=p.T_oil)
 
 
-def run(name="reference_sedan", T=9.5, mu=1.0, corr=None, vehicle=None, **overrides):
+def run(name="reference_sedan", T=9.5, mu=1.0, corr=None, vehicle=None, spoil=None, **overrides):
     """Full acceleration from standstill; returns (shifts, final state, the learned
     correction at the oil temperature of the moment after each ACL upshift). A shift:
-    (from, to, kind, duration, aborted)."""
+    (from, to, kind, duration, aborted). ``spoil(state) -> dict``: TcuInputs fields to
+    override in the next cycle's inputs (a message status, say)."""
     cal = _cal(name, **overrides)
     veh = vehicle if vehicle is not None else params.load_vehicle(_vehicle_path(name))
     p = model.Plant(veh, dt=0.001, gear=1, v0=0.0, tolerances=Tolerances({"acl.mu_scale": mu}))
@@ -101,7 +103,10 @@ def run(name="reference_sedan", T=9.5, mu=1.0, corr=None, vehicle=None, **overri
         t = k * cal.cycle_time
         p.driver.pedal = 0.0 if t < 0.5 else 1.0
         p.advance(10)
-        o, s = core.step(_inputs(p), s, cal)
+        inp = _inputs(p)
+        if spoil is not None:
+            inp = replace(inp, **spoil(s))
+        o, s = core.step(inp, s, cal)
         c = p.cmd
         c.tq_req_type, c.tq_req_path, c.tq_req_value = o.tq_req_type, o.tq_req_path, o.tq_req_value
         c.T_ACL_req, c.T_CL_req = o.T_ACL_req, o.T_CL_req
@@ -182,6 +187,49 @@ def test_learning_is_bounded_and_rate_limited():
     assert corr == (1.0, 1.0, 1.0) and fault
     corr, shifts, problem = adaptation.from_json(cal, {"acl_corr": "junk"})
     assert corr == (1.0, 1.0, 1.0) and problem and "\n" not in problem
+
+
+def test_a_synchronisation_with_an_invalid_input_teaches_nothing():
+    """One cycle of the record with a message not OK (or a fault active) spoils the
+    whole synchronisation's measurement: the plausible 30 % record that moves the
+    correction by `rate` above moves nothing here, whichever input was bad."""
+    cal = _cal("reference_sedan")
+    s = core.initial_state(cal)
+    adaptation.start(s)
+    for i in range(20):
+        if i == 10:
+            adaptation.spoil(s)
+        adaptation.record(s, cal, 0.05 + 0.01 * i, 130.0, 100.0, 300.0)
+    assert s.ad_n == -1 and adaptation.measured_gain(s, cal) is None
+    adaptation.learn(s, cal, 90.0)
+    assert s.ad_corr == (1.0, 1.0, 1.0) and s.ad_shifts == 0 and s.ad_rejects == 0
+    # the next synchronisation starts a clean record and learns again
+    adaptation.start(s)
+    for i in range(20):
+        adaptation.record(s, cal, 0.05 + 0.01 * i, 130.0, 100.0, 300.0)
+    adaptation.learn(s, cal, 90.0)
+    assert s.ad_corr[1] == pytest.approx(1.0 + cal.adaptation.rate)
+
+
+@pytest.mark.parametrize("field,status", [("st_gbx_actuators", MsgStatus.E2E),
+                                          ("st_gbx_speeds", MsgStatus.TIMEOUT),
+                                          ("st_ecu_engine1", MsgStatus.TIMEOUT)])
+def test_the_core_learns_nothing_from_a_shift_a_message_fault_interrupted(field, status):
+    """The pack 25 % strong (acl.mu_scale 1.25): the clean run learns from its first ACL
+    upshift; with one of the record's messages bad for one cycle in that upshift's SYNC
+    (the TCU goes to LIMP) the record is spoilt and nothing is learned from it."""
+    _, clean, learned = run(mu=1.25, T=4.0)
+    assert learned and learned[0] > 1.0, learned
+    hit = []
+
+    def spoil(s):
+        if s.phase == P.SYNC and s.kind == K.ACL_UP and s.sync_time >= 0.1 and not hit:
+            hit.append(s.cycle)
+            return {field: int(status)}
+        return {}
+    shifts, s, learned = run(mu=1.25, T=4.0, spoil=spoil)
+    assert hit, "no SYNC of an ACL upshift"
+    assert s.ad_corr == (1.0, 1.0, 1.0) and s.ad_shifts == 0, (shifts, s.ad_corr)
 
 
 # ------------------------------------------------------------------ oil temperature
