@@ -263,6 +263,12 @@ class Plant:
         e.KE0_pt, e.KE0_veh, e.PE0 = self._energies()
         self._outputs()
 
+    def start_engine_at_pedal(self) -> None:
+        """A run that starts rolling: the engine at the driver's torque of the present
+        pedal (plant.engine.Engine.start_at_pedal)."""
+        self.engine.start_at_pedal(self.omega_e, self.driver.pedal)
+        self._outputs()
+
     # the sleeves' state, kept by plant.sleeves.Rails
     @property
     def x_12(self) -> float:

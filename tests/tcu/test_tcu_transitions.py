@@ -107,7 +107,7 @@ def test_drive_engine_speed_low_opens_clutch(cal):
 
 @covers("DRIVE->HANDOVER:upshift (ACL)")
 def test_drive_upshift_acl_at_3500(cal):
-    s = state(P.DRIVE, current_gear=1)
+    s = state(P.DRIVE, current_gear=1, pedal_prev=1.0)      # floored before: no kick-down
     out, s1 = step(driving(cal, 1, 3490, 1.0), s, cal)
     assert s1.phase == P.DRIVE                              # not yet
     out, s2 = go(driving(cal, 1, 3505, 1.0), s, cal, "DRIVE->HANDOVER:upshift (ACL)")
@@ -125,7 +125,8 @@ def test_drive_power_downshift_acl(cal):
 @covers("DRIVE->TORQUE_CUT:upshift (conventional)")
 def test_drive_upshift_conventional(cal_amt):
     inp = driving(cal_amt, 1, 3505, 1.0)
-    out, s = go(inp, state(P.DRIVE, current_gear=1), cal_amt, "DRIVE->TORQUE_CUT:upshift (conventional)")
+    out, s = go(inp, state(P.DRIVE, current_gear=1, pedal_prev=1.0), cal_amt,
+                "DRIVE->TORQUE_CUT:upshift (conventional)")
     assert s.kind == K.CONV_UP and out.tq_req_type == Q.LIMIT_DOWN and out.T_ACL_req == 0.0
     assert out.strategy == 1
 
@@ -490,7 +491,7 @@ def test_neutral_with_first_engaged_waits_for_the_engine(cal):
 
 
 def test_abort_delays_the_retry(cal):
-    s = shifting(P.SYNC, phase_time=cal.supervision.t_sync, acl_ramp=0.0)
+    s = shifting(P.SYNC, phase_time=cal.supervision.t_sync, acl_ramp=0.0, pedal_prev=1.0)
     out, s = step(driving(cal, 1, 3600, 1.0), s, cal)
     assert out.phase == P.ABORT and s.time_since_shift == 0.0
     s = replace(s, prev_tq_type=Q.NONE)
@@ -515,6 +516,17 @@ def test_neutral_adopts_gear_when_rolling(cal):
     out, s = go(driving(cal, 3, 2500, 0.5), core.initial_state(cal), cal,
                 "NEUTRAL->DRIVE:rolling in gear, clutch locked")
     assert s.current_gear == 3 and out.sleeve_target_34 == S.LOW
+
+
+@covers("NEUTRAL->DRIVE:rolling in 5th, ACL and clutch locked")
+def test_neutral_adopts_5th_at_power_up(cal):
+    # 5th (ACL locked, both sleeves neutral) is a gear at power-up too:
+    # no pseudo-shift, the ACL stays locked, the main clutch closed, no torque request
+    out, s = go(driving(cal, 5, 2540, 0.27), core.initial_state(cal), cal,
+                "NEUTRAL->DRIVE:rolling in 5th, ACL and clutch locked")
+    assert s.current_gear == 5 and out.current_gear == 5
+    assert out.T_ACL_req == cal.acl.T_lock and out.T_CL_req == cal.clutch.T_full
+    assert out.tq_req_type == Q.NONE
 
 
 @covers("NEUTRAL->CLUTCH_CLOSE:rolling in gear, clutch open")
