@@ -17,6 +17,7 @@
     max_evaluations = 40
     seed = 1
     penalty = 100.0
+    free = ["peak jerk"]                  # targets whose name holds one of these are no constraint
 
 Cost of a candidate: the weighted sum of the metrics over every shift of a point (the
 TCU's start-up gear adoption left out), averaged over the grid's points. The targets
@@ -47,7 +48,7 @@ from hil.campaign_results import write_atomic
 DEFAULT_OUT = Path("hil-out") / "tune"
 METHODS = ("differential_evolution", "nelder-mead", "powell")
 _TOP = {"name", "description", "calibration", "campaign", "parameters", "cost", "optimizer"}
-_OPT = {"method", "max_evaluations", "seed", "penalty"}
+_OPT = {"method", "max_evaluations", "seed", "penalty", "free"}
 BAD_RUN_FACTOR = 10.0
 
 
@@ -63,6 +64,7 @@ class TuneSpec:
     max_evaluations: int = 40
     seed: int = 0
     penalty: float = 100.0
+    free: tuple[str, ...] = ()   # target-name parts that are not constraints (in the cost instead)
 
 
 @dataclass
@@ -145,11 +147,14 @@ def load(path: str | Path) -> TuneSpec:
     pen = opt.get("penalty", 100.0)
     if isinstance(pen, bool) or not isinstance(pen, (int, float)) or not pen >= 0:
         raise cp.CampaignError(f"tune {src}: [optimizer] key 'penalty': a number >= 0")
+    free = opt.get("free", [])
+    if not isinstance(free, list) or not all(isinstance(x, str) and x for x in free):
+        raise cp.CampaignError(f"tune {src}: [optimizer] key 'free': a list of target-name parts")
     name = raw.get("name", path.stem)
     camp = cp.from_dict({"name": str(name), **camp_raw}, path, src=f"{src} [campaign]")
     return TuneSpec(name=str(name), source=path, base=base, campaign=camp, params=params,
                     weights={k: float(w) for k, w in cost.items()}, method=method, max_evaluations=n,
-                    seed=seed, penalty=float(pen))
+                    seed=seed, penalty=float(pen), free=tuple(free))
 
 
 SHIFT_METRICS = ("duration_s", "gearless_s", "min_accel_gearless_mps2", "mean_accel_gearless_mps2",
@@ -175,8 +180,10 @@ def point_cost(rec: dict[str, Any], weights: dict[str, float]) -> float | None:
 
 def judge(records: list[dict[str, Any]], spec: TuneSpec) -> tuple[float, float | None, bool, float, int]:
     """(penalised cost, raw cost, feasible, failed-target share, runs not ended cleanly)."""
-    n_t = sum(len(r.get("targets", [])) for r in records)
-    n_f = sum(not c["pass"] for r in records for c in r.get("targets", []))
+    judged = [c for r in records for c in r.get("targets", [])
+              if not any(part in c["target"] for part in spec.free)]
+    n_t = len(judged)
+    n_f = sum(not c["pass"] for c in judged)
     bad = sum(r.get("code") != 0 for r in records)
     costs = [point_cost(r, spec.weights) for r in records]
     missing = sum(c is None for c in costs)

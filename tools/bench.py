@@ -579,9 +579,9 @@ def _child_rt_tcu(channel: str, timing_out: str, fifo: bool = False) -> int:
         steps.append(now)
         return step(now, k)
 
-    def timed_receive(msg, now):
+    def timed_receive(msg, now, **kw):
         rx.append((now, msg.arbitration_id))
-        return receive(msg, now)
+        return receive(msg, now, **kw)
 
     def timed_send(msg, timeout=None):
         tx.append((clock(), msg.arbitration_id))
@@ -619,9 +619,9 @@ def _child_rt_plant(channel: str, scenario: str, timing_out: str, fifo: bool = F
         cycles.append(clock())
         return frames(k)
 
-    def timed_receive(msg, now):
+    def timed_receive(msg, now, **kw):
         rx.append((now, msg.arbitration_id))
-        return receive(msg, now)
+        return receive(msg, now, **kw)
 
     def timed_send(msg, timeout=None):
         tx.append((clock(), msg.arbitration_id))

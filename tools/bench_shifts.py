@@ -51,6 +51,7 @@ def _summary_of(r: dict[str, Any] | None, **extra) -> dict[str, Any]:
     return {"report": True, "targets_pass": sum(c["pass"] for c in r.get("targets", [])),
             "targets": len(r.get("targets", [])),
             "all_targets": bool(r.get("targets")) and all(c["pass"] for c in r["targets"]),
+            "failed": [f"{c['shift']} {c['target']}" for c in r.get("targets", []) if not c["pass"]],
             "realtime_ok": r.get("realtime_ok"), "realtime_broken": r.get("realtime_broken"),
             "realtime": r.get("realtime"),
             "shifts": {f"{s['from_gear']}->{s['to_gear']}" if s["kind"] == "upshift"
