@@ -210,27 +210,27 @@ def _scenario_input(entry: str, base: Path, src: str) -> FileInput:
 
 
 def _vehicle_input(entry: str, base: Path, src: str) -> FileInput:
-    if entry == REFERENCE_VEHICLE:
-        return FileInput(label=entry, text=None, path=None)
     from plant import params
-    path = _resolve_file(entry, base)
-    try:
-        params.load_vehicle(path)
-    except Exception as e:
-        raise CampaignError(f"campaign {src}: key 'vehicles': {path}: {e}") from None
-    return FileInput(label=entry, text=_read_text(path, "vehicle"), path=str(path))
+    return _file_input(entry, base, src, REFERENCE_VEHICLE, params.load_vehicle, "vehicles", "vehicle")
 
 
 def _calibration_input(entry: str, base: Path, src: str) -> FileInput:
-    if entry == DEFAULT_CALIBRATION:
-        return FileInput(label=entry, text=None, path=None)
     from tcu import calibration
+    return _file_input(entry, base, src, DEFAULT_CALIBRATION, calibration.load_calibration,
+                       "calibrations", "calibration")
+
+
+def _file_input(entry: str, base: Path, src: str, default: str, load, key: str, what: str) -> FileInput:
+    """A vehicle or calibration axis entry: the shipped default by name, else a file that
+    its own loader accepts (its text kept, so each point carries what it ran with)."""
+    if entry == default:
+        return FileInput(label=entry, text=None, path=None)
     path = _resolve_file(entry, base)
     try:
-        calibration.load_calibration(path)
+        load(path)
     except Exception as e:
-        raise CampaignError(f"campaign {src}: key 'calibrations': {path}: {e}") from None
-    return FileInput(label=entry, text=_read_text(path, "calibration"), path=str(path))
+        raise CampaignError(f"campaign {src}: key '{key}': {path}: {e}") from None
+    return FileInput(label=entry, text=_read_text(path, what), path=str(path))
 
 
 def _check_key_value(key: str, value: Any, src: str, where: str) -> Any:

@@ -52,22 +52,35 @@ def generated() -> str:
                         "### Faults and safe reactions", fault_table(), END])
 
 
-def write(doc: Path = DOC) -> None:
-    text = doc.read_text()
-    a, b = text.index(BEGIN), text.index(END) + len(END)
-    doc.write_text(text[:a] + generated() + text[b:])
+def replace_generated(doc: Path, begin: str, end: str, text: str) -> None:
+    """Put ``text`` (which starts with ``begin`` and ends with ``end``) in place of the
+    generated part of ``doc``, between those two markers."""
+    old = doc.read_text()
+    a, b = old.index(begin), old.index(end) + len(end)
+    doc.write_text(old[:a] + text + old[b:])
 
 
-def main(argv: list[str] | None = None) -> int:
+def generated_doc_main(prog: str, description: str, doc_name: str, generated, write,
+                       argv: list[str] | None) -> int:
+    """The command line of a generated doc section: print it, or ``--write`` it."""
     from canbus import cli                  # one-line argument errors, as every entry point
-    ap = cli.ArgumentParser(prog="python -m tcu.diagram", description=__doc__.splitlines()[0])
-    ap.add_argument("--write", action="store_true", help="refresh the generated part of docs/tcu.md")
+    ap = cli.ArgumentParser(prog=prog, description=description)
+    ap.add_argument("--write", action="store_true", help=f"refresh the generated part of {doc_name}")
     args = ap.parse_args(argv)
     if args.write:
         write()
     else:
         print(generated())
     return 0
+
+
+def write(doc: Path = DOC) -> None:
+    replace_generated(doc, BEGIN, END, generated())
+
+
+def main(argv: list[str] | None = None) -> int:
+    return generated_doc_main("python -m tcu.diagram", __doc__.splitlines()[0], "docs/tcu.md",
+                              generated, write, argv)
 
 
 if __name__ == "__main__":

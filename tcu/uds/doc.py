@@ -82,21 +82,14 @@ def generated() -> str:
 
 
 def write(doc: Path = DOC) -> None:
-    text = doc.read_text()
-    a, b = text.index(BEGIN), text.index(END) + len(END)
-    doc.write_text(text[:a] + generated() + text[b:])
+    from tcu.diagram import replace_generated
+    replace_generated(doc, BEGIN, END, generated())
 
 
 def main(argv: list[str] | None = None) -> int:
-    from canbus import cli
-    ap = cli.ArgumentParser(prog="python -m tcu.uds.doc", description=__doc__.splitlines()[0])
-    ap.add_argument("--write", action="store_true", help="refresh the generated part of docs/diag.md")
-    args = ap.parse_args(argv)
-    if args.write:
-        write()
-    else:
-        print(generated())
-    return 0
+    from tcu.diagram import generated_doc_main
+    return generated_doc_main("python -m tcu.uds.doc", __doc__.splitlines()[0], "docs/diag.md",
+                              generated, write, argv)
 
 
 if __name__ == "__main__":
