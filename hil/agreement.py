@@ -59,6 +59,11 @@ COUPLED: tuple[Coupling, ...] = (
              "the ACL's push on the car in the gap (eq. 22), which the sync plan must follow; the jerk-"
              "limited shift trajectories and the kick-down's predicted acceleration; a loaded car "
              "weighs more than its nominal mass, so within 40 % it agrees", rel_tol=0.4),
+    Coupling("engine.full_load_rpm", "engine.speed_rpm", lambda v: tuple(v.engine.speed_rpm), "eq", "rpm",
+             "the TCU's full-load model: the ACL plateau planned on the engine's torque at the sync's "
+             "end (tcu.planning), the kick-down's predicted acceleration"),
+    Coupling("engine.full_load_Nm", "engine.full_load_Nm", lambda v: tuple(v.engine.full_load_Nm), "eq", "Nm",
+             "the TCU's full-load model (with engine.full_load_rpm)"),
     Coupling("engine.idle_rpm", "engine.idle_rpm", _v("engine", "idle_rpm"), "eq", "rpm",
              "idle speed assumed when the ECU sends none"),
     Coupling("engine.response_time", "engine.tau_air_s", _v("engine", "tau_air_s"), "eq", "s",

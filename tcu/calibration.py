@@ -182,6 +182,11 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "tq_ramp_down": ("float", 10.0, 50000.0, "Nm/s, engine torque limit during handover"),
         "tq_ramp_up": ("float", 10.0, 50000.0, "Nm/s, engine torque back to the driver in release"),
         "handover_tol": ("float", 0.0, 200.0, "Nm, |gear torque| (eq. 9) counted as unloaded"),
+        "handover_accel_tol": ("float", 0.0, 5.0, "m/s^2, the step of the car's acceleration the gear's "
+                               "release may leave: the gear torque and the ACL's distance from its "
+                               "handover torque held to it as well (0: handover_tol alone)"),
+        "handover_wait": ("float", 0.0, 0.5, "s past the handover's planned trajectory the finer "
+                          "tolerance (handover_accel_tol) holds; then handover_tol alone"),
         "ax_filter": ("float", 0.0, 0.5, "s, low-pass of the measured acceleration in the handover's "
                       "eq. 9 (0 = raw; docs/realtime.md: the sample is up to a cycle old)"),
     },

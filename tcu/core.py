@@ -85,6 +85,7 @@ class Sig:
     tau_cur: float
     wdot_p: float         # rad/s^2 primary acceleration in the current gear (from a_x)
     wdot_p_f: float       # rad/s^2 the same from the low-passed a_x (the handover's eq. 9)
+    wdot_pm_f: float      # rad/s^2 the primary shaft's own acceleration (its speed), low-passed
     clutch_open: bool
     slip_cl: float        # rad/s omega_e - omega_p
     T_lo: float           # Nm torque request floor
@@ -330,11 +331,17 @@ def _derive(inp: TcuInputs, s: TcuState, cal) -> Sig:
     if s.cycle > 1:
         s.slip_rate_f += k * ((dv - s.slip_dv) / cal.cycle_time - s.slip_rate_f)
     s.slip_dv = dv
+    # the primary shaft's own acceleration: with the half-shafts' twist the shaft the gear
+    # holds does not move as the body does (a_x), and eq. 9 is the torque balance of that shaft
+    if s.wp_prev >= 0.0:
+        s.wdot_pm_f += k * ((inp.omega_p - s.wp_prev) / cal.cycle_time - s.wdot_pm_f)
+    s.wp_prev = inp.omega_p
     wdot = inp.a_x / v.wheel_radius * v.final_ratio * tau_cur
     lo, hi = torque_limits(inp, cal)
     return Sig(
         gear_meas=int(g), neutral12=n12, neutral34=n34, tau_cur=tau_cur, wdot_p=wdot,
         wdot_p_f=(s.a_x_f + s.slip_rate_f) / v.wheel_radius * v.final_ratio * tau_cur,
+        wdot_pm_f=s.wdot_pm_f,
         clutch_open=inp.T_CL_cap <= cal.clutch.open_threshold,
         slip_cl=inp.omega_e - inp.omega_p, T_lo=lo, T_hi=hi,
         engine_running=inp.engine_state in (EngineState.RUNNING, EngineState.IDLE_CONTROL,
@@ -413,8 +420,16 @@ def _plan_acl_shift(c: Ctx) -> None:
     L = s.sync_L if s.sync_L > c.cal.sync.dead_time_min else 0.0   # a slow engine (SYNC)
     # the ACL's capacity in true torque as the TCU knows it (learned gain, kiss offset)
     cap = acl_reachable(c)
-    p = planning.plan(c.cal, s.kind == K.ACL_UP, inp.omega_s, s.from_gear, s.target_gear,
-                      inp.T_driver, _fast_floor(c), c.sig.T_hi, dead_time=L, T_acl_cap=cap)
+    up = s.kind == K.ACL_UP
+    # an upshift's engine ceiling where the sync ends (the engine at n_e tau_next / tau_i):
+    # the full-load curve scaled by ECU_Engine2, never over engine.T_max
+    T_hi_end = None
+    if up and 1 <= s.from_gear <= 4 and 1 <= s.target_gear <= 5:
+        n_end = inp.omega_e / RPM * c.cal.tau(s.target_gear) / c.cal.tau(s.from_gear)
+        T_hi_end = min(schedule.full_load(n_end, inp, c.cal), c.cal.engine.T_max)
+    p = planning.plan(c.cal, up, inp.omega_s, s.from_gear, s.target_gear,
+                      inp.T_driver, _fast_floor(c), c.sig.T_hi, dead_time=L, T_acl_cap=cap,
+                      T_hi_end=T_hi_end)
     s.T_acl_plateau, s.T_sync_plan = p.T_acl, p.sync_time
 
 
@@ -468,15 +483,36 @@ def assist_pays(c: Ctx) -> bool:
 
 
 def _unloaded_torque(c: Ctx) -> float:
-    """Torque left on the engaged gear, eq. 5 / 9: T_g = T_e - T_ACL - J* omega_dot_p."""
-    return c.inp.T_e - c.inp.T_ACL_act - c.cal.J_star * c.sig.wdot_p_f
+    """Torque left on the engaged gear, eq. 5 / 9: T_g = T_e - T_ACL - J* omega_dot_p, with
+    the primary shaft's own acceleration (its speed's rate)."""
+    return c.inp.T_e - c.inp.T_ACL_act - c.cal.J_star * c.sig.wdot_pm_f
+
+
+def _handover_tols(c: Ctx) -> tuple[float, float]:
+    """Nm, the gear torque (eq. 9) and the ACL's distance from its handover torque that count
+    as unloaded. The gear's release leaves the car the step a = T_g tau_i tau_f / (R m_eq)
+    (and an ACL short of its plateau the gap that much lower: tau_V for tau_i), so besides
+    upshift.handover_tol each is held to what moves the car by upshift.handover_accel_tol:
+    20 Nm left on the 100 Nm city car's 1st is 1.1 m/s^2, more than the gap's whole
+    acceleration. Only for upshift.handover_wait past the planned trajectory: then
+    handover_tol alone (the handover ends, it never times out on the finer tolerance)."""
+    s, cal, sec = c.s, c.cal, c.cal.upshift
+    tol = sec.handover_tol
+    if (sec.handover_accel_tol <= 0.0 or not 1 <= s.from_gear <= 4 or s.traj_time <= 0.0
+            or s.phase_time > s.traj_time + cal.comfort.corner_time + sec.handover_wait):
+        return tol, tol
+    v = cal.vehicle
+    per_nm = v.final_ratio / (v.wheel_radius * m_eq(cal, 0))      # m/s^2 per Nm per unit ratio
+    return (min(tol, sec.handover_accel_tol / (per_nm * cal.tau(s.from_gear))),
+            min(tol, sec.handover_accel_tol / (per_nm * cal.tau(5))))
 
 
 def g_handover_done(c: Ctx) -> bool:
-    s, tol = c.s, c.cal.upshift.handover_tol
+    s = c.s
     if s.from_gear == 5:
         return s.acl_ramp <= s.T_acl_plateau
-    return (abs(_unloaded_torque(c)) <= tol and abs(c.inp.T_ACL_act - s.T_acl_ho) <= tol
+    tol_g, tol_acl = _handover_tols(c)
+    return (abs(_unloaded_torque(c)) <= tol_g and abs(c.inp.T_ACL_act - s.T_acl_ho) <= tol_acl
             and s.acl_ramp == s.T_acl_ho)
 
 
@@ -1168,7 +1204,7 @@ def o_disengage(c: Ctx, o: Out) -> None:
     if s.kind in (K.ACL_UP, K.ACL_DOWN):
         o.T_CL = cal.clutch.T_full
         _acl(c, o, s.acl_ramp, cal.upshift.acl_ramp_up)   # hold: keeps the gear unloaded
-        _tq(o, Q.EXACT, c.inp.T_ACL_act + cal.J_star * c.sig.wdot_p_f)
+        _tq(o, Q.EXACT, c.inp.T_ACL_act + cal.J_star * c.sig.wdot_pm_f)
     else:
         o.T_CL = 0.0
         if s.from_gear == 5:

@@ -18,8 +18,16 @@ share of the ACL torque the engine needs to keep the primary shaft on the target
 the car's acceleration lifts. The engine must stay inside [T_lo + M, T_hi - M] with the
 margin M = planning.engine_margin * engine.T_max left to the PID of eq. 25/26:
 
-    upshift (dT < 0):   the end of the sync needs T_ACL (1 + k) <= T_hi - M
+    upshift (dT < 0):   the end of the sync needs T_ACL (1 + k) <= T_hi,end - M
                         the sync itself needs  T_ACL (1 + k) + dT >= T_lo + M
+
+T_hi,end is the engine's full load at the end of the synchronisation, at the engine speed
+n_e tau_next / tau_i (an upshift pulls the engine down: a 100 Nm engine that gives its
+peak at 3500 rpm has 93 Nm at the 1-2's 2100 rpm, where it must hold the shaft on the
+rising target; a 400 Nm diesel has more there than at the shift's start). The caller
+takes it from the calibration's full-load curve scaled by ECU_Engine2's EngineTqMax of
+the moment (tcu.schedule.full_load); the closed-form bound of the report (hil.report,
+gap_accel_bound) takes the same speed.
     downshift (dT > 0): T_ACL (1 + k) + dT <= T_hi - M
 
 The plateau is the driver's torque (upshift; driver's minus dT for a downshift, as
@@ -61,12 +69,13 @@ def dT_eq24(cal, omega_s: float, from_gear: int, target_gear: int, dt: float) ->
 
 def plan(cal, upshift: bool, omega_s: float, from_gear: int, target_gear: int,
          T_driver: float, T_lo: float, T_hi: float, dead_time: float = 0.0,
-         T_acl_cap: float | None = None) -> Plan:
+         T_acl_cap: float | None = None, T_hi_end: float | None = None) -> Plan:
     """The ACL plateau and the sync time of one ACL shift (see the module text).
     ``dead_time``: the engine's, as the TCU measured it (tcu.core._sync_dead_time); the
     synchronisation takes the dead time plus the planned time, so an upshift plans
     sec.sync_time - dead_time (at least half of sec.sync_time) where the engine has the room.
-    ``T_acl_cap``: the true torque the ACL can carry (g (acl.T_cap - o); None: acl.T_cap)."""
+    ``T_acl_cap``: the true torque the ACL can carry (g (acl.T_cap - o); None: acl.T_cap).
+    ``T_hi_end``: an upshift's engine ceiling at the end of the sync (None: T_hi)."""
     sec = cal.upshift if upshift else cal.downshift
     M = cal.planning.engine_margin * cal.engine.T_max
     k = k_follow(cal, target_gear)
@@ -77,7 +86,8 @@ def plan(cal, upshift: bool, omega_s: float, from_gear: int, target_gear: int,
     T_drv = min(max(T_driver, 0.0), T_hi)
     cap = acl_cap(cal, T_acl_cap)
     if upshift:
-        T = min(T_drv, max(hi, 0.0) / (1.0 + k), sec.T_acl_max, cap)
+        hi_end = hi if T_hi_end is None else T_hi_end - M
+        T = min(T_drv, max(hi_end, 0.0) / (1.0 + k), sec.T_acl_max, cap)
         T = max(T, min(sec.T_acl_min, cap))
         room = T * (1.0 + k) - lo          # how far the engine may go under T_ACL (1 + k)
         if dT < 0.0 and room + dT < 0.0:   # cannot pull the primary shaft down in dt

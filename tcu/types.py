@@ -216,6 +216,8 @@ class TcuState:
     tc_regrip: bool = False         # a shift waits for the driven wheels to regrip
     traj_jerk: float = 0.0          # m/s^3 jerk of this shift's trajectories (0: comfort.jerk_max)
     a_x_f: float = 0.0              # m/s^2 low-passed vehicle acceleration (upshift.ax_filter)
+    wp_prev: float = -1.0           # rad/s primary shaft speed a cycle before (-1: none yet)
+    wdot_pm_f: float = 0.0          # rad/s^2 the primary shaft's own acceleration, low-passed (upshift.ax_filter)
     # anti-jerk (tcu.antijerk): its filter memory, the time since the last engagement, its output
     aj_x1: float = 0.0              # rad/s twist-rate error into the band-pass, a cycle before
     aj_x2: float = 0.0              # ... two cycles before

@@ -95,11 +95,13 @@ def test_the_derived_calibration_agrees_and_runs(tmp_path, capsys):
     cal = tmp_path / "sub" / "my_cal.toml"
     assert hil_main(["calibrate", "--vehicle", str(car), "--out", str(cal)]) == 0
     said = capsys.readouterr().out
-    assert "vehicle.gear_ratios, engine.T_max from the vehicle file" in said
+    assert "vehicle.gear_ratios, engine.T_max, engine.full_load_Nm from the vehicle file" in said
     derived = calibration.load_calibration(cal)
     assert derived.engine.T_max == 330.0 and derived.vehicle.gear_ratios[1] == 2.2
+    assert derived.engine.full_load_Nm[derived.engine.full_load_rpm.index(3000.0)] == 330.0
     assert agreement.check(params.load_vehicle(car), derived) == []
-    # every other key is the base's: the files differ only in the header, those two lines
+    # every other key is the base's: the files differ only in the header, those three lines
+    # (the ratios, T_max, the full-load curve)
     # and the keys scaled to the car (hil.agreement.SCALED_KEYS): the sync PID's limits with
     # T_max, the ACL plateau's cap with T_max, the trajectories' shuffle modes with the 2nd gear's
     # (J* is the base's: kp, ki stay), the launch's engine speed with the full load's fall
@@ -112,7 +114,7 @@ def test_the_derived_calibration_agrees_and_runs(tmp_path, capsys):
               if b.split("=")[0].strip() in {k.partition(".")[2] for k in agreement.SCALED_KEYS}]
     assert sorted(scaled) == ["T_acl_max", "i_limit", "out_limit", "rpm_target_max", "shuffle_hz"], diff
     assert derived.launch.rpm_target_max < calibration.load_calibration().launch.rpm_target_max
-    assert len(base) == len(new) and len(diff) == 2 + len(scaled), diff
+    assert len(base) == len(new) and len(diff) == 3 + len(scaled), diff
     assert hil_main(["calibrate", "--vehicle", str(car), "--calibration", str(cal), "--check"]) == 0
     out = tmp_path / "run"
     code = hil_main(["run", "--vehicle", str(car), "--calibration", str(cal), "--transport", "virtual",
