@@ -39,6 +39,7 @@ EXIT_USAGE = 2                # a wrong argument (the CLI's parser says it befor
 EXIT_REALTIME = 5             # --check: a real-time run broke its period (not the TCU's fault)
 READY_TIMEOUT_S = 180.0       # generous: a loaded machine, or the micro-VM's emulated CPU
 STOP_GRACE_S = 5.0
+AFTER_RUN_MAX_S = 900.0       # tcu --after-run with a RunOptions.after_run hook: the runner ends it
 END_GRACE_S = 15.0            # after the plant ends: time for the TCU to see STOP and exit
 DRAIN_S = 0.3                 # recorder: keep listening this long after the children end
 DEFAULT_OUT = "hil-out"
@@ -71,6 +72,10 @@ class RunOptions:
     extra_env: dict[str, str] = field(default_factory=dict)
     plot: bool = True                     # plot.png (a campaign's points leave it out: it costs a run)
     log_format: str = "candump"           # "mf4": trace.mf4 (the bus) and decoded.mf4 (hil.mdf) too
+    # a tester's end of the run: called once the plant has ended, with a callable that says
+    # whether the TCU still runs; the TCU stays on the bus for it (tcu --after-run) until it
+    # returns, then is terminated (tools.fault_table.run_with_tester reads the fault memory)
+    after_run: Callable[[Callable[[], bool]], None] | None = None
 
 
 @dataclass
@@ -570,6 +575,8 @@ def _child_argv(plan: Plan, opts: RunOptions, cfg: canbus_bus.BusConfig, work: P
         tcu_argv += ["--dbc", str(opts.dbc)]
     if opts.nvm:
         tcu_argv += ["--nvm", str(opts.nvm)]
+    if opts.after_run is not None:
+        tcu_argv += ["--after-run", f"{AFTER_RUN_MAX_S:g}"]
     plant_argv = [sys.executable, "-m", "plant", *cfg.argv(), "--scenario",
                   str(scn.resolve(opts.scenario)), "--out", str(work), "--quiet"]
     if opts.vehicle:
@@ -691,6 +698,7 @@ def _supervise(plant: Child, tcu: Child, recorder: Recorder, hub, sc: scn.Scenar
                opts: RunOptions) -> tuple[int, str]:
     progress = Progress(opts.quiet, sc.duration_s)
     t_plant_end = t_tcu_end = None
+    hook = opts.after_run
     try:
         while True:
             progress.update(max(recorder.k, 0) * 0.01, recorder.gear, recorder.phase,
@@ -714,6 +722,13 @@ def _supervise(plant: Child, tcu: Child, recorder: Recorder, hub, sc: scn.Scenar
                 progress.update(max(recorder.k, 0) * 0.01, recorder.gear, recorder.phase,
                                 recorder.speed_kph, recorder.frames, force=True)
                 return EXIT_OK, ""
+            if rp == 0 and rt is None and hook is not None:
+                # the plant's run is over; the TCU stays on the bus for the tester until its
+                # hook returns (an event, not a wall-clock wait), then it is ended
+                hook(lambda: tcu.poll() is None)
+                hook = None
+                tcu.stop()
+                continue
             if rp == 0:
                 t_plant_end = t_plant_end or time.monotonic()
                 if time.monotonic() - t_plant_end > END_GRACE_S:

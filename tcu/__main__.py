@@ -4,7 +4,8 @@
     CAN_INTERFACE=remote CAN_CHANNEL=ws://127.0.0.1:54701/ python -m tcu --strategy amt
 
 It follows the plant's HIL_Sync (lockstep, default) or runs its own 10 ms clock
-(--realtime), and ends when the plant sends HIL_Sync RunState=STOP. It answers a UDS
+(--realtime), and ends when the plant sends HIL_Sync RunState=STOP (with ``--after-run S``
+it stays on the bus up to S s more for a UDS tester, until SIGTERM). It answers a UDS
 tester on 0x7E1/0x7DF (tcu.uds, docs/diag.md) and keeps its fault memory and what it
 learned (the ACL gain over oil temperature, tcu.adaptation) in the NVM file of ``--nvm PATH`` (a corrupt or foreign file: the defaults, DTC P0603-46 and one line on
 stderr; the run goes on). ``--xcp`` adds the XCP on CAN measurement and calibration
@@ -51,6 +52,10 @@ def build_parser() -> cli.ArgumentParser:
                    help="NVM file (fault memory, tester-written identification, the learned ACL gain; "
                    "docs/diag.md, docs/tcu.md); "
                    "default none: kept in RAM for this run only")
+    p.add_argument("--after-run", type=cli.positive_float, default=None, metavar="S",
+                   help="after the plant's STOP stay on the bus up to S seconds for a UDS tester "
+                   "(a real ECU's after-run: only the diagnostic server runs; SIGTERM ends it "
+                   "with exit 0; default: exit at once)")
     p.add_argument("--xcp", action="store_true",
                    help="XCP on CAN slave for measurement and calibration (ids in dbc/xcp.py, docs/xcp.md)")
     p.add_argument("--xcp-save", default=None, metavar="FILE",
@@ -124,6 +129,8 @@ def main(argv: list[str] | None = None) -> int:
         extra = (f", {loop.overruns} overruns, max late {loop.max_late_s * 1e3:.1f} ms"
                  if args.realtime else "")
         _say(f"plant sent STOP: {node.steps} steps in {time.monotonic() - t0:.2f} s wall{extra}")
+        if args.after_run:
+            _after_run(node, loop, bus, args.after_run)
     except tnode.PeerLost as e:
         _say(f"stopped: {e}")
         code = EXIT_PEER
@@ -162,6 +169,19 @@ def main(argv: list[str] | None = None) -> int:
         except Exception:
             pass
     return code
+
+
+def _after_run(node, loop, bus, max_s: float) -> None:
+    """tcu --after-run: the diagnostic server alone until SIGTERM or max_s (tcu.node.after_run)."""
+    from tcu import node as tnode
+    _say(f"after-run: the diagnostic server stays on the bus for up to {max_s:g} s (SIGTERM ends it)")
+    t_sim = (loop.last_k or 0) * tnode.CYCLE_S
+    n, how = 0, f"after {max_s:g} s"
+    try:
+        n = tnode.after_run(node, bus, max_s, t_sim)
+    except SystemExit:
+        how = "by SIGTERM"                     # the bench is done with it: a normal end
+    _say(f"after-run ended {how}")
 
 
 def _xcp_end(xcp, save: str | None) -> None:

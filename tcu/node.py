@@ -369,6 +369,35 @@ def _enum_name(table: str, v) -> str:
         return str(v)
 
 
+def after_run(node: TcuNode, bus: can.BusABC, max_s: float, t0_sim: float = 0.0,
+              clock: Callable[[], float] = time.monotonic) -> int:
+    """A real ECU's after-run (power latch): the run is over (the plant's STOP), and the
+    TCU stays on the bus for its tester. Only the diagnostic server runs, every 10 ms on
+    the own clock, its time going on from the last cycle (``t0_sim``); no control frame is
+    sent and no monitor runs, so the fault memory stays what the run left. Ends after
+    ``max_s`` s (the caller ends it earlier with SIGTERM: ``tcu --after-run``). A request
+    sent during the last cycles of the run, and still buffered, is answered here.
+    Returns the number of server cycles."""
+    if node.diag is None or max_s <= 0.0:
+        return 0
+    start = clock()
+    n = 0
+    while True:
+        deadline = start + (n + 1) * CYCLE_S
+        now = clock()
+        while now < deadline:
+            msg = bus.recv(deadline - now)
+            if msg is not None and node.diag.wants(msg.arbitration_id, msg.is_extended_id):
+                node.receive(msg, 0.0)
+            now = clock()
+        n += 1
+        frames = node.diag_frames(t0_sim + n * CYCLE_S)
+        if frames:
+            send_all(bus, frames)
+        if now - start >= max_s:
+            return n
+
+
 class RealtimeTcu:
     """10 ms cycle on absolute wall-clock deadlines; decodes each frame as it comes
     (codec time = monotonic clock), steps on the latest valid values and the codec's

@@ -182,9 +182,11 @@ def quiet_logs() -> None:
 
 
 def poll_dtcs(interface: str, channel: str, running, period_s: float = 0.1,
-              mask: int = DEFAULT_MASK) -> dict[int, int]:
+              mask: int = DEFAULT_MASK, read_done=None) -> dict[int, int]:
     """Read the DTCs by ``mask`` every ``period_s`` while ``running()``, reconnecting when
-    the bus or the TCU is not there (yet, or any more); {DTC number: last status seen}."""
+    the bus or the TCU is not there (yet, or any more); {DTC number: last status seen}.
+    ``read_done(t_sent)``: called after each answered read with the monotonic time its
+    request went out."""
     import time
     from udsoncan import exceptions as X
     from canbus.bus import BusOpenError
@@ -202,6 +204,8 @@ def poll_dtcs(interface: str, channel: str, running, period_s: float = 0.1,
                     t0 = time.monotonic()
                     for dtc in client.get_dtc_by_status_mask(mask).service_data.dtcs:
                         seen[dtc.id] = dtc.status.get_byte_as_int()
+                    if read_done is not None:
+                        read_done(t0)
                     time.sleep(max(0.0, period_s - (time.monotonic() - t0)))
         except (X.TimeoutException, X.NegativeResponseException, X.InvalidResponseException,
                 X.UnexpectedResponseException, OSError):

@@ -73,10 +73,15 @@ def memory_after(nvm_path: Path) -> list[dict]:
     return out
 
 
+AFTER_RUN_READ_S = 300.0   # generous: the tester's last read after the run, on a loaded machine
+
+
 def run_with_tester(opts) -> tuple:
     """``runner.run(opts)`` while the UDS tester (tools.diag) reads the running TCU's fault
     memory at 10 Hz on the same bus (the hub of the run, or vcan0); the run's result and
-    {DTC code: last status the tester saw}."""
+    {DTC code: last status the tester saw}. The last read is made after the plant's end,
+    while the TCU stays on the bus in its after-run (``RunOptions.after_run``): a fault of
+    the run's last cycles is seen however fast the lockstep run went."""
     import threading
     from canbus.bus import choose_transport
     from canbus.hub import free_port
@@ -91,11 +96,28 @@ def run_with_tester(opts) -> tuple:
         iface, chan = "remote", f"ws://127.0.0.1:{opts.port}/"
     else:
         iface, chan = cfg.interface, cfg.channel
+    import time
+    ended, read_after_end = threading.Event(), threading.Event()
+    t_end = [float("inf")]
+
+    def after_run(tcu_alive) -> None:       # the runner's thread, once the plant has ended
+        t_end[0] = time.monotonic()
+        ended.set()
+        while tcu_alive() and not read_after_end.wait(0.1):
+            if time.monotonic() - t_end[0] > AFTER_RUN_READ_S:
+                return
+
+    def read_done(t_sent: float) -> None:
+        if t_sent >= t_end[0]:
+            read_after_end.set()
+
+    opts.after_run = after_run
     box = {}
     th = threading.Thread(target=lambda: box.update(res=runner.run(opts)), name="fault-run")
     th.start()
     try:
-        seen = diag.poll_dtcs(iface, chan, th.is_alive)
+        seen = diag.poll_dtcs(iface, chan, lambda: th.is_alive() and not read_after_end.is_set(),
+                              read_done=read_done)
     finally:
         th.join()
     return box["res"], {M.dtc_code(n): st for n, st in seen.items()}
