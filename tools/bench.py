@@ -689,25 +689,33 @@ def bench_timer_floor(seconds: float, out: Path) -> dict[str, Any]:
 def _late_frames(tx: list, rx: list, cycle_of: dict[int, float]) -> dict[str, Any]:
     """Match the n-th frame of each identifier sent to the n-th received (the hub keeps
     each sender's order) and count those that arrived more than one period of their
-    message after they were sent (by then the next one is due: data a cycle old)."""
-    sent: dict[int, list[float]] = {}
+    message after they were sent (by then the next one is due: data a cycle old).
+
+    ``not_received``: frames sent before the last one the receiver got (in the sender's
+    order: the hub relays a sender's frames in order, so each of them reached it first)
+    that it never got; ``tail``: those sent after it, which the receiver's end may have
+    cut off (the last answers after STOP), judged by the order of the frames, not by a
+    time, so a late end on a loaded machine counts nothing."""
+    sent: dict[int, list[int]] = {}
     got: dict[int, list[float]] = {}
-    for t, fid in tx:
-        sent.setdefault(fid, []).append(t)
+    for i, (t, fid) in enumerate(tx):
+        if fid in cycle_of:
+            sent.setdefault(fid, []).append(i)
     for t, fid in rx:
         got.setdefault(fid, []).append(t)
-    lat, late, lost = [], 0, 0
-    for fid, ts in sent.items():
-        if fid not in cycle_of:
-            continue
+    last = max((idx[len(got[fid]) - 1] for fid, idx in sent.items() if got.get(fid)), default=-1)
+    lat, late, lost, tail = [], 0, 0, 0
+    for fid, idx in sent.items():
         rs = got.get(fid, [])
-        lost += max(0, len(ts) - len(rs))
-        for a, b in zip(ts, rs):
-            d = b - a
+        due = sum(1 for i in idx if i <= last)
+        lost += max(0, due - len(rs))
+        tail += len(idx) - due
+        for i, b in zip(idx, rs):
+            d = b - tx[i][0]
             lat.append(d)
             if d > cycle_of[fid]:
                 late += 1
-    return {"frames": len(lat), "late": late, "not_received": lost, "latency": _stats_ms(lat)}
+    return {"frames": len(lat), "late": late, "not_received": lost, "tail": tail, "latency": _stats_ms(lat)}
 
 
 def bench_realtime(b: Budget, out: Path, fifo: str = "") -> dict[str, Any]:

@@ -62,9 +62,12 @@ def test_runs_ended_cleanly(result):
         assert all(codes == [0, 0] for codes in res["lockstep_hub"][key]["exit_codes"])
     assert res["realtime"]["exit_codes"] == [0, 0]
     assert res["realtime"]["tcu_cycles"] > 0.8 * res["realtime"]["duration_s"] / 0.01
-    # every frame sent in real time was received (the last answers after STOP aside)
-    assert res["realtime"]["frames_plant_to_tcu"]["not_received"] <= 6
-    assert res["realtime"]["frames_tcu_to_plant"]["not_received"] <= 3
+    # every frame sent in real time was received, up to the last one the receiver got
+    # (the answers after the plant's STOP, cut off by its end, are the tail: by frame order)
+    for way in ("frames_plant_to_tcu", "frames_tcu_to_plant"):
+        f = res["realtime"][way]
+        assert f["frames"] > 0.8 * res["realtime"]["duration_s"] / 0.01, (way, f)
+        assert f["not_received"] == 0, (way, f)
 
 
 def test_busload_measured_close_to_computed(result):
@@ -107,3 +110,18 @@ def test_inproc_buses_give_the_same_trace(result):
     res, _ = result
     assert res["lockstep_inproc"]["trace_identical"] is True
     assert res["lockstep_inproc"]["frames_per_run"] > 0
+
+
+def test_lost_frames_are_judged_by_frame_order_not_by_time():
+    """A frame sent after the last one the receiver got is the tail (cut off by its end),
+    however late it arrived; one missing before it is lost."""
+    from tools.bench import _late_frames
+    cyc = {1: 0.01, 2: 0.01}
+    tx = [(0.00, 1), (0.00, 2), (0.01, 1), (0.01, 2), (0.02, 1), (0.02, 2)]
+    everything_but_the_last_cycle = [(0.001, 1), (0.001, 2), (0.011, 1), (0.011, 2)]
+    r = _late_frames(tx, everything_but_the_last_cycle, cyc)
+    assert (r["not_received"], r["tail"], r["frames"], r["late"]) == (0, 2, 4, 0)
+    # id 2 of the second cycle never came, id 1 of the third did (late): that one is lost,
+    # id 2 of the third cycle, sent after the last frame received, is the tail
+    r = _late_frames(tx, [(0.001, 1), (0.001, 2), (0.011, 1), (0.035, 1)], cyc)
+    assert (r["not_received"], r["tail"], r["late"]) == (1, 1, 1)
