@@ -155,12 +155,15 @@ class Recorder(threading.Thread):
         if f.at_phase is not None and phase != f.at_phase:
             return
         child = children[f.node]
+        # said before the signal goes: the supervisor that sees the child's SIGKILL exit
+        # must find it was the scenario's kill (after it, a thread switch between the two
+        # let the supervisor call it a death: "tcu died (killed by signal SIGKILL)")
+        self.killed = {"node": f.node, "pid": child.proc.pid, "k": self.k,
+                       "t_s": round(self.k * 0.01, 3), "wall": time.time(), "phase": phase}
         try:
             os.kill(child.proc.pid, signal.SIGKILL)
         except ProcessLookupError:
-            return
-        self.killed = {"node": f.node, "pid": child.proc.pid, "k": self.k,
-                       "t_s": round(self.k * 0.01, 3), "wall": time.time(), "phase": phase}
+            self.killed = None
 
     def stop(self, drain_s: float = DRAIN_S) -> None:
         time.sleep(drain_s)
@@ -708,6 +711,11 @@ def _supervise(plant: Child, tcu: Child, recorder: Recorder, hub, sc: scn.Scenar
             rp, rt = plant.poll(), tcu.poll()
             if hub is not None and ((rp or 0) != 0 or (rt or 0) != 0):
                 time.sleep(0.3)      # a child that lost the bus may notice before we do
+            if recorder.killed is not None:
+                # the kill came between the check above and the polls (the recorder says
+                # it before it signals, so a SIGKILL exit seen here that was the scenario's
+                # is known as such)
+                return _after_kill(plant, tcu, recorder, progress)
             if hub is not None and not hub.alive():
                 _let_end(plant, tcu)
                 return EXIT_TRANSPORT, (f"the hub died; plant and tcu stopped (plant {plant.how()}, "

@@ -121,3 +121,30 @@ def test_a_kill_in_real_time(name, tmp_path):
         assert m.get("t_detect_s") is not None and m.get("t_safe_s") is not None
     else:
         assert m.get("ecu_release_s") is not None and m.get("acl_release_s") is not None
+
+
+def test_the_recorder_says_its_kill_before_the_signal_goes(monkeypatch):
+    """The supervisor that sees a child's SIGKILL exit must find that it was the
+    scenario's kill: the recorder sets ``killed`` before it signals (set after it, a
+    thread switch in between made a real-time fault_kill_tcu run report "tcu died")."""
+    from types import SimpleNamespace
+    rec = runner.Recorder(bus=None, writer=None)
+    seen = []
+    monkeypatch.setattr(runner.os, "kill", lambda pid, sig: seen.append((pid, sig, rec.killed)))
+    fault = SimpleNamespace(t_start_s=2.5, at_phase=None, node="tcu")
+    rec.kill_plan = (fault, {"tcu": SimpleNamespace(proc=SimpleNamespace(pid=4242)), "plant": None})
+    rec.k = 249
+    rec._maybe_kill()
+    assert seen == [] and rec.killed is None               # before its time: nothing
+    rec.k = 250
+    rec._maybe_kill()
+    assert len(seen) == 1 and seen[0][:2] == (4242, signal.SIGKILL)
+    assert seen[0][2] is not None and seen[0][2]["node"] == "tcu" and seen[0][2]["t_s"] == 2.5
+
+    def gone(pid, sig):
+        raise ProcessLookupError
+    rec2 = runner.Recorder(bus=None, writer=None)
+    rec2.kill_plan, rec2.k = rec.kill_plan, 250
+    monkeypatch.setattr(runner.os, "kill", gone)
+    rec2._maybe_kill()
+    assert rec2.killed is None                              # nothing was killed: nothing said
