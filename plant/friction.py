@@ -252,14 +252,24 @@ class DryMu:
 
         f(T) = mu_scale (1 - DRY_WEAR_DROP wear) mu_rel(T) / mu_rel(T_nom)"""
 
-    __slots__ = ("mu_scale", "wear", "T_nom", "_k")
+    __slots__ = ("mu_scale", "wear", "T_nom", "_k", "_seg")
 
     def __init__(self, T_nom_C: float, mu_scale: float = 1.0, wear: float = 0.0):
         self.T_nom = float(T_nom_C)
         self.mu_scale = float(mu_scale)
         self.wear = float(wear)
         self._k = self.mu_scale * (1.0 - DRY_WEAR_DROP * self.wear) / interp1(DRY_TEMP_C, DRY_MU_REL, self.T_nom)
+        self._seg = (1.0, 0.0, 0.0, 1.0, 0.0, 0.0)   # the last look-up's segment (none yet)
 
     def factor(self, T_C: float) -> float:
-        """f at the friction-surface temperature T_C [degC]."""
-        return self._k * interp1(DRY_TEMP_C, DRY_MU_REL, T_C)
+        """f at the friction-surface temperature T_C [degC]. The plant asks every few
+        milliseconds at a slowly changing temperature: the last segment of the table is
+        kept, and inside it the look-up is interp1's arithmetic without the search."""
+        lo, hi, a, da, v, dv = self._seg
+        if lo <= T_C < hi:
+            return self._k * (v + (T_C - a) / da * dv)
+        axis, vals = DRY_TEMP_C, DRY_MU_REL
+        if axis[0] <= T_C < axis[-1]:
+            i, _ = _axis_index(axis, T_C)
+            self._seg = (axis[i], axis[i + 1], axis[i], axis[i + 1] - axis[i], vals[i], vals[i + 1] - vals[i])
+        return self._k * interp1(axis, vals, T_C)

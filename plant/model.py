@@ -135,7 +135,7 @@ class Plant:
         "_cl_max", "_cl_static", "_k_acl", "_p_kiss", "_p_max", "_acl_Tmax",
         "_acl_drag", "_acl_kiss", "_cl_touch", "_x_blk", "_x_eng", "_k_cone",
         "_blk_holds_ratio", "_worn", "_sync_tol", "_th",
-        "_slip", "_tyre", "_J_V", "_J_n", "_axle", "_clusters", "_tyre_c", "_road_memo", "_hot",
+        "_slip", "_tyre", "_J_V", "_J_n", "_axle", "_clusters", "_tyre_c", "_road_memo", "_hot", "_cmd_memo",
         # state
         "k", "t", "omega_e", "omega_p", "omega_s", "omega_w", "theta_ds",
         "omega_v", "omega_n", "u_d", "u_n", "F_d", "F_n",
@@ -209,6 +209,7 @@ class Plant:
         self._tyre_c = (ty.C, ty.D, ty.E, ty.t_d, ty.v_low, ty.u_max, math.pi / ty.v_low,
                         ty.B / ty.sigma, dt / ty.sigma)
         self._road_memo = (None, None)     # (grade, brake pressure), the road and axle terms
+        self._cmd_memo = (None, None)      # the commands, Plant._commands of them
         J_W = 0.5 * vv.J_wheels if self._slip else v.J_wheel_side
         self._J = (dl.J_e, dl.J_p, dl.J_s, J_W)
         # the topologies, each solved once (with the half-shaft's gain for the driving one)
@@ -519,6 +520,47 @@ class Plant:
         T_req = min(T_req, self._acl_Tmax)
         return min(self._p_kiss + T_req / self._k_acl, self._p_max)
 
+    def _commands(self) -> tuple:
+        """The TCU's commands and the faults as one call of advance() uses them: the
+        torque request (type, fast path?, value), the CL capacity target and whether its
+        actuator is frozen, the ACL pressure target and whether it is frozen, the shift
+        force, the free sleeve speed, each cone's friction torque, whether each blocker
+        holds, whether each rail is stuck, and the sleeves' target positions."""
+        cmd, faults, rails = self.cmd, self.faults, self.rails
+        ignore = bool(faults) and "engine_ignores_intervention" in faults
+        rq_type = TQ_NONE if ignore else int(cmd.tq_req_type)
+        rq_fast = int(cmd.tq_req_path) == PATH_FAST
+        rq_val = float(cmd.tq_req_value)
+        cl_tgt = min(max(float(cmd.T_CL_req), 0.0), self._cl_max)
+        cl_frozen = "cl_actuator_stuck" in faults
+        if "acl_no_pressure" in faults:
+            p_tgt = 0.0
+        else:
+            p_tgt = self._acl_p_target(float(cmd.T_ACL_req))
+        p_frozen = "acl_pressure_stuck" in faults
+        F = max(float(cmd.F_shift), 0.0)
+        v_sl = rails.speed(F)
+        k_cone = self._k_cone
+        cone_ok = [k_cone, k_cone]
+        holds = [self._blk_holds_ratio >= 1.0, self._blk_holds_ratio >= 1.0]
+        if faults:
+            for r, name in ((0, "synchro_worn_12"), (1, "synchro_worn_34")):
+                if name in faults:
+                    wf = float(self.fault_params.get(name, {}).get("factor", self._worn))
+                    cone_ok[r] = k_cone * wf
+                    holds[r] = self._blk_holds_ratio * wf >= 1.0
+            for r, name in ((0, "synchro_glazed_12"), (1, "synchro_glazed_34")):
+                if name in faults:
+                    cone_ok[r] = k_cone * float(self.fault_params.get(name, {}).get("factor", GLAZED_FACTOR))
+            stuck_rail = ["sleeve_stuck_12" in faults, "sleeve_stuck_34" in faults]
+        else:
+            stuck_rail = [False, False]
+        Fc = [F * cone_ok[0], F * cone_ok[1]]
+        tg12, tg34 = int(cmd.sleeve_target_12), int(cmd.sleeve_target_34)
+        x_tgt = [rails.target(tg12), rails.target(tg34)]
+        return (rq_type, rq_fast, rq_val, cl_tgt, cl_frozen, p_tgt, p_frozen, F, v_sl, Fc, holds,
+                stuck_rail, x_tgt)
+
     def snapshot(self) -> dict:
         """The outputs as a dict (for logs and plots)."""
         names = ("t", "omega_e", "omega_p", "omega_s", "omega_w", "T_e", "T_e_driver", "T_e_max",
@@ -531,6 +573,30 @@ class Plant:
     # ------------------------------------------------------------------ step
     def advance(self, n_steps: int = 1, _settle: bool = False) -> None:
         """Integrate n_steps fixed steps of dt with the present commands and driver."""
+        if False:
+            # never runs: CPython numbers a function's locals in the order it first meets
+            # them, and one numbered 256 or more costs an EXTENDED_ARG at every use; these
+            # are the locals of the steps, most used first (counted over the scripted drive)
+            x = dt = r = R = wV = ww = we = y = w_b = th = e_min = wN = ws = bl = T_a = b_phi = None
+            ud = un = k = T_sd = mS = TW = r0 = tgt = mV = v_n = wN_n = tV = _atan = acl_lk = p_acl = None
+            P_e = tE = mnt = T_air = P_s = b_w = e_max = cap_cl = T_ecu = sg = T_on = wp = s = ww_n = None
+            X_d = air_t = p_ = s_ = wV_n = ws_n = wp_n = mW = Tla = P_d = TP = slip = A2 = pd = None
+            T_e = aV = any_blk = t2 = TE = stalled = en = a_v = q_ = t_ = T_isc = aW = we_n = cap_a = None
+            DFzd = DFzn = rd = rn = T_aero = rel_mid = mN = av = ok = T_ped = T_fn = rel_m = T_wf = None
+            w_stuck = za = g = lim = cl_lk = eng = TS = aP = r1 = aS = E_acl = I_isc = s1 = seg_lo = None
+            tC = kB = T_drv = v = aE = Tgi = m_h = m_D = m_k = S_b = rev_cut = Fd = Fn = S_e = S_e_abs = None
+            S_s = S_damp = S_tyre = S_aero = S_v = S_nw = _cos = comp = cap_nw = mP = rb = cap_ct = None
+            mE = cap_w = kE = kP = DdFzd = tE1 = v_low = u_max = n_umax = r_min = _sin = S_w = tf = None
+            Td = Tlb = itf = cS = T_cl = blk = tie = e_stuck = Tsyn1 = e_type = i2 = Tc = b_phi0 = None
+            f_c = interv = Tsyn0 = w_idle = p_kiss = q_ds = rails_idle = seg_hi = T_grade = interv_fast = None
+            e_lim = k_th_next = J_V = topo = r1_f = i3 = k_ds = J_P = fl_i = dfl_i = ml_i = dml_i = None
+            one = dirty = acl_drag = k_aero = a_cl = a_acl = cl_touch = inv_dw = a_air = a_fast = None
+            w_rev = w_stall = pf = DFzd0 = DFzn0 = r_sig = cl_tgt = cl_frozen = p_tgt = p_frozen = None
+            k_due = J_E = g_sd = isc_rest = c_ds = dt_Jn = broke = T_oil = _ = cap_s = topo_fast = None
+            hS = hW = cl_static = i = cmd = wet_row = ic = A = rails = E_cl = T_amb = E_damp = E_roll = None
+            E_brk = pw = xt = cP = x_tgt = k_th = k_oil = f_a = ev = kS = cE = cap_n = tj = tau = None
+            drv = E_acl_m = E_cl_m = memo_key = E_tyre = E_e = E_e_abs = E_s = E_aero = E_grd = None
+            ke_pt = ke_v = pe = mb1 = act = v_sl = xr = None
         # the plant's constants, computed once (Plant._hot_constants), in one unpacking
         (dt, J, J_E, J_P, J_S, tau, tV, tf, R, comp, k_ds, c_ds, bl, q_ds, c_rigid, hdt, itf,
          a_cl, a_acl, cl_static, p_kiss, k_acl, wet, dry_f, acl_static, acl_kiss, cl_touch,
@@ -599,11 +665,20 @@ class Plant:
         if slip:
             tC, tE, tE1, t_d, v_low, u_max, n_umax, pi_vl, kB, r_sig, r_min, J_V, J_n, dt_Jn = tyre_c
             _atan, _sin, _cos = math.atan, math.sin, math.cos
-        ignore = bool(faults) and "engine_ignores_intervention" in faults
-        rq_type = TQ_NONE if ignore else int(cmd.tq_req_type)
-        rq_fast = int(cmd.tq_req_path) == PATH_FAST
-        rq_val = float(cmd.tq_req_value)
-        if (self._n_delay[0] or self._n_delay[1]) and (rq_type, rq_fast, rq_val) != self._rq_last:
+        # the commands as the steps use them (Plant._commands); without a fault kept from
+        # the last call while the commands are the same
+        if faults:
+            cmds = self._commands()
+        else:
+            key = (cmd.tq_req_type, cmd.tq_req_path, cmd.tq_req_value, cmd.T_CL_req, cmd.T_ACL_req,
+                   cmd.F_shift, cmd.sleeve_target_12, cmd.sleeve_target_34)
+            memo_key, cmds = self._cmd_memo
+            if key != memo_key:
+                cmds = self._commands()
+                self._cmd_memo = (key, cmds)
+        (rq_type, rq_fast, rq_val, cl_tgt, cl_frozen, p_tgt, p_frozen, F, v_sl, Fc, holds, stuck_rail,
+         x_tgt) = cmds
+        if delayed and (rq_type, rq_fast, rq_val) != self._rq_last:
             req = (rq_type, rq_fast, rq_val)
             self._rq_last = req
             self._rq_seq += 1
@@ -612,35 +687,8 @@ class Plant:
         if faults and "engine_stall" in faults and not eng.stalled:
             eng.stalled = True
             events.append(Event(self.t, "stall", "engine", self.omega_e * RPM))
-        cl_tgt = min(max(float(cmd.T_CL_req), 0.0), self._cl_max)
-        cl_frozen = "cl_actuator_stuck" in faults
-        if "acl_no_pressure" in faults:
-            p_tgt = 0.0
-        else:
-            p_tgt = self._acl_p_target(float(cmd.T_ACL_req))
-        p_frozen = "acl_pressure_stuck" in faults
-        F = max(float(cmd.F_shift), 0.0)
         rails = self.rails
         rails_move = rails.move
-        v_sl = rails.speed(F)
-        k_cone = self._k_cone
-        cone_ok = [k_cone, k_cone]
-        holds = [self._blk_holds_ratio >= 1.0, self._blk_holds_ratio >= 1.0]
-        if faults:
-            for r, name in ((0, "synchro_worn_12"), (1, "synchro_worn_34")):
-                if name in faults:
-                    wf = float(self.fault_params.get(name, {}).get("factor", self._worn))
-                    cone_ok[r] = k_cone * wf
-                    holds[r] = self._blk_holds_ratio * wf >= 1.0
-            for r, name in ((0, "synchro_glazed_12"), (1, "synchro_glazed_34")):
-                if name in faults:
-                    cone_ok[r] = k_cone * float(self.fault_params.get(name, {}).get("factor", GLAZED_FACTOR))
-            stuck_rail = ["sleeve_stuck_12" in faults, "sleeve_stuck_34" in faults]
-        else:
-            stuck_rail = [False, False]
-        Fc = [F * cone_ok[0], F * cone_ok[1]]
-        tg12, tg34 = int(cmd.sleeve_target_12), int(cmd.sleeve_target_34)
-        x_tgt = [rails.target(tg12), rails.target(tg34)]
 
         # ---- state into locals
         k = self.k
@@ -697,6 +745,8 @@ class Plant:
             k_due = K_NEVER
             e_type, e_fast, e_val = rq_type, rq_fast, rq_val
 
+        seg_lo, seg_hi = 1.0, 0.0         # the engine curves' segment of the last step (none yet)
+        isc_rest = Kp > 0.0 and Ki > 0.0 and isc_max >= 0.0     # the PI rests at 0 above idle
         for _ in range(steps):
             # ======== engine and its ECU
             if k >= k_due:
@@ -706,14 +756,19 @@ class Plant:
                 k_due = rq_line[0][0] if rq_line else K_NEVER
                 e_type, e_fast, e_val = self._rq_act[:3]
             x = we * inv_dw
-            if x < 0.0:
-                x = 0.0
-            i = int(x)
-            if i > imax:
-                i = imax
-            x -= i
-            e_max = fl[i] + dfl[i] * x                         # full-load curve
-            e_min = ml[i] + dml[i] * x                         # motoring curve (< 0)
+            if not seg_lo <= x < seg_hi:
+                # the speed left the last step's segment of the engine curves
+                if x < 0.0:
+                    x = 0.0
+                i = int(x)
+                if i > imax:
+                    i = imax
+                seg_lo = float(i)
+                seg_hi = seg_lo + 1.0 if i < imax else 1e300
+                fl_i, dfl_i, ml_i, dml_i = fl[i], dfl[i], ml[i], dml[i]
+            x -= seg_lo                                        # (the same number as x - i)
+            e_max = fl_i + dfl_i * x                           # full-load curve
+            e_min = ml_i + dml_i * x                           # motoring curve (< 0)
             if stalled:
                 # a stalled engine is friction only: the motoring curve against the
                 # rotation, static friction of the same size at zero speed
@@ -725,18 +780,24 @@ class Plant:
                 T_ecu = (e_min if e_min < -cap_es else -cap_es) * sg
             else:
                 T_ped = e_min + pf * (e_max - e_min)            # pedal-to-torque map
-                e_isc = w_idle - we                             # idle speed control (PI)
-                I_isc = I_isc + Ki * e_isc * dt
-                if I_isc < 0.0:
+                if we > w_idle and I_isc == 0.0 and isc_rest:
+                    # above idle with the integrator at its lower stop the PI's output
+                    # stays at 0 (the statements below give exactly this)
                     I_isc = 0.0
-                elif I_isc > isc_max:
-                    I_isc = isc_max
-                u = Kp * e_isc + I_isc
-                if u < 0.0:
-                    u = 0.0
-                elif u > isc_max:
-                    u = isc_max
-                T_isc = e_min + u
+                    T_isc = e_min + 0.0
+                else:
+                    e_isc = w_idle - we                         # idle speed control (PI)
+                    I_isc = I_isc + Ki * e_isc * dt
+                    if I_isc < 0.0:
+                        I_isc = 0.0
+                    elif I_isc > isc_max:
+                        I_isc = isc_max
+                    u = Kp * e_isc + I_isc
+                    if u < 0.0:
+                        u = 0.0
+                    elif u > isc_max:
+                        u = isc_max
+                    T_isc = e_min + u
                 T_drv = T_ped if T_ped > T_isc else T_isc
                 # torque intervention (type, value, path)
                 e_lim = LIM_NONE
