@@ -577,26 +577,26 @@ class Plant:
             # never runs: CPython numbers a function's locals in the order it first meets
             # them, and one numbered 256 or more costs an EXTENDED_ARG at every use; these
             # are the locals of the steps, most used first (counted over the scripted drive)
-            x = dt = r = R = wV = ww = we = y = w_b = th = e_min = wN = ws = bl = T_a = b_phi = None
-            ud = un = k = T_sd = mS = TW = r0 = tgt = mV = v_n = wN_n = tV = _atan = acl_lk = p_acl = None
-            P_e = tE = mnt = T_air = P_s = b_w = e_max = cap_cl = T_ecu = sg = T_on = wp = s = ww_n = None
+            x = dt = r = R = wV = ww = we = y = th = w_b = e_min = wN = ws = b_phi = T_a = ud = None
+            un = k = T_sd = mS = TW = r0 = tgt = mV = v_n = wN_n = tV = _atan = acl_lk = b_w = bl = None
+            p_acl = P_e = tE = T_air = P_s = e_max = cap_cl = T_ecu = sg = T_on = wp = s = ww_n = None
             X_d = air_t = p_ = s_ = wV_n = ws_n = wp_n = mW = Tla = P_d = TP = slip = A2 = pd = None
             T_e = aV = any_blk = t2 = TE = stalled = en = a_v = q_ = t_ = T_isc = aW = we_n = cap_a = None
             DFzd = DFzn = rd = rn = T_aero = rel_mid = mN = av = ok = T_ped = T_fn = rel_m = T_wf = None
-            w_stuck = za = g = lim = cl_lk = eng = TS = aP = r1 = aS = E_acl = I_isc = s1 = seg_lo = None
-            tC = kB = T_drv = v = aE = Tgi = m_h = m_D = m_k = S_b = rev_cut = Fd = Fn = S_e = S_e_abs = None
-            S_s = S_damp = S_tyre = S_aero = S_v = S_nw = _cos = comp = cap_nw = mP = rb = cap_ct = None
-            mE = cap_w = kE = kP = DdFzd = tE1 = v_low = u_max = n_umax = r_min = _sin = S_w = tf = None
-            Td = Tlb = itf = cS = T_cl = blk = tie = e_stuck = Tsyn1 = e_type = i2 = Tc = b_phi0 = None
-            f_c = interv = Tsyn0 = w_idle = p_kiss = q_ds = rails_idle = seg_hi = T_grade = interv_fast = None
-            e_lim = k_th_next = J_V = topo = r1_f = i3 = k_ds = J_P = fl_i = dfl_i = ml_i = dml_i = None
-            one = dirty = acl_drag = k_aero = a_cl = a_acl = cl_touch = inv_dw = a_air = a_fast = None
-            w_rev = w_stall = pf = DFzd0 = DFzn0 = r_sig = cl_tgt = cl_frozen = p_tgt = p_frozen = None
-            k_due = J_E = g_sd = isc_rest = c_ds = dt_Jn = broke = T_oil = _ = cap_s = topo_fast = None
-            hS = hW = cl_static = i = cmd = wet_row = ic = A = rails = E_cl = T_amb = E_damp = E_roll = None
-            E_brk = pw = xt = cP = x_tgt = k_th = k_oil = f_a = ev = kS = cE = cap_n = tj = tau = None
-            drv = E_acl_m = E_cl_m = memo_key = E_tyre = E_e = E_e_abs = E_s = E_aero = E_grd = None
-            ke_pt = ke_v = pe = mb1 = act = v_sl = xr = None
+            w_stuck = za = g = lim = cl_lk = eng = TS = has_m = aP = r1 = aS = E_acl = I_isc = s1 = None
+            seg_lo = m_k = tC = kB = T_drv = v = aE = Tgi = m_h = m_D = S_b = rev_cut = Fd = Fn = None
+            S_e = S_e_abs = S_s = S_damp = S_tyre = S_aero = S_v = S_nw = _cos = comp = cap_nw = None
+            mP = rb = cap_ct = mE = cap_w = kE = kP = DdFzd = tE1 = u_max = n_umax = r_min = _sin = None
+            S_w = tf = Td = mnt = Tlb = itf = cS = T_cl = blk = tie = e_stuck = Tsyn1 = e_type = None
+            i2 = Tc = b_phi0 = f_c = interv = Tsyn0 = w_idle = p_kiss = q_ds = rails_idle = seg_hi = None
+            has_bl = T_grade = v_low = interv_fast = e_lim = k_th_next = J_V = topo = r1_f = i3 = None
+            k_ds = J_P = fl_i = dfl_i = ml_i = dml_i = one = dirty = acl_drag = k_aero = a_cl = None
+            a_acl = inv_dw = a_air = a_fast = w_rev = w_stall = pf = DFzd0 = DFzn0 = r_sig = cl_tgt = None
+            cl_frozen = p_tgt = p_frozen = k_due = n_vlow = has_touch = J_E = g_sd = isc_rest = None
+            c_ds = dt_Jn = broke = T_oil = _ = cap_s = topo_fast = hS = hW = cl_static = i = cmd = None
+            wet_row = ic = A = rails = E_cl = T_amb = E_damp = E_roll = E_brk = pw = xt = cP = x_tgt = None
+            k_th = k_oil = f_a = ev = kS = cE = cap_n = tj = tau = drv = E_acl_m = E_cl_m = memo_key = None
+            E_tyre = E_e = E_e_abs = E_s = E_aero = E_grd = ke_pt = ke_v = pe = mb1 = None
         # the plant's constants, computed once (Plant._hot_constants), in one unpacking
         (dt, J, J_E, J_P, J_S, tau, tV, tf, R, comp, k_ds, c_ds, bl, q_ds, c_rigid, hdt, itf,
          a_cl, a_acl, cl_static, p_kiss, k_acl, wet, dry_f, acl_static, acl_kiss, cl_touch,
@@ -665,6 +665,7 @@ class Plant:
         if slip:
             tC, tE, tE1, t_d, v_low, u_max, n_umax, pi_vl, kB, r_sig, r_min, J_V, J_n, dt_Jn = tyre_c
             _atan, _sin, _cos = math.atan, math.sin, math.cos
+            n_vlow = -v_low
         # the commands as the steps use them (Plant._commands); without a fault kept from
         # the last call while the commands are the same
         if faults:
@@ -745,6 +746,8 @@ class Plant:
             k_due = K_NEVER
             e_type, e_fast, e_val = rq_type, rq_fast, rq_val
 
+        has_m, has_bl, n_bl = mnt is not None, bool(bl), -bl     # (bools: cheaper tests per step)
+        has_kiss, has_touch = bool(acl_kiss), bool(cl_touch)
         seg_lo, seg_hi = 1.0, 0.0         # the engine curves' segment of the last step (none yet)
         isc_rest = Kp > 0.0 and Ki > 0.0 and isc_max >= 0.0     # the PI rests at 0 above idle
         for _ in range(steps):
@@ -882,7 +885,7 @@ class Plant:
             # (ACL at this step's slip and pack temperature, main clutch at its temperature)
             if p_acl > p_kiss:
                 cap_n = k_acl * (p_acl - p_kiss)
-                if acl_kiss:                                     # true kiss point
+                if has_kiss:                                     # true kiss point
                     cap_n = _offset(cap_n, acl_kiss)
                 if wet_row is None:
                     wet_row = wet.row(th_a.T)
@@ -891,7 +894,7 @@ class Plant:
                 cap_s = cap_n * wet_row[0] * acl_static          # stuck (f_s)
             else:
                 cap_a = cap_s = 0.0
-            cap_ct = (_offset(cap_cl, cl_touch) if cl_touch else cap_cl) * f_c   # true CL capacity
+            cap_ct = (_offset(cap_cl, cl_touch) if has_touch else cap_cl) * f_c   # true CL capacity
             # ======== tyre forces (explicit: the state at the start of the step)
             if slip:
                 v = wV * R
@@ -911,7 +914,7 @@ class Plant:
                 s_ = y - tE * (y - _atan(y))
                 t_ = tC * _atan(s_)
                 rn = _cos(t_) / (1.0 + s_ * s_) * (tE1 + tE / (1.0 + y * y))
-                if -v_low < v < v_low:
+                if n_vlow < v < v_low:
                     # the tread damper at low speed acts on the force's slip only
                     wl = 0.5 * (1.0 + _cos(pi_vl * v)) * t_d
                     x += kB * wl * (R * ww - v)
@@ -929,7 +932,7 @@ class Plant:
                     topo_fast = topo
                     hS, hW, g_sd = self._clusters.shaft(topo)
                     r1_f = r1_one
-                    if mnt:
+                    if has_m:
                         r1_f = r1_one + mb1
                         g_sd = 1.0 / (1.0 - q_ds * r1_f)
                 # ---- driving: E, P and S one rigid cluster (CL locked, a gear engaged or
@@ -958,19 +961,19 @@ class Plant:
                 t2 = TS + TP * kP + TE * kE
                 r0 = ws * itf - ww + t2 * hS - TW * hW
                 r1 = r1_f
-                if mnt:
+                if has_m:
                     r0 += (b_w - m_h * m_k * b_phi) / m_D      # the block's roll in series
-                if bl:
-                    if th > bl or th < -bl:
+                if has_bl:
+                    if th > bl or th < n_bl:
                         za = th - bl if th > bl else th + bl
                         T_sd = (k_ds * za + q_ds * r0) * g_sd
                         rel_m = r0 + r1 * T_sd
                         x = th + rel_m * dt
-                        if x > bl if za > 0.0 else x < -bl:
+                        if x > bl if za > 0.0 else x < n_bl:
                             Td = c_ds * rel_m
                         else:
                             T_sd, Td, rel_m = backlash_torque(th, r0, r1, dt, k_ds, c_ds, bl)
-                    elif -bl <= th + r0 * dt <= bl:
+                    elif n_bl <= th + r0 * dt <= bl:
                         T_sd = Td = 0.0
                         rel_m = r0
                     else:
@@ -1051,20 +1054,20 @@ class Plant:
                 else:
                     r0 = ws / tf - ww + 0.5 * dt * (t2 * i2 / tf - TW * i3)
                     r1 = -0.5 * dt * (i2 / (tf * tf) + i3)
-                if mnt:
+                if has_m:
                     r0 += (b_w - m_h * m_k * b_phi) / m_D
                     r1 += mb1
-                if bl:
-                    if th > bl or th < -bl:
+                if has_bl:
+                    if th > bl or th < n_bl:
                         za = th - bl if th > bl else th + bl
                         T_sd = (k_ds * za + q_ds * r0) / (1.0 - q_ds * r1)
                         rel_m = r0 + r1 * T_sd
                         x = th + rel_m * dt
-                        if x > bl if za > 0.0 else x < -bl:
+                        if x > bl if za > 0.0 else x < n_bl:
                             Td = c_ds * rel_m
                         else:
                             T_sd, Td, rel_m = backlash_torque(th, r0, r1, dt, k_ds, c_ds, bl)
-                    elif -bl <= th + r0 * dt <= bl:
+                    elif n_bl <= th + r0 * dt <= bl:
                         T_sd = Td = 0.0
                         rel_m = r0
                     else:
@@ -1180,24 +1183,24 @@ class Plant:
                                                - (0.0 if w_stuck else Tc[3] * ic[3]))
                         r1 = -0.5 * dt * ((ic[cS] / (tf * tf) if free_S else 0.0)
                                           + (0.0 if w_stuck else ic[3]))
-                        if mnt:
+                        if has_m:
                             # the block rolls with -T_sd on it: its mean speed b0 + b1 T_sd adds to
                             # the shaft's inboard end (plant.mount.Mount.series)
                             r0 += (b_w - m_h * m_k * b_phi) / m_D
                             r1 += mb1
-                        if bl:
+                        if has_bl:
                             # dead band +-bl in the twist (plant.driveline.backlash_torque; its
                             # first trial, the step that stays on its flank or in the gap, here)
-                            if th > bl or th < -bl:
+                            if th > bl or th < n_bl:
                                 za = th - bl if th > bl else th + bl
                                 T_sd = (k_ds * za + q_ds * r0) / (1.0 - q_ds * r1)
                                 rel_m = r0 + r1 * T_sd
                                 x = th + rel_m * dt
-                                if x > bl if za > 0.0 else x < -bl:
+                                if x > bl if za > 0.0 else x < n_bl:
                                     Td = c_ds * rel_m
                                 else:
                                     T_sd, Td, rel_m = backlash_torque(th, r0, r1, dt, k_ds, c_ds, bl)
-                            elif -bl <= th + r0 * dt <= bl:
+                            elif n_bl <= th + r0 * dt <= bl:
                                 T_sd = Td = 0.0
                                 rel_m = r0
                             else:
@@ -1437,7 +1440,7 @@ class Plant:
                 P_s += Tgi * rb * mS
             S_s += P_s
             if comp:
-                if mnt:
+                if has_m:
                     w_b = (b_w - m_h * (m_k * b_phi + T_sd)) / m_D  # the block's mean speed
                     b_phi0 = b_phi
                     b_phi = b_phi + w_b * dt
@@ -1606,7 +1609,7 @@ class Plant:
         E_e_abs += S_e_abs * dt
         E_s += S_s * dt
         E_damp += S_damp * dt
-        if mnt:
+        if has_m:
             e_b = m_c * S_b * dt                        # the mounts' damper loss over the steps
             E_damp += e_b
         E_tyre += S_tyre * dt
@@ -1662,18 +1665,19 @@ class Plant:
             mnt.phi, mnt.w = b_phi, b_w
         # kinetic and potential energies (Plant._energies, on the locals)
         ke_pt = 0.5 * (J_E * we ** 2 + J_P * wp ** 2 + J_S * ws ** 2)
-        if mnt:
-            ke_pt += mnt.kinetic()
+        if has_m:
+            ke_pt += 0.5 * mnt.J * b_w * b_w                      # Mount.kinetic
         en.E_in = ke_pt - en.KE0_pt
         ke_v = 0.5 * J[3] * ww ** 2
         if slip:
             ke_v += 0.5 * J_V * wV ** 2 + 0.5 * J_n * wN ** 2
         en.E_veh = ke_v - en.KE0_veh
-        if bl:
-            pe = backlash_energy(th, k_ds, bl)
+        if has_bl:
+            z = th - bl if th > bl else (th + bl if th < n_bl else 0.0)   # backlash_energy
+            pe = 0.5 * k_ds * z * z
         else:
             pe = 0.5 * k_ds * th ** 2 if comp else 0.0
-        if mnt:
-            pe += mnt.potential()
+        if has_m:
+            pe += 0.5 * m_k * b_phi * b_phi                       # Mount.potential
         en.E_spring = pe - en.PE0
         self._outputs()
