@@ -48,6 +48,24 @@ def interp(xs, ys, x):
     return ys[-1]
 
 
+def idle_pi(I_isc: float, e_isc: float, Kp: float, Ki: float, dt: float, isc_max: float):
+    """The idle speed controller, one step of dt: a PI on the speed error e_isc [rad/s]
+    (idle target minus crank speed), its integrator I_isc and its output both limited to
+    0..isc_max [Nm]. Returns (I_isc, u): the integrator after the step and the torque the
+    controller adds above the motoring curve."""
+    I_isc = I_isc + Ki * e_isc * dt
+    if I_isc < 0.0:
+        I_isc = 0.0
+    elif I_isc > isc_max:
+        I_isc = isc_max
+    u = Kp * e_isc + I_isc
+    if u < 0.0:
+        u = 0.0
+    elif u > isc_max:
+        u = isc_max
+    return I_isc, u
+
+
 class Engine:
     """Engine torque production and its ECU; one :meth:`step` per time step.
 
@@ -187,18 +205,8 @@ class Engine:
             self.T_e = T_e
             return T_e
         T_ped = T_min + pf * (T_max - T_min)                # pedal-to-torque map
-        e_isc = w_idle - we                                 # idle speed control (PI)
-        I_isc = self.I_isc + Ki * e_isc * dt
-        if I_isc < 0.0:
-            I_isc = 0.0
-        elif I_isc > isc_max:
-            I_isc = isc_max
+        I_isc, u = idle_pi(self.I_isc, w_idle - we, Kp, Ki, dt, isc_max)   # idle speed control
         self.I_isc = I_isc
-        u = Kp * e_isc + I_isc
-        if u < 0.0:
-            u = 0.0
-        elif u > isc_max:
-            u = isc_max
         T_isc = T_min + u
         T_drv = T_ped if T_ped > T_isc else T_isc
         self.T_drv = T_drv

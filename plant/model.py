@@ -44,7 +44,7 @@ from .driveline import Energy, backlash_energy, backlash_torque
 from .engine import (ENG_IDLE_CONTROL, ENG_OFF, ENG_REV_LIMIT, ENG_RUNNING, ENG_STALLED,  # noqa: F401
                      LIM_FULL_LOAD, LIM_FUEL_CUT, LIM_IDLE, LIM_MOTORING, LIM_NONE, LIM_SPARK,
                      PATH_FAST, PATH_SLOW, RAD_S, RPM, TQ_EXACT, TQ_LIMIT_DOWN, TQ_NONE, TQ_RAISE,
-                     Engine)
+                     Engine, idle_pi)
 from .events import Event
 from .mount import Mount
 from .clutchthermal import ACL_C_J_K, ACL_G_W_K, CL_C_J_K, CL_G_W_K, ClutchThermal
@@ -785,21 +785,11 @@ class Plant:
                 T_ped = e_min + pf * (e_max - e_min)            # pedal-to-torque map
                 if we > w_idle and I_isc == 0.0 and isc_rest:
                     # above idle with the integrator at its lower stop the PI's output
-                    # stays at 0 (the statements below give exactly this)
+                    # stays at 0 (plant.engine.idle_pi gives exactly this)
                     I_isc = 0.0
                     T_isc = e_min + 0.0
                 else:
-                    e_isc = w_idle - we                         # idle speed control (PI)
-                    I_isc = I_isc + Ki * e_isc * dt
-                    if I_isc < 0.0:
-                        I_isc = 0.0
-                    elif I_isc > isc_max:
-                        I_isc = isc_max
-                    u = Kp * e_isc + I_isc
-                    if u < 0.0:
-                        u = 0.0
-                    elif u > isc_max:
-                        u = isc_max
+                    I_isc, u = idle_pi(I_isc, w_idle - we, Kp, Ki, dt, isc_max)   # idle speed control
                     T_isc = e_min + u
                 T_drv = T_ped if T_ped > T_isc else T_isc
                 # torque intervention (type, value, path)

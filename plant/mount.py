@@ -38,8 +38,6 @@ from __future__ import annotations
 
 import math
 
-import numpy as np
-
 
 class Mount:
     """One rotational DOF of the powertrain block on its mounts (SI units).
@@ -131,6 +129,8 @@ def shuffle_modes(vehicle, gear: int, mount: Mount | None = None, coupling: bool
     block's roll, (J_e + J_p) (tau_i tau_f q' + phi')^2 + J_s (-tau_f q' + phi')^2 / 2
     (crank and primary turn with the wheels, the secondary shaft against them, as in a
     two-shaft transverse gearbox)."""
+    import numpy as np                  # here: the plant's step does not need it (start-up time)
+
     from .tyres import SURFACES
     dl, vv = vehicle.driveline, vehicle.vehicle
     ti, tf, R = dl.tau[gear - 1], dl.tau_f, vv.wheel_radius_m
