@@ -93,6 +93,18 @@ def test_dry_mu_is_flat_in_the_working_range_and_fades_when_hot():
 
 
 # ------------------------------------------------------------------ thermal model alone
+def test_dry_mu_kept_segment_gives_the_table_lookup_to_the_bit():
+    # DryMu.factor keeps the last segment of its table: along a slowly changing
+    # temperature, across the grid points, jumps and outside the axis it must give
+    # exactly the number of the plain look-up
+    mu = DryMu(100.0, mu_scale=1.1, wear=0.3)
+    k = mu._k                 # mu_scale (1 - drop wear) / mu_rel(T_nom)
+    temps = [20.0 + 0.37 * i for i in range(1200)] + list(fr.DRY_TEMP_C) + [-40.0, 0.0, 500.0, 49.999, 250.0, 120.0]
+    temps += temps[::-1]
+    for T in temps:
+        assert mu.factor(T) == k * interp1(fr.DRY_TEMP_C, fr.DRY_MU_REL, T), T
+
+
 def test_thermal_heating_by_a_known_power_for_a_known_time():
     dt, P, t_end = 0.001, 2000.0, 10.0
     th = ClutchThermal(ACL_C_J_K, ACL_G_W_K, 80.0, dt)
