@@ -44,7 +44,7 @@ from .driveline import Energy, backlash_energy, backlash_torque
 from .engine import (ENG_IDLE_CONTROL, ENG_OFF, ENG_REV_LIMIT, ENG_RUNNING, ENG_STALLED,  # noqa: F401
                      LIM_FULL_LOAD, LIM_FUEL_CUT, LIM_IDLE, LIM_MOTORING, LIM_NONE, LIM_SPARK,
                      PATH_FAST, PATH_SLOW, RAD_S, RPM, TQ_EXACT, TQ_LIMIT_DOWN, TQ_NONE, TQ_RAISE,
-                     Engine)
+                     Engine, idle_pi)
 from .events import Event
 from .mount import Mount
 from .clutchthermal import ACL_C_J_K, ACL_G_W_K, CL_C_J_K, CL_G_W_K, ClutchThermal
@@ -135,7 +135,7 @@ class Plant:
         "_cl_max", "_cl_static", "_k_acl", "_p_kiss", "_p_max", "_acl_Tmax",
         "_acl_drag", "_acl_kiss", "_cl_touch", "_x_blk", "_x_eng", "_k_cone",
         "_blk_holds_ratio", "_worn", "_sync_tol", "_th",
-        "_slip", "_tyre", "_J_V", "_J_n", "_axle", "_clusters", "_tyre_c", "_road_memo", "_hot",
+        "_slip", "_tyre", "_J_V", "_J_n", "_axle", "_clusters", "_tyre_c", "_road_memo", "_hot", "_cmd_memo",
         # state
         "k", "t", "omega_e", "omega_p", "omega_s", "omega_w", "theta_ds",
         "omega_v", "omega_n", "u_d", "u_n", "F_d", "F_n",
@@ -209,6 +209,7 @@ class Plant:
         self._tyre_c = (ty.C, ty.D, ty.E, ty.t_d, ty.v_low, ty.u_max, math.pi / ty.v_low,
                         ty.B / ty.sigma, dt / ty.sigma)
         self._road_memo = (None, None)     # (grade, brake pressure), the road and axle terms
+        self._cmd_memo = (None, None)      # the commands, Plant._commands of them
         J_W = 0.5 * vv.J_wheels if self._slip else v.J_wheel_side
         self._J = (dl.J_e, dl.J_p, dl.J_s, J_W)
         # the topologies, each solved once (with the half-shaft's gain for the driving one)
@@ -519,6 +520,47 @@ class Plant:
         T_req = min(T_req, self._acl_Tmax)
         return min(self._p_kiss + T_req / self._k_acl, self._p_max)
 
+    def _commands(self) -> tuple:
+        """The TCU's commands and the faults as one call of advance() uses them: the
+        torque request (type, fast path?, value), the CL capacity target and whether its
+        actuator is frozen, the ACL pressure target and whether it is frozen, the shift
+        force, the free sleeve speed, each cone's friction torque, whether each blocker
+        holds, whether each rail is stuck, and the sleeves' target positions."""
+        cmd, faults, rails = self.cmd, self.faults, self.rails
+        ignore = bool(faults) and "engine_ignores_intervention" in faults
+        rq_type = TQ_NONE if ignore else int(cmd.tq_req_type)
+        rq_fast = int(cmd.tq_req_path) == PATH_FAST
+        rq_val = float(cmd.tq_req_value)
+        cl_tgt = min(max(float(cmd.T_CL_req), 0.0), self._cl_max)
+        cl_frozen = "cl_actuator_stuck" in faults
+        if "acl_no_pressure" in faults:
+            p_tgt = 0.0
+        else:
+            p_tgt = self._acl_p_target(float(cmd.T_ACL_req))
+        p_frozen = "acl_pressure_stuck" in faults
+        F = max(float(cmd.F_shift), 0.0)
+        v_sl = rails.speed(F)
+        k_cone = self._k_cone
+        cone_ok = [k_cone, k_cone]
+        holds = [self._blk_holds_ratio >= 1.0, self._blk_holds_ratio >= 1.0]
+        if faults:
+            for r, name in ((0, "synchro_worn_12"), (1, "synchro_worn_34")):
+                if name in faults:
+                    wf = float(self.fault_params.get(name, {}).get("factor", self._worn))
+                    cone_ok[r] = k_cone * wf
+                    holds[r] = self._blk_holds_ratio * wf >= 1.0
+            for r, name in ((0, "synchro_glazed_12"), (1, "synchro_glazed_34")):
+                if name in faults:
+                    cone_ok[r] = k_cone * float(self.fault_params.get(name, {}).get("factor", GLAZED_FACTOR))
+            stuck_rail = ["sleeve_stuck_12" in faults, "sleeve_stuck_34" in faults]
+        else:
+            stuck_rail = [False, False]
+        Fc = [F * cone_ok[0], F * cone_ok[1]]
+        tg12, tg34 = int(cmd.sleeve_target_12), int(cmd.sleeve_target_34)
+        x_tgt = [rails.target(tg12), rails.target(tg34)]
+        return (rq_type, rq_fast, rq_val, cl_tgt, cl_frozen, p_tgt, p_frozen, F, v_sl, Fc, holds,
+                stuck_rail, x_tgt)
+
     def snapshot(self) -> dict:
         """The outputs as a dict (for logs and plots)."""
         names = ("t", "omega_e", "omega_p", "omega_s", "omega_w", "T_e", "T_e_driver", "T_e_max",
@@ -531,6 +573,30 @@ class Plant:
     # ------------------------------------------------------------------ step
     def advance(self, n_steps: int = 1, _settle: bool = False) -> None:
         """Integrate n_steps fixed steps of dt with the present commands and driver."""
+        if False:
+            # never runs: CPython numbers a function's locals in the order it first meets
+            # them, and one numbered 256 or more costs an EXTENDED_ARG at every use; these
+            # are the locals of the steps, most used first (counted over the scripted drive)
+            x = dt = r = R = wV = ww = we = y = th = w_b = e_min = wN = ws = b_phi = T_a = ud = None
+            un = k = T_sd = mS = TW = r0 = tgt = mV = v_n = wN_n = tV = _atan = acl_lk = b_w = bl = None
+            p_acl = P_e = tE = T_air = P_s = e_max = cap_cl = T_ecu = sg = T_on = wp = s = ww_n = None
+            X_d = air_t = p_ = s_ = wV_n = ws_n = wp_n = mW = Tla = P_d = TP = slip = A2 = pd = None
+            T_e = aV = any_blk = t2 = TE = stalled = en = a_v = q_ = t_ = T_isc = aW = we_n = cap_a = None
+            DFzd = DFzn = rd = rn = T_aero = rel_mid = mN = av = ok = T_ped = T_fn = rel_m = T_wf = None
+            w_stuck = za = g = lim = cl_lk = eng = TS = has_m = aP = r1 = aS = E_acl = I_isc = s1 = None
+            seg_lo = m_k = tC = kB = T_drv = v = aE = Tgi = m_h = m_D = S_b = rev_cut = Fd = Fn = None
+            S_e = S_e_abs = S_s = S_damp = S_tyre = S_aero = S_v = S_nw = _cos = comp = cap_nw = None
+            mP = rb = cap_ct = mE = cap_w = kE = kP = DdFzd = tE1 = u_max = n_umax = r_min = _sin = None
+            S_w = tf = Td = mnt = Tlb = itf = cS = T_cl = blk = tie = e_stuck = Tsyn1 = e_type = None
+            i2 = Tc = b_phi0 = f_c = interv = Tsyn0 = w_idle = p_kiss = q_ds = rails_idle = seg_hi = None
+            has_bl = T_grade = v_low = interv_fast = e_lim = k_th_next = J_V = topo = r1_f = i3 = None
+            k_ds = J_P = fl_i = dfl_i = ml_i = dml_i = one = dirty = acl_drag = k_aero = a_cl = None
+            a_acl = inv_dw = a_air = a_fast = w_rev = w_stall = pf = DFzd0 = DFzn0 = r_sig = cl_tgt = None
+            cl_frozen = p_tgt = p_frozen = k_due = n_vlow = has_touch = J_E = g_sd = isc_rest = None
+            c_ds = dt_Jn = broke = T_oil = _ = cap_s = topo_fast = hS = hW = cl_static = i = cmd = None
+            wet_row = ic = A = rails = E_cl = T_amb = E_damp = E_roll = E_brk = pw = xt = cP = x_tgt = None
+            k_th = k_oil = f_a = ev = kS = cE = cap_n = tj = tau = drv = E_acl_m = E_cl_m = memo_key = None
+            E_tyre = E_e = E_e_abs = E_s = E_aero = E_grd = ke_pt = ke_v = pe = mb1 = None
         # the plant's constants, computed once (Plant._hot_constants), in one unpacking
         (dt, J, J_E, J_P, J_S, tau, tV, tf, R, comp, k_ds, c_ds, bl, q_ds, c_rigid, hdt, itf,
          a_cl, a_acl, cl_static, p_kiss, k_acl, wet, dry_f, acl_static, acl_kiss, cl_touch,
@@ -599,11 +665,21 @@ class Plant:
         if slip:
             tC, tE, tE1, t_d, v_low, u_max, n_umax, pi_vl, kB, r_sig, r_min, J_V, J_n, dt_Jn = tyre_c
             _atan, _sin, _cos = math.atan, math.sin, math.cos
-        ignore = bool(faults) and "engine_ignores_intervention" in faults
-        rq_type = TQ_NONE if ignore else int(cmd.tq_req_type)
-        rq_fast = int(cmd.tq_req_path) == PATH_FAST
-        rq_val = float(cmd.tq_req_value)
-        if (self._n_delay[0] or self._n_delay[1]) and (rq_type, rq_fast, rq_val) != self._rq_last:
+            n_vlow = -v_low
+        # the commands as the steps use them (Plant._commands); without a fault kept from
+        # the last call while the commands are the same
+        if faults:
+            cmds = self._commands()
+        else:
+            key = (cmd.tq_req_type, cmd.tq_req_path, cmd.tq_req_value, cmd.T_CL_req, cmd.T_ACL_req,
+                   cmd.F_shift, cmd.sleeve_target_12, cmd.sleeve_target_34)
+            memo_key, cmds = self._cmd_memo
+            if key != memo_key:
+                cmds = self._commands()
+                self._cmd_memo = (key, cmds)
+        (rq_type, rq_fast, rq_val, cl_tgt, cl_frozen, p_tgt, p_frozen, F, v_sl, Fc, holds, stuck_rail,
+         x_tgt) = cmds
+        if delayed and (rq_type, rq_fast, rq_val) != self._rq_last:
             req = (rq_type, rq_fast, rq_val)
             self._rq_last = req
             self._rq_seq += 1
@@ -612,35 +688,8 @@ class Plant:
         if faults and "engine_stall" in faults and not eng.stalled:
             eng.stalled = True
             events.append(Event(self.t, "stall", "engine", self.omega_e * RPM))
-        cl_tgt = min(max(float(cmd.T_CL_req), 0.0), self._cl_max)
-        cl_frozen = "cl_actuator_stuck" in faults
-        if "acl_no_pressure" in faults:
-            p_tgt = 0.0
-        else:
-            p_tgt = self._acl_p_target(float(cmd.T_ACL_req))
-        p_frozen = "acl_pressure_stuck" in faults
-        F = max(float(cmd.F_shift), 0.0)
         rails = self.rails
         rails_move = rails.move
-        v_sl = rails.speed(F)
-        k_cone = self._k_cone
-        cone_ok = [k_cone, k_cone]
-        holds = [self._blk_holds_ratio >= 1.0, self._blk_holds_ratio >= 1.0]
-        if faults:
-            for r, name in ((0, "synchro_worn_12"), (1, "synchro_worn_34")):
-                if name in faults:
-                    wf = float(self.fault_params.get(name, {}).get("factor", self._worn))
-                    cone_ok[r] = k_cone * wf
-                    holds[r] = self._blk_holds_ratio * wf >= 1.0
-            for r, name in ((0, "synchro_glazed_12"), (1, "synchro_glazed_34")):
-                if name in faults:
-                    cone_ok[r] = k_cone * float(self.fault_params.get(name, {}).get("factor", GLAZED_FACTOR))
-            stuck_rail = ["sleeve_stuck_12" in faults, "sleeve_stuck_34" in faults]
-        else:
-            stuck_rail = [False, False]
-        Fc = [F * cone_ok[0], F * cone_ok[1]]
-        tg12, tg34 = int(cmd.sleeve_target_12), int(cmd.sleeve_target_34)
-        x_tgt = [rails.target(tg12), rails.target(tg34)]
 
         # ---- state into locals
         k = self.k
@@ -697,6 +746,10 @@ class Plant:
             k_due = K_NEVER
             e_type, e_fast, e_val = rq_type, rq_fast, rq_val
 
+        has_m, has_bl, n_bl = mnt is not None, bool(bl), -bl     # (bools: cheaper tests per step)
+        has_kiss, has_touch = bool(acl_kiss), bool(cl_touch)
+        seg_lo, seg_hi = 1.0, 0.0         # the engine curves' segment of the last step (none yet)
+        isc_rest = Kp > 0.0 and Ki > 0.0 and isc_max >= 0.0     # the PI rests at 0 above idle
         for _ in range(steps):
             # ======== engine and its ECU
             if k >= k_due:
@@ -706,14 +759,19 @@ class Plant:
                 k_due = rq_line[0][0] if rq_line else K_NEVER
                 e_type, e_fast, e_val = self._rq_act[:3]
             x = we * inv_dw
-            if x < 0.0:
-                x = 0.0
-            i = int(x)
-            if i > imax:
-                i = imax
-            x -= i
-            e_max = fl[i] + dfl[i] * x                         # full-load curve
-            e_min = ml[i] + dml[i] * x                         # motoring curve (< 0)
+            if not seg_lo <= x < seg_hi:
+                # the speed left the last step's segment of the engine curves
+                if x < 0.0:
+                    x = 0.0
+                i = int(x)
+                if i > imax:
+                    i = imax
+                seg_lo = float(i)
+                seg_hi = seg_lo + 1.0 if i < imax else 1e300
+                fl_i, dfl_i, ml_i, dml_i = fl[i], dfl[i], ml[i], dml[i]
+            x -= seg_lo                                        # (the same number as x - i)
+            e_max = fl_i + dfl_i * x                           # full-load curve
+            e_min = ml_i + dml_i * x                           # motoring curve (< 0)
             if stalled:
                 # a stalled engine is friction only: the motoring curve against the
                 # rotation, static friction of the same size at zero speed
@@ -725,18 +783,14 @@ class Plant:
                 T_ecu = (e_min if e_min < -cap_es else -cap_es) * sg
             else:
                 T_ped = e_min + pf * (e_max - e_min)            # pedal-to-torque map
-                e_isc = w_idle - we                             # idle speed control (PI)
-                I_isc = I_isc + Ki * e_isc * dt
-                if I_isc < 0.0:
+                if we > w_idle and I_isc == 0.0 and isc_rest:
+                    # above idle with the integrator at its lower stop the PI's output
+                    # stays at 0 (plant.engine.idle_pi gives exactly this)
                     I_isc = 0.0
-                elif I_isc > isc_max:
-                    I_isc = isc_max
-                u = Kp * e_isc + I_isc
-                if u < 0.0:
-                    u = 0.0
-                elif u > isc_max:
-                    u = isc_max
-                T_isc = e_min + u
+                    T_isc = e_min + 0.0
+                else:
+                    I_isc, u = idle_pi(I_isc, w_idle - we, Kp, Ki, dt, isc_max)   # idle speed control
+                    T_isc = e_min + u
                 T_drv = T_ped if T_ped > T_isc else T_isc
                 # torque intervention (type, value, path)
                 e_lim = LIM_NONE
@@ -821,7 +875,7 @@ class Plant:
             # (ACL at this step's slip and pack temperature, main clutch at its temperature)
             if p_acl > p_kiss:
                 cap_n = k_acl * (p_acl - p_kiss)
-                if acl_kiss:                                     # true kiss point
+                if has_kiss:                                     # true kiss point
                     cap_n = _offset(cap_n, acl_kiss)
                 if wet_row is None:
                     wet_row = wet.row(th_a.T)
@@ -830,7 +884,7 @@ class Plant:
                 cap_s = cap_n * wet_row[0] * acl_static          # stuck (f_s)
             else:
                 cap_a = cap_s = 0.0
-            cap_ct = (_offset(cap_cl, cl_touch) if cl_touch else cap_cl) * f_c   # true CL capacity
+            cap_ct = (_offset(cap_cl, cl_touch) if has_touch else cap_cl) * f_c   # true CL capacity
             # ======== tyre forces (explicit: the state at the start of the step)
             if slip:
                 v = wV * R
@@ -850,7 +904,7 @@ class Plant:
                 s_ = y - tE * (y - _atan(y))
                 t_ = tC * _atan(s_)
                 rn = _cos(t_) / (1.0 + s_ * s_) * (tE1 + tE / (1.0 + y * y))
-                if -v_low < v < v_low:
+                if n_vlow < v < v_low:
                     # the tread damper at low speed acts on the force's slip only
                     wl = 0.5 * (1.0 + _cos(pi_vl * v)) * t_d
                     x += kB * wl * (R * ww - v)
@@ -868,7 +922,7 @@ class Plant:
                     topo_fast = topo
                     hS, hW, g_sd = self._clusters.shaft(topo)
                     r1_f = r1_one
-                    if mnt:
+                    if has_m:
                         r1_f = r1_one + mb1
                         g_sd = 1.0 / (1.0 - q_ds * r1_f)
                 # ---- driving: E, P and S one rigid cluster (CL locked, a gear engaged or
@@ -897,19 +951,19 @@ class Plant:
                 t2 = TS + TP * kP + TE * kE
                 r0 = ws * itf - ww + t2 * hS - TW * hW
                 r1 = r1_f
-                if mnt:
+                if has_m:
                     r0 += (b_w - m_h * m_k * b_phi) / m_D      # the block's roll in series
-                if bl:
-                    if th > bl or th < -bl:
+                if has_bl:
+                    if th > bl or th < n_bl:
                         za = th - bl if th > bl else th + bl
                         T_sd = (k_ds * za + q_ds * r0) * g_sd
                         rel_m = r0 + r1 * T_sd
                         x = th + rel_m * dt
-                        if x > bl if za > 0.0 else x < -bl:
+                        if x > bl if za > 0.0 else x < n_bl:
                             Td = c_ds * rel_m
                         else:
                             T_sd, Td, rel_m = backlash_torque(th, r0, r1, dt, k_ds, c_ds, bl)
-                    elif -bl <= th + r0 * dt <= bl:
+                    elif n_bl <= th + r0 * dt <= bl:
                         T_sd = Td = 0.0
                         rel_m = r0
                     else:
@@ -990,20 +1044,20 @@ class Plant:
                 else:
                     r0 = ws / tf - ww + 0.5 * dt * (t2 * i2 / tf - TW * i3)
                     r1 = -0.5 * dt * (i2 / (tf * tf) + i3)
-                if mnt:
+                if has_m:
                     r0 += (b_w - m_h * m_k * b_phi) / m_D
                     r1 += mb1
-                if bl:
-                    if th > bl or th < -bl:
+                if has_bl:
+                    if th > bl or th < n_bl:
                         za = th - bl if th > bl else th + bl
                         T_sd = (k_ds * za + q_ds * r0) / (1.0 - q_ds * r1)
                         rel_m = r0 + r1 * T_sd
                         x = th + rel_m * dt
-                        if x > bl if za > 0.0 else x < -bl:
+                        if x > bl if za > 0.0 else x < n_bl:
                             Td = c_ds * rel_m
                         else:
                             T_sd, Td, rel_m = backlash_torque(th, r0, r1, dt, k_ds, c_ds, bl)
-                    elif -bl <= th + r0 * dt <= bl:
+                    elif n_bl <= th + r0 * dt <= bl:
                         T_sd = Td = 0.0
                         rel_m = r0
                     else:
@@ -1119,24 +1173,24 @@ class Plant:
                                                - (0.0 if w_stuck else Tc[3] * ic[3]))
                         r1 = -0.5 * dt * ((ic[cS] / (tf * tf) if free_S else 0.0)
                                           + (0.0 if w_stuck else ic[3]))
-                        if mnt:
+                        if has_m:
                             # the block rolls with -T_sd on it: its mean speed b0 + b1 T_sd adds to
                             # the shaft's inboard end (plant.mount.Mount.series)
                             r0 += (b_w - m_h * m_k * b_phi) / m_D
                             r1 += mb1
-                        if bl:
+                        if has_bl:
                             # dead band +-bl in the twist (plant.driveline.backlash_torque; its
                             # first trial, the step that stays on its flank or in the gap, here)
-                            if th > bl or th < -bl:
+                            if th > bl or th < n_bl:
                                 za = th - bl if th > bl else th + bl
                                 T_sd = (k_ds * za + q_ds * r0) / (1.0 - q_ds * r1)
                                 rel_m = r0 + r1 * T_sd
                                 x = th + rel_m * dt
-                                if x > bl if za > 0.0 else x < -bl:
+                                if x > bl if za > 0.0 else x < n_bl:
                                     Td = c_ds * rel_m
                                 else:
                                     T_sd, Td, rel_m = backlash_torque(th, r0, r1, dt, k_ds, c_ds, bl)
-                            elif -bl <= th + r0 * dt <= bl:
+                            elif n_bl <= th + r0 * dt <= bl:
                                 T_sd = Td = 0.0
                                 rel_m = r0
                             else:
@@ -1376,7 +1430,7 @@ class Plant:
                 P_s += Tgi * rb * mS
             S_s += P_s
             if comp:
-                if mnt:
+                if has_m:
                     w_b = (b_w - m_h * (m_k * b_phi + T_sd)) / m_D  # the block's mean speed
                     b_phi0 = b_phi
                     b_phi = b_phi + w_b * dt
@@ -1545,7 +1599,7 @@ class Plant:
         E_e_abs += S_e_abs * dt
         E_s += S_s * dt
         E_damp += S_damp * dt
-        if mnt:
+        if has_m:
             e_b = m_c * S_b * dt                        # the mounts' damper loss over the steps
             E_damp += e_b
         E_tyre += S_tyre * dt
@@ -1601,18 +1655,19 @@ class Plant:
             mnt.phi, mnt.w = b_phi, b_w
         # kinetic and potential energies (Plant._energies, on the locals)
         ke_pt = 0.5 * (J_E * we ** 2 + J_P * wp ** 2 + J_S * ws ** 2)
-        if mnt:
-            ke_pt += mnt.kinetic()
+        if has_m:
+            ke_pt += 0.5 * mnt.J * b_w * b_w                      # Mount.kinetic
         en.E_in = ke_pt - en.KE0_pt
         ke_v = 0.5 * J[3] * ww ** 2
         if slip:
             ke_v += 0.5 * J_V * wV ** 2 + 0.5 * J_n * wN ** 2
         en.E_veh = ke_v - en.KE0_veh
-        if bl:
-            pe = backlash_energy(th, k_ds, bl)
+        if has_bl:
+            z = th - bl if th > bl else (th + bl if th < n_bl else 0.0)   # backlash_energy
+            pe = 0.5 * k_ds * z * z
         else:
             pe = 0.5 * k_ds * th ** 2 if comp else 0.0
-        if mnt:
-            pe += mnt.potential()
+        if has_m:
+            pe += 0.5 * m_k * b_phi * b_phi                       # Mount.potential
         en.E_spring = pe - en.PE0
         self._outputs()
