@@ -305,6 +305,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
                           "not compensated"),
         "dead_time_max": ("float", 0.0, 0.5, "s, the longest dead time measured (the reference starts by then)"),
         "reference_ramp": ("bool", None, None, "e from a ramp to (omega_p)_next (true) or the bare eq. 25 (false)"),
+        "land_time": ("float", 0.0, 0.5, "s, an ACL upshift's SYNC reference lands on its target with the "
+                      "relative deceleration falling linearly to zero over this (tcu.core.sync_profile); "
+                      "0: eq. 24's ramp to the end"),
     },
     "motoring": {
         "enable": ("bool", None, None, "ACL-assisted engine braking at tip-out"),

@@ -947,6 +947,7 @@ def _enter(c: Ctx, phase: int) -> None:
         s.sync_acl_trim = s.sync_u_lp = s.sync_d = 0.0
         s.sync_wp_prev = -1.0
         s.sync_hold = 0.0
+        s.sync_wp0 = c.inp.omega_p
         adaptation.start(s)
         if s.target_gear == 5:
             # into 5th the ACL itself locks: its slip falls to 0 in SYNC, where a wet pack's
@@ -1179,13 +1180,17 @@ def o_disengage(c: Ctx, o: Out) -> None:
             _tq_cut(c, o)
 
 
-def _sync_dead_time(c: Ctx, T_first: float) -> None:
+def _sync_dead_time(c: Ctx, T_first: float | None = None) -> None:
     """The engine's dead time, timed on the bus: the first SYNC request steps the torque
     by J* dw0 / T_sync (eq. 24); the cycle the actual torque (ECU_Engine1) has covered
     half that step is when the engine answered (sync_t0, kept as sync_L for the Smith
-    predictor). A step under sync.dead_time_step times nothing: the reference starts at once."""
+    predictor). A step under sync.dead_time_step times nothing: the reference starts at once.
+    Called with the first request (``T_first``) at the SYNC's first cycle, and before the
+    request in every later cycle (``None``): the cycle the answer shows, the reference starts."""
     s, k = c.s, c.cal.sync
     if s.sync_time == 0.0:
+        if T_first is None:
+            return
         s.sync_step = T_first - s.sync_Te0
         if abs(s.sync_step) < k.dead_time_step or s.sync_step == 0.0:
             s.sync_t0 = 0.0
@@ -1197,6 +1202,36 @@ def _sync_dead_time(c: Ctx, T_first: float) -> None:
             or s.sync_time >= k.dead_time_max):
         s.sync_t0 = s.sync_time
         s.sync_L = min(s.sync_time, k.dead_time_max)
+
+
+def sync_profile(dw0: float, T_sync: float, t_land: float, tau: float) -> float:
+    """rad/s, the relative speed omega_p - (omega_p)_next the SYNC plans at time tau of the
+    engine's action: eq. 24's constant relative deceleration dw0 / T_sync, whose last
+    t_land falls linearly to zero (the landing: zero relative acceleration at the target,
+    so that a few ms of error in the engine's timing leave a few rpm, not a cycle's
+    hundred); it ends at T_sync + t_land / 2 (t_land at most 2 T_sync)."""
+    if tau <= 0.0 or T_sync <= 0.0:
+        return dw0 if tau <= 0.0 else 0.0
+    tl = clamp(t_land, 0.0, 2.0 * T_sync)
+    a = dw0 / T_sync
+    Ta = T_sync - 0.5 * tl
+    if tau <= Ta:
+        return dw0 - a * tau
+    x = tau - Ta
+    if x >= tl:
+        return 0.0
+    return dw0 - a * Ta - a * (x - 0.5 * x * x / tl)
+
+
+def _sync_delay(c: Ctx) -> float:
+    """s, how much later than the next cycle a SYNC request shows on the primary shaft:
+    the dead time the bus showed (sync_L: the cycle ECU_Engine1 covered half the step)
+    less the cycle the loop itself takes (a request acts over the cycle after it: eq. 26's
+    plant), in whole cycles, plus the fast path's first-order lag (engine.response_time_fast,
+    the delay of a ramp through it). 0 before the engine has answered in this drive."""
+    dt = c.cal.cycle_time
+    n_d = max(round(c.s.sync_L / dt) - 1, 0) if c.s.sync_L > 0.0 else 0
+    return n_d * dt + c.cal.engine.response_time_fast
 
 
 def _fast_floor(c: Ctx) -> float:
@@ -1277,14 +1312,49 @@ def _sync_torque(c: Ctx) -> float:
     w_next = inp.omega_s * cal.tau(s.target_gear)
     v = cal.vehicle
     wdot_next = inp.a_x / v.wheel_radius * v.final_ratio * cal.tau(s.target_gear)
-    L = s.sync_L if s.sync_L > k.dead_time_min else 0.0   # the loop's own latency: no compensation
-    # the reference's own time: it waits (sync_hold) while the shaft lags it by more than
-    # sync.lag_rpm (a pack weaker than the TCU believes, an engine at its floor): a reference
-    # that ran ahead to its end would leave the PID a step it can only overshoot
-    t_ref = (s.sync_time - (s.sync_t0 if L > 0.0 else 0.0) - s.sync_hold) if s.sync_t0 >= 0.0 else 0.0
-    frac = clamp(1.0 - t_ref / T_sync, 0.0, 1.0)
-    w_ref = w_next + (s.dw0 * frac if k.reference_ramp else 0.0)
-    rate = wdot_next - (s.dw0 / T_sync if s.sync_time - s.sync_hold + k.ff_lead < T_sync else 0.0)
+    up = s.kind == K.ACL_UP
+    if up:
+        # the ACL upshift: the reference of sync_profile (eq. 24's ramp with the landing),
+        # the feed-forward its slope over the cycle the request acts in, the reference the
+        # PID compares with the shaft that slope's effect as the shaft shows it now (the
+        # delay of _sync_delay later: the cycle the engine answered starts it)
+        waiting = s.sync_t0 < 0.0
+        if s.sync_time > 0.0:
+            _sync_dead_time(c)
+        D = _sync_delay(c)
+        if waiting and s.sync_t0 >= 0.0 and k.reference_ramp:
+            # the engine has answered: the profile re-anchored on how far the primary shaft
+            # has come on its own (an ACL stronger than believed pulls it before the engine
+            # does), at most what an ACL off by adaptation.plausible x T_ACL does in that
+            # time (eq. 18); the target's own moves (the secondary's release swinging) are the PID's
+            f = 1.0 - max(s.sync_time - D - s.sync_hold, 0.0) / T_sync
+            w_next0 = s.sync_wp0 - s.dw0 + wdot_next * s.sync_time
+            if f > 0.5 and s.dw0 > 0.0:
+                lim = cal.adaptation.plausible * max(inp.T_ACL_act, 0.0) * s.sync_time / cal.J_star
+                s.dw0 += clamp(inp.omega_p - w_next0 - s.dw0 * f, -lim, lim) / f
+        L = max(D - cal.engine.response_time_fast, 0.0)    # the Smith predictor's: whole cycles
+        tl = clamp(k.land_time, 0.0, 2.0 * T_sync)
+        T_done = T_sync + 0.5 * tl + D                     # the shaft at its target by the plan
+        # the reference's own time: it waits (sync_hold) while the shaft lags it by more than
+        # sync.lag_rpm (a pack weaker than the TCU believes, an engine at its floor)
+        t_ref = max(s.sync_time - D - s.sync_hold, 0.0) if s.sync_t0 >= 0.0 else 0.0
+        ramping = 0.0 < t_ref < T_sync + 0.5 * tl
+        w_ref = w_next + (sync_profile(s.dw0, T_sync, tl, t_ref) if k.reference_ramp else 0.0)
+        # eq. 24 as the mean slope of the profile over the cycle this request acts in: its
+        # integral is J* dw0 exactly (a pull-down of whole cycles overshot by up to one)
+        tau = s.sync_time - s.sync_hold + k.ff_lead
+        rate = wdot_next + (sync_profile(s.dw0, T_sync, tl, tau + dt) - sync_profile(s.dw0, T_sync, tl, tau)) / dt
+    else:
+        L = s.sync_L if s.sync_L > k.dead_time_min else 0.0   # the loop's own latency: no compensation
+        T_done = T_sync + L
+        # the reference's own time: it waits (sync_hold) while the shaft lags it by more than
+        # sync.lag_rpm (a pack weaker than the TCU believes, an engine at its floor): a reference
+        # that ran ahead to its end would leave the PID a step it can only overshoot
+        t_ref = (s.sync_time - (s.sync_t0 if L > 0.0 else 0.0) - s.sync_hold) if s.sync_t0 >= 0.0 else 0.0
+        frac = clamp(1.0 - t_ref / T_sync, 0.0, 1.0)
+        ramping = 0.0 < frac < 1.0
+        w_ref = w_next + (s.dw0 * frac if k.reference_ramp else 0.0)
+        rate = wdot_next - (s.dw0 / T_sync if s.sync_time - s.sync_hold + k.ff_lead < T_sync else 0.0)
     if s.phase == P.SYNC:
         _sync_observe(c)
     base = inp.T_ACL_act + s.sync_d + cal.J_star * rate
@@ -1294,6 +1364,9 @@ def _sync_torque(c: Ctx) -> float:
     s.pid_d += a * (k.kd * (e - s.pid_e_prev) / dt - s.pid_d)
     i_new = clamp(s.pid_i + k.ki * e * dt, -k.i_limit, k.i_limit)
     u_raw = k.kp * e + i_new + s.pid_d
+    if up and s.sync_t0 < 0.0:
+        # nothing acts yet (the engine has not answered): no PID until the reference starts
+        i_new, u_raw = s.pid_i, 0.0
     if abs(u_raw) > k.out_limit and u_raw * e > 0.0:
         i_new = s.pid_i                          # the output clamped: do not wind up either
         u_raw = k.kp * e + i_new + s.pid_d
@@ -1303,7 +1376,7 @@ def _sync_torque(c: Ctx) -> float:
     lo = _fast_floor(c)                          # ECU_Engine2's floor, or the spark authority's
     if (T > c.sig.T_hi and e > 0.0) or (T < lo and e < 0.0):
         i_new = s.pid_i                          # saturated: do not wind up
-        u = clamp(k.kp * e + i_new + s.pid_d, -k.out_limit, k.out_limit)
+        u = 0.0 if up and s.sync_t0 < 0.0 else clamp(k.kp * e + i_new + s.pid_d, -k.out_limit, k.out_limit)
         T = base + u
     excess = T - clamp(T, lo, c.sig.T_hi)        # what the engine cannot give
     T = T - excess
@@ -1314,7 +1387,7 @@ def _sync_torque(c: Ctx) -> float:
         # (the raise only once the planned time is over, or at once when the bus says the
         # spark authority stops the cut: at its floor by the plan the engine is where eq. 24
         # put it, and a late shaft is what the raise is for)
-        late = s.kind == K.ACL_UP and (s.sync_time > T_sync + L
+        late = s.kind == K.ACL_UP and (s.sync_time > T_done
                                        or c.inp.tq_limit == TqLimit.SPARK_AUTHORITY)
         # at most to where the engine can still hold the ACL at the end of the sync
         # (T_ACL (1 + k) <= T_hi - M, tcu.planning) and within the capacity the TCU knows
@@ -1326,7 +1399,7 @@ def _sync_torque(c: Ctx) -> float:
         # pull-down's end) or a shaft already closing on the reference is no reason to cut
         # the ACL (a 60 Nm trim doubled such a 1-2's sync)
         closing = excess > 0.0 and (e < s.pid_e_prev or inp.T_e < c.sig.T_hi - k.trim_band * cal.engine.T_max
-                                    or s.sync_time <= T_sync + L)
+                                    or s.sync_time <= T_done)
         s.sync_acl_trim = clamp(s.sync_acl_trim + dt / k.acl_trim_time * (0.0 if closing else excess),
                                 -raise_max, max(s.T_acl_plateau - cal.upshift.T_acl_min, 0.0))
     _sync_dead_time(c, T)
@@ -1337,7 +1410,7 @@ def _sync_torque(c: Ctx) -> float:
         s.sync_u_lp += dt / (4.0 * L + dt) * (u_eff - s.sync_u_lp)
         s.sync_smith += dt / (0.5 * L + dt) * (L * (u_eff - s.sync_u_lp) - s.sync_smith)
     s.pid_i, s.pid_e_prev = i_new, e
-    if (c.s.phase == P.SYNC and k.reference_ramp and s.sync_t0 >= 0.0 and 0.0 < frac < 1.0
+    if (c.s.phase == P.SYNC and k.reference_ramp and s.sync_t0 >= 0.0 and ramping
             and (inp.omega_p - w_ref) * (1.0 if s.dw0 >= 0.0 else -1.0) > k.lag_rpm * RPM):
         s.sync_hold += dt
     s.sync_time += dt

@@ -198,6 +198,7 @@ class TcuState:
     sync_Te_prev: float = 0.0
     sync_Tacl_prev: float = 0.0
     sync_hold: float = 0.0          # s the SYNC reference waited for a shaft lagging it by more than sync.lag_rpm
+    sync_wp0: float = 0.0           # rad/s omega_p at the SYNC entry (the reference re-anchored on the shaft when the engine answers)
     spark_auth: float = -1.0        # Nm the fast path's cut below the driver's torque where ECU_Engine2 showed TqLimit SPARK_AUTHORITY (-1: not seen)
     traj_T0: float = 0.0            # Nm engine torque at the start of a torque trajectory (handover, release)
     traj_acl0: float = 0.0          # Nm ACL torque at the start of the release
