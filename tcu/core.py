@@ -1367,6 +1367,12 @@ def _sync_torque(c: Ctx) -> float:
     if up and s.sync_t0 < 0.0:
         # nothing acts yet (the engine has not answered): no PID until the reference starts
         i_new, u_raw = s.pid_i, 0.0
+    elif up and ramping:
+        # the integral only once the reference has landed: during the pull-down the observer
+        # takes the ACL's torque error, and an integral wound up chasing the target (the
+        # secondary swinging after the gear's release) held the shaft off it after the landing
+        i_new = s.pid_i
+        u_raw = k.kp * e + i_new + s.pid_d
     if abs(u_raw) > k.out_limit and u_raw * e > 0.0:
         i_new = s.pid_i                          # the output clamped: do not wind up either
         u_raw = k.kp * e + i_new + s.pid_d
