@@ -68,14 +68,22 @@ class Memory:
 N_FLIGHT = 8                 # cycles of corrections kept: dead times up to 80 ms
 
 
-def on_trajectory(cal, gear: int, L: float) -> bool:
-    """The anti-jerk acts on a planned trajectory (handover, release) only while the
-    dead time is a small part of the mode's period: omega (L + dt/2) <= antijerk.traj_phase_max.
-    There the twist rate's error against the plan is mostly the engine's own lateness
-    (the ACL acts at once, the engine L later), which a correction arriving L later only
-    adds to: with 50 ms the 1-2's first shuffle rose from 0.06 to 0.8 m/s^2. In DRIVE
-    after the engagement (no plan) it always acts."""
-    return omega_mode(cal, gear) * (L + 0.5 * cal.cycle_time) <= cal.antijerk.traj_phase_max
+def on_trajectory(cal, gear: int, L: float, release: bool = False) -> bool:
+    """The anti-jerk acts on the handover's trajectory only while the dead time is a small
+    part of the mode's period: omega (L + dt/2) <= antijerk.traj_phase_max. The handover
+    of a drive's first shift starts before any dead time is measured (sync_L: antijerk.
+    delay until the SYNC), and its twist rate's error against the plan is then partly the
+    engine's own lateness, which a correction arriving L later adds to; the 1-2's duration
+    also hangs on what the anti-jerk does there (docs/comfort.md). On the release
+    (``release``) up to antijerk.release_phase_max, the gain tapered like DRIVE's (taper):
+    the release runs on the dead time the SYNC measured and its trajectory leads the
+    engine by it (tcu.core.engine_lead), so the error is the shuffle's; there it took the
+    1-2's first shuffle at 40 ms of spark delay from 0.39 to 0.32 (reference) and 1.00 to
+    0.85 m/s^2 (city car). Beyond about 2 rad the prediction no longer shortens the
+    settling of a release's ramp (4th gear at 50 ms: tests/tcu/test_tcu_antijerk.py). In
+    DRIVE after the engagement (no plan) it always acts."""
+    limit = cal.antijerk.release_phase_max if release else cal.antijerk.traj_phase_max
+    return omega_mode(cal, gear) * (L + 0.5 * cal.cycle_time) <= limit
 
 
 def taper(cal, phase: float, scale: float = 1.0) -> float:

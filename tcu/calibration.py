@@ -224,7 +224,10 @@ SCHEMA: dict[str, dict[str, tuple]] = {
         "drive_gain": ("float", 0.0, 5.0, "factor on zeta_add in DRIVE after the engagement (no trajectory's "
                        "jerk at stake there; in the handover and the release zeta_add itself)"),
         "traj_phase_max": ("float", 0.0, 3.2, "rad, the mode's phase over the dead time (omega (L + dt/2)) "
-                           "up to which the anti-jerk acts on a handover or release trajectory"),
+                           "up to which the anti-jerk acts on a handover trajectory"),
+        "release_phase_max": ("float", 0.0, 3.2, "rad, the same on the release's trajectory (its gain tapered "
+                              "beyond a quarter period; tests/tcu/test_tcu_antijerk.py: beyond about 2 rad "
+                              "the prediction no longer shortens the settling)"),
     },
     "planning": {
         "engine_margin": ("float", 0.0, 0.5, "share of engine.T_max kept free at either end of the engine's range "

@@ -688,8 +688,8 @@ def a_shift_done(c: Ctx) -> None:
 def _antijerk_setup(c: Ctx) -> tuple[int, float]:
     """(gear coupled to the wheels through a locked clutch, twist rate the planned torque
     trajectory needs) where the anti-jerk acts this cycle, else (0, 0): in the handover
-    and the release while their trajectory runs (where the engine's dead time lets it:
-    antijerk.on_trajectory), and in DRIVE for antijerk.hold_time after
+    (where the engine's dead time lets it: antijerk.on_trajectory) and the release while
+    their trajectory runs, and in DRIVE for antijerk.hold_time after
     an engagement (the end of any shift, downshifts included, and the launch lock-up)."""
     s, cal, sig = c.s, c.cal, c.sig
     if (not cal.antijerk.enable or c.strategy() == Strategy.MT or not sig.engine_running
@@ -706,7 +706,7 @@ def _antijerk_setup(c: Ctx) -> tuple[int, float]:
         return s.current_gear, 0.0
     else:
         return 0, 0.0
-    if sig.gear_meas != g or not antijerk.on_trajectory(cal, g, antijerk.dead_time(cal, s.sync_L)):
+    if sig.gear_meas != g or not antijerk.on_trajectory(cal, g, antijerk.dead_time(cal, s.sync_L), ph == P.RELEASE):
         return 0, 0.0
     t = s.phase_time + dt
     dp = (_traj(c, t + 0.5 * dt, g, False) - _traj(c, t - 0.5 * dt, g, False)) / dt

@@ -142,3 +142,95 @@ def test_wheel_speed_falls_back_to_the_vehicle_speed_when_implausible():
     w_e = 2500 * math.pi / 30
     assert antijerk.twist_rate(replace(inp, omega_e=w_e), CAL, 2) == pytest.approx(
         w_e / (CAL.tau(2) * CAL.vehicle.final_ratio) - 20.4 / CAL.vehicle.wheel_radius)
+
+
+def _release_ramp(gear: int, spark_delay: float, on: bool = True, zeta0: float = 0.13,
+                  T_step: float = 100.0, t_ramp: float = 0.12, T: float = 2.0):
+    """The release's torque transfer on the two-mass driveline (bare damping ratio
+    zeta0, the plant's 0.13 .. 0.22): the wheel torque rises by T_step (Nm of engine torque
+    through tau tau_f) along a ramp of t_ramp (about half the 2nd gear's period: what
+    excites the mode most), the anti-jerk as on the release (scale 1, predicted over the
+    bus cycle + the spark's dead time, its real T_max). Returns (first peak-to-peak of the
+    car's acceleration after the ramp / the step, s until it stays within 5 % of the
+    step, largest correction)."""
+    cal = CAL
+    tau, tf, R = cal.tau(gear), cal.vehicle.final_ratio, cal.vehicle.wheel_radius
+    J1 = cal.J_star * (tau * tf) ** 2
+    J2 = cal.vehicle.mass * R * R
+    Jr = J1 * J2 / (J1 + J2)
+    w = antijerk.omega_mode(cal, gear)
+    k, c = w * w * Jr, 2.0 * zeta0 * w * Jr
+    h, dt = 1.0e-4, cal.cycle_time
+    n_sub = int(round(dt / h))
+    th = w1 = w2 = 0.0
+    queue = [0.0] * (1 + int(round(spark_delay / dt)))
+    L = dt + spark_delay
+    mem, acc, u_max = antijerk.Memory(), [], 0.0
+    for n in range(int(T / dt)):
+        dT = 0.0
+        if on:
+            dT, mem = antijerk.step(cal, gear, w1 - w2, 0.0, mem, L, 1.0)
+            mem = antijerk.push(mem, dT)
+            u_max = max(u_max, abs(dT))
+        queue.append(dT)
+        T_c = queue.pop(0)
+        for i in range(n_sub):
+            t = n * dt + i * h
+            T_ext = T_step * min(max(t - 0.1, 0.0) / t_ramp, 1.0)
+            T_s = k * th + c * (w1 - w2)
+            w1 += h * ((T_ext + T_c) * tau * tf - T_s) / J1
+            w2 += h * T_s / J2
+            th += h * (w1 - w2)
+        acc.append(k * th / (cal.vehicle.mass * R))
+    a = np.array(acc)
+    fin = T_step * tau * tf / ((J1 + J2) / R)          # m/s^2: the step's steady acceleration
+    tail = a[int(round((0.1 + t_ramp) / dt)):]
+    ext = [i for i in range(1, len(tail) - 1) if (tail[i] - tail[i - 1]) * (tail[i + 1] - tail[i]) < 0]
+    pp = abs(tail[ext[0]] - tail[ext[1]]) / fin if len(ext) >= 2 else 0.0
+    out = np.nonzero(np.abs(tail - fin) > 0.05 * fin)[0]
+    settle = (out[-1] + 1) * dt if len(out) else 0.0
+    assert np.abs(tail[-20:] - fin).max() < 0.05 * fin, "the loop did not settle: unstable"
+    return pp, settle, u_max
+
+
+@pytest.mark.parametrize("gear", [1, 2, 3, 4])
+@pytest.mark.parametrize("spark_delay", [0.0, 0.02, 0.04])
+def test_the_release_ramps_shuffle_settles_faster_and_the_loop_stays_stable(gear, spark_delay):
+    """A release-like torque ramp at the grid's dead times (a bus cycle + 0 / 20 / 40 ms):
+    where the anti-jerk acts on the release (omega (L + dt/2) <= antijerk.release_phase_max,
+    tapered) the shuffle settles faster than the bare driveline's (in gears 1-3 its first
+    swing is smaller too; 4th's, a ramp near its period, within 5 %), the loop stays
+    stable (_release_ramp asserts the settling) and the correction within T_max. Off
+    beyond: only 4th gear at 40 ms, where the prediction no longer shortened the settling."""
+    L = CAL.cycle_time + spark_delay
+    acts = antijerk.on_trajectory(CAL, gear, L, release=True)
+    pp0, st0, _ = _release_ramp(gear, spark_delay, on=False)
+    if not acts:
+        assert (gear, spark_delay) == (4, 0.04)
+        return
+    pp, st, u = _release_ramp(gear, spark_delay)
+    assert st < 0.8 * st0 and pp < (1.0 if gear <= 3 else 1.05) * pp0, (pp0, st0, pp, st)
+    assert u <= CAL.antijerk.T_max + 1e-9
+
+
+def test_the_first_swing_after_a_release_is_set_before_a_late_correction_lands():
+    """What the loop cannot do (docs/comfort.md, the acceptance grid's misses): the first
+    swing after the ramp happens within about a quarter period, so with 40 ms of spark
+    delay (50 ms of loop, a quarter of the 2nd gear's period) the anti-jerk takes much
+    less off it than with none, while it still shortens the settling at both."""
+    pp_off = _release_ramp(2, 0.0, on=False)[0]
+    cut = {sd: 1.0 - _release_ramp(2, sd)[0] / pp_off for sd in (0.0, 0.04)}
+    assert cut[0.0] > 0.4 and cut[0.04] < 0.6 * cut[0.0], cut
+
+
+def test_the_gate_on_the_dead_time_is_the_handovers_and_wider_on_the_release():
+    """omega (L + dt/2) <= antijerk.traj_phase_max gates the handover (2nd gear's mode:
+    about 27 ms), antijerk.release_phase_max the release: the 1-2's and 2-3's releases act
+    at all the grid's dead times (a bus cycle + 0 .. 40 ms)."""
+    for g in (1, 2, 3, 4):
+        for L in (0.01, 0.03, 0.05, 0.08):
+            ph = antijerk.omega_mode(CAL, g) * (L + 0.5 * CAL.cycle_time)
+            assert antijerk.on_trajectory(CAL, g, L) is (ph <= CAL.antijerk.traj_phase_max)
+            assert antijerk.on_trajectory(CAL, g, L, release=True) is (ph <= CAL.antijerk.release_phase_max)
+    assert antijerk.on_trajectory(CAL, 2, 0.01) and not antijerk.on_trajectory(CAL, 2, 0.05)
+    assert all(antijerk.on_trajectory(CAL, g, L, release=True) for g in (2, 3) for L in (0.01, 0.03, 0.05))
