@@ -205,6 +205,9 @@ SCHEMA: dict[str, dict[str, tuple]] = {
                           "(bus, valve, fill): the trajectory asks for the ACL that much earlier"),
         "t_between": ("float", 0.0, 1.0, "s, disengage, the sync's settling and engage: what an ACL upshift "
                       "takes besides its trajectories and the planned sync time"),
+        "handover_lead": ("floats:5", 0.0, 0.3, "s per gear shifted from, a first-order lead of the "
+                          "handover's wheel-torque command (the engine's share, q = p + lead p' besides the "
+                          "mode's inverse) for a driveline that lags the planned torque (docs/comfort.md; 0: none)"),
         "mode_ff": ("bool", None, None, "add the shuffle mode's inverse to every trajectory (a_cmd = a_ref + "
                     "a_ref''/omega^2 at comfort.shuffle_hz of the coupled gear), so the car's acceleration "
                     "follows the S-curve instead of ringing at its corners"),

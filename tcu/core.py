@@ -187,14 +187,17 @@ def shuffle_omega(cal, gear: int) -> float:
     return 2.0 * math.pi * cal.comfort.shuffle_hz[gear - 1] if 1 <= gear <= 5 else 0.0
 
 
-def s_curve(t: float, T0: float, t_c: float, omega: float = 0.0) -> float:
+def s_curve(t: float, T0: float, t_c: float, omega: float = 0.0, lead: float = 0.0) -> float:
     """0..1 along a jerk-limited S-curve: the progress rate rises over t_c to 1/T0 on a
     half cosine (so the snap is continuous), holds, and falls the same way (a trapezoid of
     jerk at the car with rounded corners; total T0 + t_c). With omega > 0 the shuffle
     mode's inverse is added, q = p + p''/omega^2, so that a lightly damped mode
     a'' + 2 zeta omega a' + omega^2 a = omega^2 a_cmd (+ 2 zeta omega a_cmd') follows p
     itself (to first order in zeta the damping terms cancel) instead of ringing at the
-    corners: the command leads at the start and eases off before the end."""
+    corners: the command leads at the start and eases off before the end. With lead > 0
+    a first-order lead is added too, q += lead p' (a driveline that answers like a lag of
+    about that time constant: the car's acceleration follows p instead of p delayed by
+    lead; comfort.handover_lead). p' <= 1/T0 everywhere: the planned jerk bound."""
     if T0 <= 0.0:
         return 1.0
     t_c = min(t_c, T0)
@@ -205,17 +208,21 @@ def s_curve(t: float, T0: float, t_c: float, omega: float = 0.0) -> float:
     if t >= T:
         return 1.0
     if t_c <= 0.0:
-        return min(t * v, 1.0)
+        return min(t * v + (lead * v if lead > 0.0 else 0.0), 1.0)
     k = math.pi / t_c
     if t < t_c:
-        p, acc = 0.5 * v * (t - math.sin(k * t) / k), 0.5 * v * k * math.sin(k * t)
+        p, rate, acc = (0.5 * v * (t - math.sin(k * t) / k), 0.5 * v * (1.0 - math.cos(k * t)),
+                        0.5 * v * k * math.sin(k * t))
     elif t < T0:
-        p, acc = v * (t - 0.5 * t_c), 0.0
+        p, rate, acc = v * (t - 0.5 * t_c), v, 0.0
     else:
         r = T - t
-        p, acc = 1.0 - 0.5 * v * (r - math.sin(k * r) / k), -0.5 * v * k * math.sin(k * r)
+        p, rate, acc = (1.0 - 0.5 * v * (r - math.sin(k * r) / k), 0.5 * v * (1.0 - math.cos(k * r)),
+                        -0.5 * v * k * math.sin(k * r))
     if omega > 0.0:
         p += acc / (omega * omega)
+    if lead > 0.0:
+        p += lead * rate
     return clamp(p, 0.0, 1.0)
 
 
@@ -300,7 +307,11 @@ def _traj(c: Ctx, t: float, gear: int, ff: bool = True) -> float:
     the calibration's corners and, ff, the shuffle mode of the coupled gear)."""
     cf = c.cal.comfort
     w = shuffle_omega(c.cal, gear) if (cf.mode_ff and ff) else 0.0
-    return s_curve(t, c.s.traj_time, cf.corner_time, w)
+    # the handover's wheel-torque command leads by the driveline's lag in the gear it leaves
+    # (comfort.handover_lead; the engine's share: the ACL moves on p, ff False)
+    lead = (cf.handover_lead[gear - 1] if (ff and c.s.phase == P.HANDOVER and 1 <= gear <= 5)
+            else 0.0)
+    return s_curve(t, c.s.traj_time, cf.corner_time, w, lead)
 
 
 def _derive(inp: TcuInputs, s: TcuState, cal) -> Sig:

@@ -131,3 +131,108 @@ def test_eq9_tail_ramps_from_the_request_without_the_antijerk(cal):
     o = core.Out()
     core.o_handover(_ctx(cal, replace(inp, a_x=1.3, T_ACL_act=s.T_acl_ho), s), o)
     assert o.tq_value <= 220.0 + 1e-9
+
+
+# ------------------------------------------------ the planned trajectory's jerk bound, the budget
+def _rate(f, t, h=1e-5):
+    return (f(t + h) - f(t - h)) / (2.0 * h)
+
+
+@pytest.mark.parametrize("T0,t_c", [(0.18, 0.05), (0.05, 0.05), (0.3, 0.0), (0.02, 0.05)])
+def test_s_curve_rate_never_exceeds_its_plateau(T0, t_c):
+    """The progress rate of the S-curve (without the mode's inverse or a lead) is at most
+    1/T0 and the curve takes T0 + min(t_c, T0): the trajectory's jerk is at most the one it
+    was planned at, the time the one trajectory_time and the corner give."""
+    f = lambda t: core.s_curve(t, T0, t_c)
+    T = T0 + min(t_c, T0)
+    ts = [T * k / 400.0 for k in range(1, 400)]
+    assert max(_rate(f, t) for t in ts) <= (1.0 / T0) * (1.0 + 1e-4)
+    assert f(0.0) == 0.0 and f(T) == 1.0 and f(T - 1e-3) < 1.0
+
+
+def test_planned_handover_jerk_is_its_planned_jerk(cal):
+    """The wheel-torque change the handover plans, dW along the S-curve, moves the car at
+    no more than jerk_max (the planned jerk: here the budget's), and reaches it."""
+    inp, s = _handover(cal, T_acl_plateau=200.0, T_sync_plan=0.16)
+    c = _ctx(cal, inp, s)
+    core._plan_handover(c)
+    v, i = cal.vehicle, cal.tau(1)
+    dW = abs(s.traj_T0 * i - (s.traj_T1 * i - s.T_acl_ho * (i - cal.tau(5))))
+    k = v.final_ratio / (v.wheel_radius * core.m_eq(cal, 1))
+    f = lambda t: core._traj(c, t, 1, False)
+    T = s.traj_time + cal.comfort.corner_time
+    jerk = max(abs(_rate(f, T * n / 300.0)) * dW * k for n in range(1, 300))
+    assert jerk == pytest.approx(core.jerk_max(c, 1), rel=2e-3)
+
+
+def test_budget_plans_both_steps_at_one_jerk(cal):
+    """The handover plans its own step and the release's in the budget (shift_time_max less
+    the margin, the planned sync, t_between and both corners) at one jerk: each step's ramp
+    takes time in proportion to its size."""
+    inp, s = _handover(cal, T_acl_plateau=200.0, T_sync_plan=0.16)
+    c = _ctx(cal, inp, s)
+    core._plan_handover(c)
+    cf, v, i, j = cal.comfort, cal.vehicle, cal.tau(1), cal.tau(2)
+    budget = cf.shift_time_max - cf.time_margin - 0.16 - cf.t_between - 2.0 * cf.corner_time
+    da_ho = abs(s.traj_T0 * i - (s.traj_T1 * i - s.T_acl_ho * (i - cal.tau(5)))) * v.final_ratio \
+        / (v.wheel_radius * core.m_eq(cal, 1))
+    da_rel = abs(c.T_drv() * j - s.T_acl_ho * cal.tau(5)) * v.final_ratio / (v.wheel_radius * core.m_eq(cal, 2))
+    assert s.traj_jerk == pytest.approx((da_ho + da_rel) / budget, rel=1e-9)
+    # the handover's ramp is its share of the budget
+    assert s.traj_time == pytest.approx(budget * da_ho / (da_ho + da_rel), rel=1e-9)
+    # a longer planned sync leaves less: a higher jerk
+    inp, s2 = _handover(cal, T_acl_plateau=200.0, T_sync_plan=0.2)
+    core._plan_handover(_ctx(cal, inp, s2))
+    assert s2.traj_jerk > s.traj_jerk
+
+
+def test_release_replans_on_what_is_left_up_to_jerk_fit_max(cal):
+    """The release plans its step in what shift_time_max (less the margin and its corner)
+    leaves after the phases before; where that is too little the jerk rises only up to
+    comfort.jerk_fit_max at the pedal."""
+    def release(shift_time):
+        inp = driving(cal, gear=2, rpm=2300.0, pedal=1.0, T_e=215.0, T_driver=250.0,
+                      a_x=1.3, T_ACL_act=200.0)
+        s = shifting(P.RELEASE, kind=K.ACL_UP, frm=1, to=2)
+        s.prev_tq_type, s.prev_tq_value, s.acl_ramp, s.shift_time = core.Q.EXACT, 215.0, 200.0, shift_time
+        c = _ctx(cal, inp, s)
+        core._plan_release(c)
+        return c, s
+    cf = cal.comfort
+    c, s = release(0.30)                                          # room: at jerk_max, early
+    assert core.jerk_max(c, 2) == pytest.approx(cf.jerk_max[-1])
+    assert s.traj_time < cf.shift_time_max - cf.time_margin - 0.30 - cf.corner_time
+    c, s = release(0.60)                                          # the jerk that fits: on time
+    left = cf.shift_time_max - cf.time_margin - 0.60 - cf.corner_time
+    assert cf.jerk_max[-1] < core.jerk_max(c, 2) < cf.jerk_fit_max[-1]
+    assert s.traj_time == pytest.approx(left, rel=1e-9)
+    c, s = release(0.74)                                          # a late SYNC: little left
+    assert core.jerk_max(c, 2) == pytest.approx(cf.jerk_fit_max[-1])
+    assert s.traj_time > cf.shift_time_max - cf.time_margin - 0.74 - cf.corner_time
+
+
+def test_handover_lead_leads_the_engines_share_only(cal):
+    """comfort.handover_lead: the handover's wheel-torque command q = p + lead p' (+ the
+    mode's inverse), in [0, 1], ending when p ends; the ACL's share (ff False) and the
+    release keep p."""
+    lead = 0.03
+    T0, t_c = 0.2, 0.05
+    for t in (0.0, 0.01, 0.1, 0.2, 0.249, 0.25, 0.3):
+        q = core.s_curve(t, T0, t_c, 0.0, lead)
+        p = core.s_curve(t, T0, t_c)
+        assert 0.0 <= q <= 1.0
+        assert q == pytest.approx(min(p + lead * _rate(lambda x: core.s_curve(x, T0, t_c), t), 1.0), abs=1e-6) \
+            or t in (0.0, 0.25)
+    assert core.s_curve(0.1, T0, t_c, 0.0, lead) - core.s_curve(0.1, T0, t_c) == pytest.approx(lead / T0)
+    assert core.s_curve(T0 + t_c, T0, t_c, 0.0, lead) == 1.0
+    cf = replace(cal.comfort, handover_lead=[lead, 0.0, 0.0, 0.0, 0.0])
+    cal2 = replace(cal, comfort=cf)
+    inp, s = _handover(cal2, T_acl_plateau=200.0, T_sync_plan=0.16)
+    c = _ctx(cal2, inp, s)
+    core._plan_handover(c)
+    t = 0.5 * s.traj_time
+    c0 = _ctx(cal, inp, s)
+    assert core._traj(c, t, 1) - core._traj(c0, t, 1) == pytest.approx(lead / s.traj_time, rel=1e-3)
+    assert core._traj(c, t, 1, False) == core._traj(c0, t, 1, False)     # the ACL's share: p
+    s.phase = P.RELEASE
+    assert core._traj(c, t, 1) == core._traj(c0, t, 1)                    # the release: no lead
