@@ -1,6 +1,6 @@
 """The ACL plateau against the engine's torque where the sync ends, and the handover's
 end held to the step the gear's release leaves the car (the gearless acceleration of the
-acceptance campaign, issue 15)."""
+acceptance campaign, docs/campaign.md)."""
 from __future__ import annotations
 
 import math
