@@ -987,6 +987,7 @@ def _enter(c: Ctx, phase: int) -> None:
         s.dw0 = c.dw(s.target_gear)
         s.sync_time = 0.0
         s.sync_count = 0
+        s.sync_dw_prev = s.dw0
         s.pid_i = 0.0
         s.pid_e_prev = 0.0
         s.pid_d = 0.0
@@ -1477,7 +1478,16 @@ def o_sync(c: Ctx, o: Out) -> None:
     rate = cal.upshift.acl_ramp_up
     _acl(c, o, s.T_acl_plateau - s.sync_acl_trim, rate)   # trapezoid: flat top (trimmed: _sync_torque)
     _tq(o, Q.EXACT, _sync_torque(c))
-    s.sync_count = s.sync_count + 1 if c.dw_rpm(s.target_gear) <= cal.sync.dw_rpm else 0
+    # synchronous: the slip within sync.dw_rpm, and the slip the next cycle would have at
+    # this cycle's rate within what the sleeve may engage at (sleeve.engage_dw_max_rpm,
+    # the invariant guard's limit): a shaft crossing the target fast is not synchronous
+    # (a part-load 2->3 crossed it at 17 rpm a cycle: 18, 1, -16 rpm counted three cycles,
+    # ENGAGE came at -33 and the guard had to refuse the sleeve)
+    dw = c.dw(s.target_gear)
+    ahead = abs(2.0 * dw - s.sync_dw_prev) / RPM if s.sync_count > 0 else 0.0
+    s.sync_count = (s.sync_count + 1 if c.dw_rpm(s.target_gear) <= cal.sync.dw_rpm
+                    and ahead <= cal.sleeve.engage_dw_max_rpm else 0)
+    s.sync_dw_prev = dw
 
 
 def o_engage(c: Ctx, o: Out) -> None:

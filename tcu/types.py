@@ -182,6 +182,7 @@ class TcuState:
     ad_tcap_prev: float = 0.0
     acl_gain: float = 1.0           # ACL gain in effect this cycle (map x correction)
     sync_count: int = 0             # consecutive cycles with |dw| under the threshold
+    sync_dw_prev: float = 0.0       # rad/s, the last SYNC cycle's slip (its rate: tcu.core.o_sync)
     lock_count: int = 0             # consecutive cycles with clutch slip under threshold
     pid_i: float = 0.0              # Nm PID integrator
     pid_e_prev: float = 0.0         # rad/s previous error

@@ -6,7 +6,7 @@ from __future__ import annotations
 
 from dataclasses import replace
 
-from hypothesis import HealthCheck, given, settings, strategies as st
+from hypothesis import HealthCheck, example, given, settings, strategies as st
 
 from tcu import core
 from tcu.types import MsgStatus, ShiftPhase as P
@@ -50,8 +50,17 @@ def at(profile, t):
     return ped, br
 
 
+# found by the soak: a part-load 2->3 after a tip-out whose shaft crossed the target at
+# 17 rpm a cycle (18, 1, -16 rpm counted as synchronous, ENGAGE at -33 rpm: the guard
+# refused the sleeve); the SYNC now judges the slip a cycle ahead too (tcu.core.o_sync)
+CROSSING = {"strategy": "acl", "gear": 1, "v0": 0.0, "profile": [(0.0, 0.8125, 0.0), (3.3125, 0.125, 0.0)],
+            "plant_fault": None, "fault_t": 1.0, "bus_fault": None, "bus_status": MsgStatus.TIMEOUT,
+            "bus_t": 1.0, "bus_len": 1.0}
+
+
 @CLOSED
 @given(sc=scenario())
+@example(sc=CROSSING)
 def test_invariants_in_closed_loop_with_faults(sc):
     cal = CAL[sc["strategy"]]
     v0 = sc["v0"] if sc["gear"] > 1 or sc["v0"] < 10 else 0.0
