@@ -3,8 +3,6 @@ end held to the step the gear's release leaves the car (the gearless acceleratio
 acceptance campaign, docs/campaign.md)."""
 from __future__ import annotations
 
-import math
-from pathlib import Path
 from types import SimpleNamespace
 
 import pytest
@@ -15,14 +13,7 @@ from tcu.types import MsgStatus, TcuInputs
 
 from plant import params  # noqa: E402
 
-ROOT = Path(__file__).resolve().parents[2]
-RPM = math.pi / 30.0
-VEHICLES = {
-    "reference_sedan": "calibration.toml",
-    "city_car": "calibration_city_car.toml",
-    "heavy_estate": "calibration_heavy_estate.toml",
-    "sporty": "calibration_sporty.toml",
-}
+from test_tcu_planning_adaptation import ROOT, RPM, VEHICLES  # the shipped cars and their calibrations
 
 
 def _cal(name: str, **overrides):
